@@ -1,0 +1,32 @@
+//! # elevib — composite random vibration of a high-speed elevator car
+//!
+//! A 2-DOF car (lateral x, rotation θ) on rolling guide shoes with the Hertz
+//! force law, driven by rail irregularity, with random car parameters handled
+//! by polynomial chaos (Galerkin projection, Wilson-θ integration) and checked
+//! against Monte Carlo. The numerical contract is MODEL.md; the modules:
+//!
+//! - [`config`]: the scenario (defaults = the paper's case), overrides, validation;
+//! - [`model`]: shoe, rail, motion, car, excitation;
+//! - [`integrate`]: Wilson-θ and Newmark for any linear second-order system;
+//! - [`stochastic`]: bases, Galerkin system, Monte Carlo, excitation variance;
+//! - [`report`]: the run summary and the machine-readable report.
+//!
+//! ```
+//! use elevib::{config::Scenario, model::Model, stochastic};
+//! let scenario = Scenario::default().with_overrides(&["motion.duration=1.0"]).unwrap();
+//! scenario.validate().unwrap();
+//! let model = Model::build(&scenario, None).unwrap();
+//! let result = stochastic::analyse(&model, &|_| {}).unwrap();
+//! assert_eq!(result.mean.len(), 1001);
+//! assert!(result.sd.iter().all(|s| *s >= 0.0));
+//! ```
+
+pub mod config;
+pub mod integrate;
+pub mod model;
+pub mod quadrature;
+pub mod report;
+pub mod stochastic;
+
+/// The version written into every output.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,0 +1,277 @@
+//! The run's results as one serde structure: the `--report` JSON
+//! (`schemas/report.schema.json`) and the summary table printed by the CLI.
+//! Field names are a public interface.
+
+use crate::config::Scenario;
+use crate::model::{Model, Response};
+use crate::stochastic::{Agreement, StochasticResult};
+use serde::Serialize;
+use std::fmt::Write as _;
+
+/// Everything a run reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// elevib version that produced the report.
+    pub elevib_version: String,
+    /// The fully resolved scenario.
+    pub scenario: Scenario,
+    pub shoe: ShoeSummary,
+    /// Undamped natural frequencies at the mean parameters (Hz).
+    pub natural_frequencies_hz: [f64; 2],
+    pub random_variables: Vec<VariableSummary>,
+    pub basis: BasisSummary,
+    pub rail: RailSection,
+    pub response: ResponseSection,
+    /// Mean, SD and CV at ten equal instants of the run (the paper's Table 1).
+    pub instants: Vec<InstantRow>,
+    pub peaks: Peaks,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub montecarlo: Option<MonteCarloSection>,
+    /// Process mode: share of the shoe-force variance kept by the noise chaos.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise_chaos_capture: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ShoeSummary {
+    /// Rubber coefficient A (N/m²).
+    pub a_coefficient: f64,
+    /// Slope of the fitted linear law (N/m).
+    pub k_lin: f64,
+    /// Upper end of the linear fit (mm).
+    pub z_fit_mm: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct VariableSummary {
+    pub name: String,
+    pub distribution: String,
+    pub mean: f64,
+    pub sd: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BasisSummary {
+    pub kind: String,
+    pub order: usize,
+    pub terms: usize,
+    /// Multi-indices in coefficient order.
+    pub indices: Vec<Vec<usize>>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RailSection {
+    /// Profile sample heights (m).
+    pub position_m: Vec<f64>,
+    /// Profile samples (mm); process mode: the deterministic part.
+    pub deviation_mm: Vec<f64>,
+}
+
+/// Observation-point acceleration (m/s²) at every time step.
+#[derive(Debug, Clone, Serialize)]
+pub struct ResponseSection {
+    /// Time (s).
+    pub t: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub sd: Vec<f64>,
+    pub sd_param: Vec<f64>,
+    pub sd_exc: Vec<f64>,
+    /// Response of the car at its mean parameters (m/s²).
+    pub at_mean_parameters: Vec<f64>,
+    /// Means of ẍ (m/s²) and θ̈ (rad/s²).
+    pub mean_xdd: Vec<f64>,
+    pub mean_thetadd: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct InstantRow {
+    pub t: f64,
+    pub at_mean_parameters: f64,
+    pub mean: f64,
+    pub sd: f64,
+    /// SD / |mean|.
+    pub cv: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Peaks {
+    pub max_abs_mean: f64,
+    pub max_sd: f64,
+    pub rms_mean: f64,
+    pub max_abs_at_mean_parameters: f64,
+    pub rms_at_mean_parameters: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MonteCarloSection {
+    pub samples: usize,
+    pub seed: u64,
+    pub mean: Vec<f64>,
+    pub sd: Vec<f64>,
+    pub se_mean: Vec<f64>,
+    pub se_sd: Vec<f64>,
+    pub agreement: Agreement,
+}
+
+/// Indices of ten equal instants `duration·k/10`, k = 1…10.
+pub fn instant_indices(steps: usize) -> Vec<usize> {
+    (1..=10).map(|k| (k * steps + 5) / 10).collect()
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+impl Report {
+    pub fn new(model: &Model, deterministic: &Response, result: &StochasticResult) -> Self {
+        let t = model.excitation.t.clone();
+        let instants = instant_indices(t.len() - 1)
+            .into_iter()
+            .map(|i| InstantRow {
+                t: t[i],
+                at_mean_parameters: deterministic.accel[i],
+                mean: result.mean[i],
+                sd: result.sd[i],
+                cv: result.sd[i] / result.mean[i].abs(),
+            })
+            .collect();
+        let s = &model.scenario;
+        Report {
+            elevib_version: crate::VERSION.to_string(),
+            scenario: s.clone(),
+            shoe: ShoeSummary {
+                a_coefficient: model.law.hertz.a,
+                k_lin: model.law.k_lin,
+                z_fit_mm: model.law.z_fit * 1e3,
+            },
+            natural_frequencies_hz: model.car.natural_frequencies_hz(),
+            random_variables: result
+                .variables
+                .iter()
+                .map(|v| VariableSummary {
+                    name: v.name().to_string(),
+                    distribution: format!("{:?}", s.random.by_index()[v.parameter].dist)
+                        .to_lowercase(),
+                    mean: v.mean,
+                    sd: v.sd,
+                })
+                .collect(),
+            basis: BasisSummary {
+                kind: format!("{:?}", result.basis.kind).to_lowercase(),
+                order: result.basis.order,
+                terms: result.basis.len(),
+                indices: result.basis.indices.clone(),
+            },
+            rail: RailSection {
+                position_m: model.rail.position_m.clone(),
+                deviation_mm: model.rail.deviation_mm.clone(),
+            },
+            peaks: Peaks {
+                max_abs_mean: max_abs(&result.mean),
+                max_sd: max_abs(&result.sd),
+                rms_mean: rms(&result.mean),
+                max_abs_at_mean_parameters: max_abs(&deterministic.accel),
+                rms_at_mean_parameters: rms(&deterministic.accel),
+            },
+            response: ResponseSection {
+                t,
+                mean: result.mean.clone(),
+                sd: result.sd.clone(),
+                sd_param: result.sd_param.clone(),
+                sd_exc: result.sd_exc.clone(),
+                at_mean_parameters: deterministic.accel.clone(),
+                mean_xdd: result.mean_xdd.clone(),
+                mean_thetadd: result.mean_thetadd.clone(),
+            },
+            instants,
+            montecarlo: result.montecarlo.as_ref().map(|mc| MonteCarloSection {
+                samples: mc.samples,
+                seed: s.montecarlo.seed,
+                mean: mc.mean.clone(),
+                sd: mc.sd.clone(),
+                se_mean: mc.se_mean.clone(),
+                se_sd: mc.se_sd.clone(),
+                agreement: result.agreement().expect("MC ran"),
+            }),
+            noise_chaos_capture: result.noise_chaos_capture,
+        }
+    }
+
+    /// The human-readable summary (Table-1 style).
+    pub fn summary_table(&self) -> String {
+        let mut out = String::new();
+        let s = &self.scenario;
+        let vars: Vec<String> = self
+            .random_variables
+            .iter()
+            .map(|v| format!("{} {} (sd {:.4})", v.name, v.distribution, v.sd))
+            .collect();
+        let _ = writeln!(
+            out,
+            "elevib {} — {:?} mode, {} shoe, {} random variable(s): {}",
+            self.elevib_version,
+            s.stats.mode,
+            format!("{:?}", s.shoe.model).to_lowercase(),
+            vars.len(),
+            if vars.is_empty() {
+                "none".to_string()
+            } else {
+                vars.join(", ")
+            }
+        );
+        let _ = writeln!(
+            out,
+            "basis {} order {} ({} terms), natural frequencies {:.4} / {:.4} Hz, k_lin {:.0} N/m over {:.4} mm",
+            self.basis.kind,
+            self.basis.order,
+            self.basis.terms,
+            self.natural_frequencies_hz[0],
+            self.natural_frequencies_hz[1],
+            self.shoe.k_lin,
+            self.shoe.z_fit_mm
+        );
+        let _ = writeln!(out);
+        let _ = writeln!(
+            out,
+            "  time (s)   a at mean (m/s²)   mean (m/s²)    SD (m/s²)        CV"
+        );
+        for r in &self.instants {
+            let _ = writeln!(
+                out,
+                "  {:>8.3}   {:>16.5}   {:>11.5}   {:>10.5}   {:>7.4}",
+                r.t, r.at_mean_parameters, r.mean, r.sd, r.cv
+            );
+        }
+        let p = &self.peaks;
+        let _ = writeln!(out);
+        let _ = writeln!(
+            out,
+            "peak |a| at mean parameters {:.5} m/s², RMS {:.5} m/s²; peak |mean| {:.5}, peak SD {:.5} m/s²",
+            p.max_abs_at_mean_parameters, p.rms_at_mean_parameters, p.max_abs_mean, p.max_sd
+        );
+        if let Some(c) = self.noise_chaos_capture {
+            let _ = writeln!(
+                out,
+                "noise chaos keeps {:.3} % of the shoe-force variance",
+                100.0 * c
+            );
+        }
+        if let Some(mc) = &self.montecarlo {
+            let a = &mc.agreement;
+            let _ = writeln!(
+                out,
+                "Monte Carlo ({} samples): max |Δmean| {:.3e} m/s² ({:.3} % of max |mean_MC|), max |ΔSD| {:.3e} m/s² ({:.3} % of max SD_MC)",
+                mc.samples,
+                a.max_mean_deviation,
+                100.0 * a.mean_relative,
+                a.max_sd_deviation,
+                100.0 * a.sd_relative
+            );
+        }
+        out
+    }
+}

@@ -1,0 +1,210 @@
+//! Monte Carlo over the random car parameters (MODEL.md §8), the ground
+//! truth the expansion is checked against.
+//!
+//! Sample i draws its ξ from ChaCha8 seeded with `montecarlo.seed`, stream i,
+//! so a sample's numbers do not depend on which thread runs it. Samples are
+//! accumulated in fixed chunks whose partial statistics are merged in chunk
+//! order: the result is bit-identical for any thread count.
+
+use super::basis::RandomVariable;
+use crate::model::ModelError;
+use crate::model::car::CarParameters;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+/// Samples per chunk: the unit of parallel work and of progress reports.
+pub const CHUNK: usize = 32;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MonteCarloError {
+    #[error(
+        "Monte Carlo sample {sample}: {name} = {value} is not positive; lower random.{name}.cv"
+    )]
+    NonPhysical {
+        sample: usize,
+        name: &'static str,
+        value: f64,
+    },
+    #[error("Monte Carlo sample {sample}: {message}")]
+    Model { sample: usize, message: String },
+}
+
+/// Pointwise statistics of a sampled time history.
+#[derive(Debug, Clone, PartialEq)]
+pub struct McResult {
+    pub samples: usize,
+    pub mean: Vec<f64>,
+    pub sd: Vec<f64>,
+    /// Standard error of the mean, sd/√N.
+    pub se_mean: Vec<f64>,
+    /// Standard error of the SD, sd/√(2(N−1)) (normal approximation).
+    pub se_sd: Vec<f64>,
+}
+
+/// Running mean and sum of squared deviations (Welford; merged by Chan et al.).
+#[derive(Debug, Clone)]
+pub struct Accumulator {
+    n: usize,
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+}
+
+impl Accumulator {
+    pub fn new(len: usize) -> Self {
+        Self {
+            n: 0,
+            mean: vec![0.0; len],
+            m2: vec![0.0; len],
+        }
+    }
+
+    pub fn push(&mut self, x: &[f64]) {
+        self.n += 1;
+        let n = self.n as f64;
+        for ((m, s), &v) in self.mean.iter_mut().zip(&mut self.m2).zip(x) {
+            let d = v - *m;
+            *m += d / n;
+            *s += d * (v - *m);
+        }
+    }
+
+    pub fn merge(&mut self, other: &Accumulator) {
+        if other.n == 0 {
+            return;
+        }
+        let (na, nb) = (self.n as f64, other.n as f64);
+        let n = na + nb;
+        for i in 0..self.mean.len() {
+            let d = other.mean[i] - self.mean[i];
+            self.mean[i] += d * nb / n;
+            self.m2[i] += other.m2[i] + d * d * na * nb / n;
+        }
+        self.n += other.n;
+    }
+
+    pub fn finish(self) -> McResult {
+        let n = self.n as f64;
+        let sd: Vec<f64> = self
+            .m2
+            .iter()
+            .map(|s| {
+                if self.n > 1 {
+                    (s / (n - 1.0)).sqrt()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        McResult {
+            samples: self.n,
+            se_mean: sd.iter().map(|s| s / n.sqrt()).collect(),
+            se_sd: sd
+                .iter()
+                .map(|s| {
+                    if self.n > 1 {
+                        s / (2.0 * (n - 1.0)).sqrt()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+            mean: self.mean,
+            sd,
+        }
+    }
+}
+
+/// The generator of sample i's standard variables.
+pub fn sample_rng(seed: u64, sample: usize) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(sample as u64);
+    rng
+}
+
+/// Draw sample i's car.
+pub fn sample_car(
+    means: [f64; 6],
+    vars: &[RandomVariable],
+    seed: u64,
+    sample: usize,
+) -> Result<CarParameters, MonteCarloError> {
+    let mut rng = sample_rng(seed, sample);
+    let mut p = means;
+    for v in vars {
+        let value = v.value(v.family.sample(&mut rng));
+        if value <= 0.0 {
+            return Err(MonteCarloError::NonPhysical {
+                sample,
+                name: v.name(),
+                value,
+            });
+        }
+        p[v.parameter] = value;
+    }
+    Ok(CarParameters::from_array(p))
+}
+
+/// Run `samples` samples: `response(i, car)` returns sample i's time history
+/// (length `len`). `progress(done)` is called after every chunk.
+pub fn run(
+    samples: usize,
+    len: usize,
+    seed: u64,
+    means: [f64; 6],
+    vars: &[RandomVariable],
+    response: impl Fn(usize, &CarParameters) -> Result<Vec<f64>, ModelError> + Sync,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<McResult, MonteCarloError> {
+    let chunks = samples.div_ceil(CHUNK);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let partial: Vec<Accumulator> = (0..chunks)
+        .into_par_iter()
+        .map(|c| {
+            let mut acc = Accumulator::new(len);
+            for i in c * CHUNK..((c + 1) * CHUNK).min(samples) {
+                let car = sample_car(means, vars, seed, i)?;
+                let history = response(i, &car).map_err(|e| MonteCarloError::Model {
+                    sample: i,
+                    message: e.to_string(),
+                })?;
+                acc.push(&history);
+            }
+            let n = done.fetch_add(acc.n, std::sync::atomic::Ordering::Relaxed) + acc.n;
+            progress(n);
+            Ok(acc)
+        })
+        .collect::<Result<_, MonteCarloError>>()?;
+    let mut total = Accumulator::new(len);
+    for p in &partial {
+        total.merge(p);
+    }
+    Ok(total.finish())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunked_merge_equals_direct_statistics() {
+        let data: Vec<Vec<f64>> = (0..100).map(|i| vec![i as f64, (i as f64).sin()]).collect();
+        let mut whole = Accumulator::new(2);
+        data.iter().for_each(|d| whole.push(d));
+        let mut merged = Accumulator::new(2);
+        for chunk in data.chunks(7) {
+            let mut a = Accumulator::new(2);
+            chunk.iter().for_each(|d| a.push(d));
+            merged.merge(&a);
+        }
+        let (w, m) = (whole.finish(), merged.finish());
+        let direct_mean = 49.5;
+        let direct_var = (0..100).map(|i| (i as f64 - 49.5).powi(2)).sum::<f64>() / 99.0;
+        assert!((w.mean[0] - direct_mean).abs() < 1e-12);
+        assert!((w.sd[0] - direct_var.sqrt()).abs() < 1e-12);
+        for i in 0..2 {
+            assert!((w.mean[i] - m.mean[i]).abs() < 1e-12);
+            assert!((w.sd[i] - m.sd[i]).abs() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,382 @@
+//! The response SD under the random rail excitation (MODEL.md §7, process mode).
+//!
+//! The rail noise is a Gaussian field: independent N(0, σ²) values n_j on the
+//! `rail.grid` grid, linearly interpolated and added to the deterministic
+//! profile. A shoe between grid points j and j+1 feels
+//! `F(d(y) + (1−λ) n_j + λ n_{j+1})`, a nonlinear function of two Gaussians
+//! — with F′(0) = 0, so a Taylor linearisation would miss the noise between
+//! joints. Instead the force is expanded exactly (to a chosen degree D) in
+//! the orthonormal Hermite chaos of the grid variables: since it depends on
+//! one combination δ = σ_δ(ρ₁ζ_j + ρ₂ζ_{j+1}), its 1-D Hermite coefficients
+//! g_r (by Gauss–Hermite quadrature) give every 2-D coefficient through
+//! `He_r(ρ₁ζ₁+ρ₂ζ₂) = Σ C(r,a) ρ₁^a ρ₂^b He_a(ζ₁) He_b(ζ₂)`.
+//!
+//! Each chaos term ("feature") is an uncorrelated unit-variance input with a
+//! short, known load history (both stations read the same rail, the lower
+//! one (l1+l2)/v later). For a car with fixed parameters the response is
+//! linear in the load, so Var(a(t)) = Σ_f r_f(t)², r_f the response to
+//! feature f alone. Features are integrated while they still have load to
+//! come and then folded into one 6×6 covariance that evolves as T P Tᵀ: the
+//! cost per step is set by the ~200 features between the two stations, not
+//! by the length of the run. `E_ξ[Var_noise(a | ξ)]` is then a Gauss rule over
+//! the random parameters.
+
+use super::basis::RandomVariable;
+use crate::integrate::Integrator;
+use crate::model::car::CarParameters;
+use crate::model::rail::{grid_indices, noise_rng};
+use crate::model::{Model, ModelError};
+use crate::quadrature::Rule;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// Gauss–Hermite nodes used for the 1-D chaos coefficients of the shoe force.
+const FORCE_QUADRATURE_NODES: usize = 96;
+
+/// The rail-noise field of a process-mode run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseGrid {
+    pub grid: f64,
+    /// Noise SD at a grid point (mm).
+    pub sd_mm: f64,
+    /// Index of the first grid point (its height is `first·grid`).
+    pub first: i64,
+    pub count: usize,
+}
+
+impl NoiseGrid {
+    pub fn of(model: &Model) -> Self {
+        let s = &model.scenario;
+        let (lo, hi) = model.stations.reach(&model.motion, s.motion.duration);
+        let range = grid_indices(s.rail.grid, lo, hi);
+        Self {
+            grid: s.rail.grid,
+            sd_mm: s.rail.scale * s.rail.noise_sd_mm,
+            first: *range.start(),
+            count: (range.end() - range.start() + 1) as usize,
+        }
+    }
+
+    /// Interval (index into the field) and weight λ of height y.
+    pub fn locate(&self, y: f64) -> (usize, f64) {
+        let u = y / self.grid;
+        let j = u.floor();
+        let idx = (j as i64 - self.first) as usize;
+        (idx.min(self.count - 2), u - j)
+    }
+
+    /// One realization of the field (mm): stream `realization` of the rail seed.
+    pub fn sample(&self, seed: u64, realization: u64) -> Vec<f64> {
+        let mut rng = noise_rng(seed, realization);
+        (0..self.count)
+            .map(|_| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                self.sd_mm * z
+            })
+            .collect()
+    }
+
+    /// Interpolated field value at y (mm).
+    pub fn at(&self, field: &[f64], y: f64) -> f64 {
+        let (j, l) = self.locate(y);
+        (1.0 - l) * field[j] + l * field[j + 1]
+    }
+}
+
+/// Generalized load of the deterministic profile plus one noise realization.
+pub fn noisy_load(
+    model: &Model,
+    noise: &NoiseGrid,
+    field: &[f64],
+) -> Result<(Vec<f64>, Vec<f64>), ModelError> {
+    let e = &model.excitation;
+    let mut fx = Vec::with_capacity(e.t.len());
+    let mut mt = Vec::with_capacity(e.t.len());
+    for n in 0..e.t.len() {
+        let (yu, yl) = (e.y_upper[n], e.y_lower[n]);
+        let du = e.d_upper_mm[n] + noise.at(field, yu);
+        let dl = e.d_lower_mm[n] + noise.at(field, yl);
+        let [a, b] = model
+            .stations
+            .generalized(model.law.force(du * 1e-3), model.law.force(dl * 1e-3));
+        fx.push(a);
+        mt.push(b);
+    }
+    Ok((fx, mt))
+}
+
+/// The chaos of the generalized load: its mean and, per step, the load of
+/// every feature active then.
+#[derive(Debug, Clone)]
+pub struct ChaosLoads {
+    pub mean_force_x: Vec<f64>,
+    pub mean_moment: Vec<f64>,
+    /// `steps[n]`: (feature, generalized load) for features active at step n.
+    pub steps: Vec<Vec<(usize, [f64; 2])>>,
+    /// Last step at which each feature has load.
+    pub last: Vec<usize>,
+    /// Variance of the generalized force x-component captured by the chaos
+    /// and the exact one, summed over steps (a truncation check).
+    pub captured_variance: f64,
+    pub total_variance: f64,
+}
+
+/// Feature key: a pure term (grid point, degree, 0) or a mixed term
+/// (interval start, a, b) with a, b ≥ 1.
+type FeatureKey = (usize, u8, u8, bool);
+
+pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoads {
+    let rule = crate::stochastic::basis::Family::Hermite.gauss(FORCE_QUADRATURE_NODES);
+    let psi: Vec<Vec<f64>> = rule
+        .nodes
+        .iter()
+        .map(|&x| crate::stochastic::basis::Family::Hermite.orthonormal(degree, x))
+        .collect();
+    let binom =
+        |r: usize, a: usize| -> f64 { (1..=a).map(|i| (r + 1 - i) as f64 / i as f64).product() };
+    let e = &model.excitation;
+    let mut keys: HashMap<FeatureKey, usize> = HashMap::new();
+    let mut last: Vec<usize> = Vec::new();
+    let mut out = ChaosLoads {
+        mean_force_x: Vec::with_capacity(e.t.len()),
+        mean_moment: Vec::with_capacity(e.t.len()),
+        steps: Vec::with_capacity(e.t.len()),
+        last: Vec::new(),
+        captured_variance: 0.0,
+        total_variance: 0.0,
+    };
+    let l1 = model.stations.l1;
+    let l2 = model.stations.l2;
+    for n in 0..e.t.len() {
+        let mut active: Vec<(usize, [f64; 2])> = Vec::new();
+        let mut mean = [0.0; 2];
+        for (y, d, dir) in [
+            (e.y_upper[n], e.d_upper_mm[n], [2.0, -2.0 * l1]),
+            (e.y_lower[n], e.d_lower_mm[n], [2.0, 2.0 * l2]),
+        ] {
+            let (j, lam) = noise.locate(y);
+            let spread = ((1.0 - lam).powi(2) + lam * lam).sqrt();
+            let sigma = noise.sd_mm * spread;
+            let force = |dev_mm: f64| model.law.force(dev_mm * 1e-3);
+            // 1-D chaos coefficients g_r of F(d + σ_δ Z).
+            let mut g = vec![0.0; degree + 1];
+            let mut second = 0.0;
+            for (q, (&x, &w)) in rule.nodes.iter().zip(&rule.weights).enumerate() {
+                let f = force(d + sigma * x);
+                second += w * f * f;
+                for (r, gr) in g.iter_mut().enumerate() {
+                    *gr += w * f * psi[q][r];
+                }
+            }
+            if sigma == 0.0 {
+                g.iter_mut().skip(1).for_each(|v| *v = 0.0);
+            }
+            mean[0] += dir[0] * g[0];
+            mean[1] += dir[1] * g[0];
+            let var_exact = (second - g[0] * g[0]).max(0.0);
+            let var_kept: f64 = g[1..].iter().map(|v| v * v).sum();
+            out.total_variance += dir[0] * dir[0] * var_exact;
+            out.captured_variance += dir[0] * dir[0] * var_kept;
+            let (r1, r2) = if spread > 0.0 {
+                ((1.0 - lam) / spread, lam / spread)
+            } else {
+                (1.0, 0.0)
+            };
+            for r in 1..=degree {
+                for a in 0..=r {
+                    let b = r - a;
+                    let c = g[r] * binom(r, a).sqrt() * r1.powi(a as i32) * r2.powi(b as i32);
+                    if c == 0.0 {
+                        continue;
+                    }
+                    let key = match (a, b) {
+                        (a, 0) => (j, a as u8, 0, false),
+                        (0, b) => (j + 1, b as u8, 0, false),
+                        (a, b) => (j, a as u8, b as u8, true),
+                    };
+                    let next = keys.len();
+                    let f = *keys.entry(key).or_insert(next);
+                    if f == last.len() {
+                        last.push(n);
+                    }
+                    last[f] = n;
+                    let load = [dir[0] * c, dir[1] * c];
+                    match active.iter_mut().find(|(g, _)| *g == f) {
+                        Some((_, l)) => {
+                            l[0] += load[0];
+                            l[1] += load[1];
+                        }
+                        None => active.push((f, load)),
+                    }
+                }
+            }
+        }
+        out.mean_force_x.push(mean[0]);
+        out.mean_moment.push(mean[1]);
+        out.steps.push(active);
+    }
+    out.last = last;
+    out
+}
+
+/// Var_noise(a(t) | car) for one car, by feature tracking (see module docs).
+pub fn conditional_variance(
+    car: &CarParameters,
+    loads: &ChaosLoads,
+    h_obs: f64,
+    model: &Model,
+) -> Result<Vec<f64>, ModelError> {
+    let mut it = Integrator::new(
+        car.mass(),
+        car.damping(),
+        car.stiffness(),
+        model.scenario.solver.dt,
+        model.scheme,
+    )?;
+    let (t, l0, l1) = it.transition();
+    let tm: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)]));
+    let l0m: [[f64; 2]; 6] = std::array::from_fn(|i| [l0[(i, 0)], l0[(i, 1)]]);
+    let l1m: [[f64; 2]; 6] = std::array::from_fn(|i| [l1[(i, 0)], l1[(i, 1)]]);
+    let c = [0.0, 0.0, 0.0, 0.0, 1.0, -h_obs];
+    let dot = |z: &[f64; 6]| c.iter().zip(z).map(|(a, b)| a * b).sum::<f64>();
+    let features = loads.last.len();
+    let mut load_now = vec![[0.0; 2]; features];
+    let mut load_next = vec![[0.0; 2]; features];
+    let mut slot = vec![usize::MAX; features];
+    let mut live: Vec<(usize, [f64; 6])> = Vec::new();
+    let mut p = [[0.0f64; 6]; 6];
+    let steps = loads.steps.len();
+    let mut var = Vec::with_capacity(steps);
+    // Step 0: at rest, acceleration M⁻¹ r_0.
+    for &(f, q) in &loads.steps[0] {
+        load_now[f] = q;
+        slot[f] = live.len();
+        live.push((f, [0.0, 0.0, 0.0, 0.0, q[0] / car.m, q[1] / car.j]));
+    }
+    var.push(live.iter().map(|(_, z)| dot(z).powi(2)).sum());
+    for n in 0..steps - 1 {
+        for &(f, q) in &loads.steps[n + 1] {
+            load_next[f] = q;
+            if slot[f] == usize::MAX {
+                slot[f] = live.len();
+                live.push((f, [0.0; 6]));
+            }
+        }
+        for (f, z) in live.iter_mut() {
+            let (qa, qb) = (load_now[*f], load_next[*f]);
+            let mut next = [0.0; 6];
+            for i in 0..6 {
+                let mut s =
+                    l0m[i][0] * qa[0] + l0m[i][1] * qa[1] + l1m[i][0] * qb[0] + l1m[i][1] * qb[1];
+                for k in 0..6 {
+                    s += tm[i][k] * z[k];
+                }
+                next[i] = s;
+            }
+            *z = next;
+        }
+        // P ← T P Tᵀ
+        let mut tp = [[0.0; 6]; 6];
+        for i in 0..6 {
+            for j in 0..6 {
+                tp[i][j] = (0..6).map(|k| tm[i][k] * p[k][j]).sum();
+            }
+        }
+        for i in 0..6 {
+            for j in 0..6 {
+                p[i][j] = (0..6).map(|k| tp[i][k] * tm[j][k]).sum();
+            }
+        }
+        for &(f, _) in &loads.steps[n] {
+            load_now[f] = [0.0; 2];
+        }
+        std::mem::swap(&mut load_now, &mut load_next);
+        // Retire features with no load to come.
+        let mut k = 0;
+        while k < live.len() {
+            let (f, z) = live[k];
+            if loads.last[f] <= n + 1 {
+                for i in 0..6 {
+                    for j in 0..6 {
+                        p[i][j] += z[i] * z[j];
+                    }
+                }
+                slot[f] = usize::MAX;
+                live.swap_remove(k);
+                if k < live.len() {
+                    slot[live[k].0] = k;
+                }
+            } else {
+                k += 1;
+            }
+        }
+        let retired: f64 = (0..6)
+            .map(|i| (0..6).map(|j| c[i] * p[i][j] * c[j]).sum::<f64>())
+            .sum();
+        var.push(retired + live.iter().map(|(_, z)| dot(z).powi(2)).sum::<f64>());
+    }
+    Ok(var)
+}
+
+/// Tensor Gauss rule over the random variables, `points` per variable.
+pub fn parameter_rule(vars: &[RandomVariable], points: usize) -> Vec<(Vec<f64>, f64)> {
+    let rules: Vec<Rule> = vars.iter().map(|v| v.family.gauss(points)).collect();
+    let mut out = vec![(Vec::new(), 1.0)];
+    for rule in &rules {
+        out = out
+            .into_iter()
+            .flat_map(|(xi, w)| {
+                rule.nodes.iter().zip(&rule.weights).map(move |(&x, &wx)| {
+                    let mut xi = xi.clone();
+                    xi.push(x);
+                    (xi, w * wx)
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+/// Points per variable of the parameter rule: enough for the smooth
+/// dependence of the conditional variance on ξ, fewer as R grows.
+pub fn points_per_variable(variables: usize, order: usize) -> usize {
+    match variables {
+        0 => 1,
+        1 | 2 => (order + 1).clamp(2, 5),
+        3 => 3,
+        _ => 2,
+    }
+}
+
+/// `E_ξ[Var_noise(a | ξ)]` at every step.
+pub fn excitation_variance(
+    model: &Model,
+    vars: &[RandomVariable],
+    loads: &ChaosLoads,
+) -> Result<Vec<f64>, ModelError> {
+    let rule = parameter_rule(
+        vars,
+        points_per_variable(vars.len(), model.scenario.pce.order),
+    );
+    let means = model.scenario.car.means();
+    let h = model.observation_height();
+    let parts: Vec<Vec<f64>> = rule
+        .par_iter()
+        .map(|(xi, w)| {
+            let mut p = means;
+            for (v, &x) in vars.iter().zip(xi) {
+                p[v.parameter] = v.value(x);
+            }
+            let var = conditional_variance(&CarParameters::from_array(p), loads, h, model)?;
+            Ok(var.into_iter().map(|v| w * v).collect())
+        })
+        .collect::<Result<_, ModelError>>()?;
+    let mut total = vec![0.0; loads.steps.len()];
+    for part in parts {
+        for (t, v) in total.iter_mut().zip(part) {
+            *t += v;
+        }
+    }
+    Ok(total)
+}

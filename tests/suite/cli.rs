@@ -1,0 +1,160 @@
+//! The command line at the process boundary: exit codes, messages, files.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn elevib(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_elevib"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn simulate_runs_the_embedded_default_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(&["simulate"], dir.path());
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        out.contains("time (s)") && out.contains("6.250") && out.contains("peak |a|"),
+        "{out}"
+    );
+    assert_eq!(
+        out.lines()
+            .filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()))
+            .count(),
+        10
+    );
+}
+
+#[test]
+fn print_config_prints_the_resolved_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(
+        &["simulate", "--print-config", "--set", "rail.scale=0.5"],
+        dir.path(),
+    );
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["rail"]["scale"], 0.5);
+    assert_eq!(v["car"]["m"], 1000.0);
+}
+
+/// Each bad input: exit 1, a message naming the place, no panic, no file.
+#[test]
+fn bad_configuration_is_reported_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("bad.json"),
+        "{\n  \"car\": {\"m\": 1000,}\n}",
+    )
+    .unwrap();
+    let cases: [(&[&str], &[&str]); 8] = [
+        (&["--set", "car.m=-1"], &["car.m", "> 0"]),
+        (&["--set", "car.mass=1"], &["unknown key `car.mass`"]),
+        (&["--config", "bad.json"], &["bad.json", "line 2", "column"]),
+        (&["--set", "car.m=heavy"], &["car.m", "expected f64"]),
+        (&["--set", "random.l1.cv=-0.1"], &["random.l1.cv"]),
+        (
+            &["--set", "random.l1.dist=cauchy"],
+            &["random.l1.dist", "normal"],
+        ),
+        (&["--set", "pce.order=11"], &["pce.order", "at most 10"]),
+        (&["--config", "missing.json"], &["missing.json"]),
+    ];
+    for (args, needles) in cases {
+        let mut all = vec!["simulate", "--report", "r.json"];
+        all.extend_from_slice(args);
+        let o = elevib(&all, dir.path());
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "{args:?}: `{n}` not in {err}");
+        }
+        assert!(!err.contains("panicked"), "{err}");
+        assert_eq!(files_in(dir.path()), ["bad.json"], "{args:?} left a file");
+    }
+}
+
+#[test]
+fn bad_arguments_exit_with_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(&["simulate", "--no-such-flag"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    let o = elevib(&["simulate", "--set", "car.m"], dir.path());
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).1.contains("path=value"));
+}
+
+#[test]
+fn report_is_written_whole_and_validates_against_its_schema() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(
+        &[
+            "simulate",
+            "--report",
+            "r.json",
+            "--set",
+            "montecarlo.samples=64",
+            "--quiet",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert_eq!(
+        files_in(dir.path()),
+        ["r.json"],
+        "no temporary file left behind"
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("r.json")).unwrap()).unwrap();
+    let schema_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas");
+    let load = |n: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(schema_dir.join(n)).unwrap()).unwrap()
+    };
+    let mut schema = load("report.schema.json");
+    // resolve the scenario reference locally
+    schema["properties"]["scenario"] = load("scenario.schema.json");
+    let v = jsonschema::validator_for(&schema).unwrap();
+    let errors: Vec<String> = v
+        .iter_errors(&report)
+        .map(|e| format!("{e} at {}", e.instance_path))
+        .collect();
+    assert!(errors.is_empty(), "{errors:?}");
+    let steps = report["response"]["t"].as_array().unwrap().len();
+    assert_eq!(steps, 6251);
+    for key in ["mean", "sd", "sd_param", "sd_exc"] {
+        assert_eq!(
+            report["response"][key].as_array().unwrap().len(),
+            steps,
+            "{key}"
+        );
+    }
+    assert_eq!(report["montecarlo"]["samples"], 64);
+    assert_eq!(
+        report["montecarlo"]["mean"].as_array().unwrap().len(),
+        steps
+    );
+    assert_eq!(
+        report["rail"]["position_m"].as_array().unwrap().len(),
+        report["rail"]["deviation_mm"].as_array().unwrap().len()
+    );
+}

@@ -1,0 +1,79 @@
+//! The JSON Schemas in schemas/ describe what the code reads and writes.
+
+use elevib::config::Scenario;
+use serde_json::Value;
+
+fn load(name: &str) -> Value {
+    let path = format!("{}/schemas/{name}", env!("CARGO_MANIFEST_DIR"));
+    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+}
+
+fn scenario_validator() -> jsonschema::Validator {
+    jsonschema::validator_for(&load("scenario.schema.json")).unwrap()
+}
+
+#[test]
+fn the_default_scenario_validates_against_its_schema() {
+    let v = scenario_validator();
+    let default = serde_json::to_value(Scenario::default()).unwrap();
+    let errors: Vec<String> = v.iter_errors(&default).map(|e| e.to_string()).collect();
+    assert!(errors.is_empty(), "{errors:?}");
+    assert!(v.is_valid(&serde_json::json!({})));
+}
+
+#[test]
+fn the_scenario_schema_rejects_what_the_code_rejects() {
+    let v = scenario_validator();
+    for bad in [
+        r#"{"car": {"mass": 1}}"#,
+        r#"{"car": {"m": -1}}"#,
+        r#"{"random": {"l1": {"dist": "cauchy"}}}"#,
+        r#"{"pce": {"order": "three"}}"#,
+        r#"{"solver": {"dt": 0}}"#,
+    ] {
+        let value: Value = serde_json::from_str(bad).unwrap();
+        assert!(!v.is_valid(&value), "schema accepts {bad}");
+        let code = Scenario::from_json(bad, "t").and_then(|s| s.validate());
+        assert!(code.is_err(), "code accepts {bad}");
+    }
+}
+
+/// Every leaf path of the scenario has a schema entry with a description
+/// and the code's default, and the schema has no path the code lacks.
+#[test]
+fn schema_and_scenario_have_the_same_paths_and_defaults() {
+    let schema = load("scenario.schema.json");
+    let default = serde_json::to_value(Scenario::default()).unwrap();
+    let mut schema_paths = Vec::new();
+    fn walk(node: &Value, prefix: &str, out: &mut Vec<(String, Value)>) {
+        if let Some(props) = node.get("properties").and_then(Value::as_object) {
+            for (k, child) in props {
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                walk(child, &p, out);
+            }
+        } else {
+            assert!(
+                node.get("description").is_some(),
+                "{prefix} has no description"
+            );
+            out.push((
+                prefix.to_string(),
+                node.get("default").cloned().unwrap_or(Value::Null),
+            ));
+        }
+    }
+    walk(&schema, "", &mut schema_paths);
+    let mut code_paths = Scenario::leaf_paths();
+    code_paths.sort();
+    let mut names: Vec<String> = schema_paths.iter().map(|p| p.0.clone()).collect();
+    names.sort();
+    assert_eq!(names, code_paths);
+    for (path, want) in schema_paths {
+        let got = path.split('.').fold(&default, |v, k| &v[k]);
+        assert_eq!(got, &want, "default of {path}");
+    }
+}

@@ -1,0 +1,219 @@
+//! The expansion against closed forms and Monte Carlo.
+
+use elevib::config::{MatrixExpansion, Scenario};
+use elevib::integrate::{Integrator, Scheme};
+use elevib::model::Model;
+use elevib::stochastic::basis::{Family, random_variables};
+use elevib::stochastic::galerkin::{CarExpansion, galerkin_table};
+use elevib::stochastic::{self, StochasticResult};
+use nalgebra::{DMatrix, DVector, Matrix1, Matrix2, Vector1};
+
+fn run(overrides: &[&str]) -> StochasticResult {
+    let s = Scenario::default().with_overrides(overrides).unwrap();
+    s.validate().unwrap();
+    let model = Model::build(&s, None).unwrap();
+    stochastic::analyse(&model, &|_| {}).unwrap()
+}
+
+/// ẋ = −k(ξ) x, x(0) = 1, k = k̄ + σξ normal: E[x(t)] = exp(−k̄t + (σt)²/2).
+/// The Galerkin system ẏ = −(k̄I + σG₁) y, y(0) = e₀ is solved exactly by
+/// eigendecomposition, so the only error is the truncation of the basis.
+#[test]
+fn scalar_galerkin_decay_matches_the_lognormal_closed_form() {
+    let (k, sigma, t): (f64, f64, f64) = (1.0, 0.2, 5.0);
+    let exact = (-k * t + (sigma * t).powi(2) / 2.0).exp();
+    let mut errors = Vec::new();
+    for p in [1, 2, 4, 8] {
+        let g1 = galerkin_table(Family::Hermite, p, 1, p + 2);
+        let a = DMatrix::identity(p + 1, p + 1) * k + g1 * sigma;
+        let eig = a.symmetric_eigen();
+        let mut mean = 0.0;
+        for i in 0..=p {
+            let v0 = eig.eigenvectors[(0, i)];
+            mean += v0 * v0 * (-eig.eigenvalues[i] * t).exp();
+        }
+        errors.push(((mean - exact) / exact).abs());
+    }
+    // spectral convergence in the order: each doubling gains ≥ 10×
+    for w in errors.windows(2) {
+        assert!(w[1] < w[0] / 10.0, "{errors:?}");
+    }
+    assert!(errors[3] < 1e-6, "{errors:?}");
+}
+
+/// SDOF with random stiffness under a step load: Galerkin (through the
+/// integrator with the Hermite tables) against 20 000 sampled oscillators.
+#[test]
+fn sdof_with_random_stiffness_against_monte_carlo() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let (k, sigma, c, dt, steps) = (40.0, 4.0, 0.8, 0.01, 600);
+    // Phase spread σ_ω·t reaches ≈ 1.9 rad at t = 6 s: order 8 keeps the
+    // truncation error far below the MC error (order 4 drifts by 2 % there).
+    let p = 8;
+    let n = p + 1;
+    let g1 = galerkin_table(Family::Hermite, p, 1, p + 2);
+    let kk = DMatrix::identity(n, n) * k + g1 * sigma;
+    let mut it = Integrator::new(
+        DMatrix::identity(n, n),
+        DMatrix::identity(n, n) * c,
+        kk,
+        dt,
+        Scheme::NEWMARK_AVERAGE,
+    )
+    .unwrap();
+    let mut load = DVector::zeros(n);
+    load[0] = 1.0;
+    let mut s = it.rest(&load);
+    let mut pce = vec![(0.0, 0.0)];
+    for _ in 0..steps {
+        it.step(&mut s, &load, &load);
+        pce.push((s.u[0], s.u.rows(1, p).norm()));
+    }
+    let samples = 20_000;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut sum = vec![0.0; steps + 1];
+    let mut sum2 = vec![0.0; steps + 1];
+    for _ in 0..samples {
+        let xi: f64 = StandardNormal.sample(&mut rng);
+        let mut it = Integrator::new(
+            Matrix1::new(1.0),
+            Matrix1::new(c),
+            Matrix1::new(k + sigma * xi),
+            dt,
+            Scheme::NEWMARK_AVERAGE,
+        )
+        .unwrap();
+        let f = Vector1::new(1.0);
+        let mut s = it.rest(&f);
+        for i in 1..=steps {
+            it.step(&mut s, &f, &f);
+            sum[i] += s.u[0];
+            sum2[i] += s.u[0] * s.u[0];
+        }
+    }
+    let nf = samples as f64;
+    for i in (50..=steps).step_by(50) {
+        let mean = sum[i] / nf;
+        let sd = (sum2[i] / nf - mean * mean).max(0.0).sqrt();
+        // 4 standard errors of the MC estimates (sd/√N, sd/√(2N))
+        assert!(
+            (pce[i].0 - mean).abs() < 4.0 * sd / nf.sqrt() + 1e-6,
+            "step {i}: mean {} vs {mean}",
+            pce[i].0
+        );
+        assert!(
+            (pce[i].1 - sd).abs() < 4.0 * sd / (2.0 * nf).sqrt() + 2e-4 * sd,
+            "step {i}: sd {} vs {sd}",
+            pce[i].1
+        );
+    }
+}
+
+#[test]
+fn first_order_assembles_the_papers_k1_k2_c1_c2() {
+    let s = Scenario::default();
+    let vars = random_variables(&s);
+    let (k, c, l1, l2) = (7500.0, 120.0, 1.6, 1.4);
+    let (s1, s2) = (0.08, 0.07);
+    let e = CarExpansion::new(s.car.means(), &vars, MatrixExpansion::FirstOrder);
+    let paper = |a: f64, l: f64, sign: f64, sd: f64| {
+        Matrix2::new(0.0, sign * 2.0 * a, sign * 2.0 * a, 4.0 * a * l) * sd
+    };
+    let close = |a: &Matrix2<f64>, b: &Matrix2<f64>| (a - b).abs().max() < 1e-9 * b.abs().max();
+    assert!(close(&e.stiffness[&vec![1, 0]], &paper(k, l1, -1.0, s1)));
+    assert!(close(&e.stiffness[&vec![0, 1]], &paper(k, l2, 1.0, s2)));
+    assert!(close(&e.damping[&vec![1, 0]], &paper(c, l1, -1.0, s1)));
+    assert!(close(&e.damping[&vec![0, 1]], &paper(c, l2, 1.0, s2)));
+    let k0 = Matrix2::new(
+        4.0 * k,
+        -2.0 * k * (l1 - l2),
+        -2.0 * k * (l1 - l2),
+        2.0 * k * (l1 * l1 + l2 * l2),
+    );
+    assert!(close(&e.stiffness[&vec![0, 0]], &k0));
+    assert_eq!(e.stiffness.len(), 3, "K0, K1, K2 only");
+    // exact keeps the σ²ξ² terms of K22 = 2k(l1² + l2²)
+    let x = CarExpansion::new(s.car.means(), &vars, MatrixExpansion::Exact);
+    assert!(close(
+        &x.stiffness[&vec![2, 0]],
+        &Matrix2::new(0.0, 0.0, 0.0, 2.0 * k * s1 * s1)
+    ));
+    assert!(close(
+        &x.stiffness[&vec![0, 2]],
+        &Matrix2::new(0.0, 0.0, 0.0, 2.0 * k * s2 * s2)
+    ));
+    assert_eq!(x.mass.len(), 1, "m, J deterministic");
+}
+
+/// MODEL.md §8: default scenario, order 3 tensor, exact matrices, 10 000
+/// samples: mean within 0.5 % of max|mean_MC|, SD within 2 % of max SD_MC.
+#[test]
+fn default_scenario_against_ten_thousand_monte_carlo_samples() {
+    let r = run(&["montecarlo.samples=10000"]);
+    let a = r.agreement().unwrap();
+    assert!(a.mean_relative < 0.005, "{a:?}");
+    assert!(a.sd_relative < 0.02, "{a:?}");
+    // the SD is real, not zero: peak SD of the paper's case is O(0.03 m/s²)
+    let peak_sd = r.sd.iter().cloned().fold(0.0, f64::max);
+    assert!(peak_sd > 0.01, "{peak_sd}");
+}
+
+/// MODEL.md §7: process mode against joint Monte Carlo over (ξ, noise):
+/// total SD within 4 % of its maximum, mean within 0.5 %.
+#[test]
+fn process_mode_against_joint_monte_carlo() {
+    let r = run(&["stats.mode=process", "montecarlo.samples=4000"]);
+    let a = r.agreement().unwrap();
+    assert!(a.sd_relative < 0.04, "{a:?}");
+    assert!(a.mean_relative < 0.005, "{a:?}");
+    // the noise matters: its SD is a sizeable part of the total
+    let exc = r.sd_exc.iter().cloned().fold(0.0, f64::max);
+    let par = r.sd_param.iter().cloned().fold(0.0, f64::max);
+    assert!(exc > 0.2 * par, "sd_exc {exc} sd_param {par}");
+    assert!(r.noise_chaos_capture.unwrap() > 0.99);
+}
+
+#[test]
+fn same_seed_gives_identical_numbers_at_one_and_two_threads() {
+    let at = |threads: usize, mode: &str| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| run(&["montecarlo.samples=300", "motion.duration=2", mode]))
+    };
+    for mode in ["stats.mode=realization", "stats.mode=process"] {
+        let (a, b) = (at(1, mode), at(2, mode));
+        let (ma, mb) = (a.montecarlo.unwrap(), b.montecarlo.unwrap());
+        assert_eq!(ma.mean, mb.mean, "{mode}");
+        assert_eq!(ma.sd, mb.sd, "{mode}");
+        assert_eq!(a.sd, b.sd, "{mode}");
+    }
+}
+
+#[test]
+fn realization_mode_has_no_excitation_sd_and_zero_cv_is_deterministic() {
+    let r = run(&["random.l1.cv=0", "random.l2.cv=0"]);
+    assert_eq!(r.basis.len(), 1);
+    assert!(r.sd.iter().all(|&s| s == 0.0));
+    let r = run(&[]);
+    assert!(r.sd_exc.iter().all(|&s| s == 0.0));
+}
+
+#[test]
+fn other_families_against_monte_carlo() {
+    // uniform k and exponential c alongside the paper's l1, l2, total degree 3
+    let r = run(&[
+        "random.k.dist=uniform",
+        "random.k.cv=0.1",
+        "random.c.dist=exponential",
+        "random.c.cv=0.3",
+        "pce.basis=total",
+        "montecarlo.samples=4000",
+        "motion.duration=3",
+    ]);
+    let a = r.agreement().unwrap();
+    // 4000 samples: MC SE of the SD ≈ 1.1 % of it; allow 3 %
+    assert!(a.mean_relative < 0.005 && a.sd_relative < 0.03, "{a:?}");
+}
