@@ -25,6 +25,7 @@ pub mod config;
 pub mod integrate;
 pub mod model;
 pub mod quadrature;
+pub mod record;
 pub mod report;
 pub mod stochastic;
 

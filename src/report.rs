@@ -83,7 +83,7 @@ pub struct ResponseSection {
     pub mean_thetadd: Vec<f64>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct InstantRow {
     pub t: f64,
     pub at_mean_parameters: f64,
@@ -118,6 +118,15 @@ pub fn instant_indices(steps: usize) -> Vec<usize> {
     (1..=10).map(|k| (k * steps + 5) / 10).collect()
 }
 
+/// SD/|mean|, finite: 0 where the SD is 0, huge (not ∞) where the mean is 0.
+pub fn coefficient_of_variation(sd: f64, mean: f64) -> f64 {
+    if sd == 0.0 {
+        0.0
+    } else {
+        (sd / mean.abs().max(f64::MIN_POSITIVE)).min(f64::MAX)
+    }
+}
+
 fn max_abs(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
@@ -136,7 +145,7 @@ impl Report {
                 at_mean_parameters: deterministic.accel[i],
                 mean: result.mean[i],
                 sd: result.sd[i],
-                cv: result.sd[i] / result.mean[i].abs(),
+                cv: coefficient_of_variation(result.sd[i], result.mean[i]),
             })
             .collect();
         let s = &model.scenario;

@@ -1,5 +1,6 @@
 //! Command-line structure (clap) and what the subcommands share.
 
+mod inspect;
 mod simulate;
 
 use anyhow::{Context, Result};
@@ -23,6 +24,8 @@ pub struct Cli {
 pub enum Command {
     /// Run a scenario: mean and SD of the car-floor acceleration.
     Simulate(simulate::SimulateArgs),
+    /// Show an MCAP file's channels, scenario and integrity (CRCs, indexes, schemas).
+    Inspect(inspect::InspectArgs),
 }
 
 /// The scenario a command runs: defaults, then a file, then overrides.
@@ -78,26 +81,66 @@ impl OutputArgs {
     }
 }
 
-/// Write `bytes` to `path` through a temporary file in the same folder,
-/// renamed when complete: a reader never sees a partial file.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+/// Refuse to replace an existing file unless asked to.
+pub fn check_overwrite(path: &Path, force: bool) -> Result<()> {
+    if path.exists() && !force {
+        anyhow::bail!(
+            "{} exists; pass --force to overwrite it, or -o to choose another name",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// Create `path` through a temporary file in the same folder: `fill`
+/// writes into it, and it is renamed into place only when `fill` succeeds.
+pub fn create_atomically(
+    path: &Path,
+    fill: impl FnOnce(std::io::BufWriter<std::fs::File>) -> Result<std::io::BufWriter<std::fs::File>>,
+) -> Result<()> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
-    let mut tmp = tempfile::NamedTempFile::new_in(dir)
+    let tmp = tempfile::Builder::new()
+        .prefix(".elevib-")
+        .suffix(".partial")
+        .tempfile_in(dir)
         .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
-    tmp.write_all(bytes)
-        .and_then(|_| tmp.as_file().sync_all())
+    let (file, tmp_path) = tmp.into_parts();
+    // Temporary files are created 0600; a finished output is an ordinary file.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        file.set_permissions(std::fs::Permissions::from_mode(0o644))
+            .with_context(|| format!("cannot set the permissions of {}", path.display()))?;
+    }
+    let writer = fill(std::io::BufWriter::new(file))?;
+    let file = writer
+        .into_inner()
+        .map_err(|e| e.into_error())
         .with_context(|| format!("cannot write {}", path.display()))?;
-    tmp.persist(path)
+    file.sync_all()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    tmp_path
+        .persist(path)
         .with_context(|| format!("cannot rename the temporary file to {}", path.display()))?;
     Ok(())
+}
+
+/// Write `bytes` to `path` through a temporary file renamed when complete.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    create_atomically(path, |mut w| {
+        w.write_all(bytes)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        Ok(w)
+    })
 }
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate::run(args),
+        Command::Inspect(args) => inspect::run(args),
     }
 }
 
@@ -119,7 +162,9 @@ mod tests {
             "--quiet",
         ])
         .unwrap();
-        let Command::Simulate(a) = cli.command;
+        let Command::Simulate(a) = cli.command else {
+            panic!("parsed as another command")
+        };
         assert_eq!(a.scenario.overrides, ["car.m=900", "rail.scale=0.5"]);
         assert!(a.output.quiet);
         assert_eq!(a.report.unwrap().to_str(), Some("r.json"));

@@ -121,7 +121,7 @@ fn report_is_written_whole_and_validates_against_its_schema() {
     assert!(o.status.success(), "{}", text(&o).1);
     assert_eq!(
         files_in(dir.path()),
-        ["r.json"],
+        ["r.json", "run.mcap"],
         "no temporary file left behind"
     );
     let report: serde_json::Value =
@@ -157,4 +157,85 @@ fn report_is_written_whole_and_validates_against_its_schema() {
         report["rail"]["position_m"].as_array().unwrap().len(),
         report["rail"]["deviation_mm"].as_array().unwrap().len()
     );
+}
+
+#[test]
+fn simulate_records_to_run_mcap_and_never_overwrites_silently() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["simulate", "--quiet", "--set", "motion.duration=0.5"];
+    let o = elevib(&args, dir.path());
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert_eq!(files_in(dir.path()), ["run.mcap"]);
+    let first = std::fs::read(dir.path().join("run.mcap")).unwrap();
+    let o = elevib(&args, dir.path());
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).1.contains("--force"), "{}", text(&o).1);
+    let mut forced = args.to_vec();
+    forced.push("--force");
+    let o = elevib(&forced, dir.path());
+    assert!(o.status.success());
+    assert_eq!(
+        std::fs::read(dir.path().join("run.mcap")).unwrap(),
+        first,
+        "same scenario, same bytes"
+    );
+    let o = elevib(
+        &[
+            "simulate",
+            "-q",
+            "-o",
+            "other.mcap",
+            "--record-every",
+            "10",
+            "--set",
+            "motion.duration=0.5",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success());
+    let o = elevib(&["inspect", "--json", "other.mcap"], dir.path());
+    assert!(o.status.success(), "{}", text(&o).1);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let acc = v["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["topic"] == "/response/acceleration")
+        .unwrap();
+    assert_eq!(acc["messages"], 51, "every 10th of 501 steps, and the last");
+    assert_eq!(v["ok"], true);
+}
+
+#[test]
+fn inspect_reports_damage_with_a_place_and_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(
+        &["simulate", "-q", "--set", "motion.duration=0.5"],
+        dir.path(),
+    );
+    assert!(o.status.success());
+    let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
+    std::fs::write(dir.path().join("cut.mcap"), &bytes[..bytes.len() / 2]).unwrap();
+    let mut flipped = bytes.clone();
+    // the first chunk starts after the header; flip a byte well inside it
+    flipped[400] ^= 0x01;
+    std::fs::write(dir.path().join("flip.mcap"), &flipped).unwrap();
+    std::fs::write(dir.path().join("text.mcap"), "not mcap").unwrap();
+    for (file, needle) in [
+        ("cut.mcap", "truncated at byte"),
+        ("flip.mcap", "chunk at byte"),
+        ("text.mcap", "not an MCAP file"),
+    ] {
+        let o = elevib(&["inspect", file], dir.path());
+        let (out, err) = text(&o);
+        assert_eq!(o.status.code(), Some(1), "{file}: {out}{err}");
+        assert!(
+            err.contains(needle) || out.contains(needle),
+            "{file}: {out}{err}"
+        );
+        assert!(!err.contains("panicked"));
+    }
+    let o = elevib(&["inspect", "run.mcap"], dir.path());
+    assert!(o.status.success());
+    assert!(text(&o).0.contains("integrity: ok"));
 }

@@ -77,3 +77,49 @@ fn schema_and_scenario_have_the_same_paths_and_defaults() {
         assert_eq!(got, &want, "default of {path}");
     }
 }
+
+/// Every message path of the Foxglove layout names a channel elevib writes
+/// and a field of its schema.
+#[test]
+fn foxglove_layout_paths_exist() {
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(format!(
+            "{}/samples/foxglove-layout.json",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let mut paths = Vec::new();
+    for (id, panel) in layout["configById"].as_object().unwrap() {
+        if let Some(list) = panel["paths"].as_array() {
+            paths.extend(
+                list.iter()
+                    .map(|p| p["value"].as_str().unwrap().to_string()),
+            );
+        }
+        for key in ["xAxisPath"] {
+            if let Some(v) = panel[key]["value"].as_str() {
+                paths.push(v.to_string());
+            }
+        }
+        if let Some(t) = panel["topicPath"].as_str() {
+            paths.push(format!("{t}.instants"));
+        }
+        assert!(
+            layout["layout"].to_string().contains(id.as_str()),
+            "{id} not placed"
+        );
+    }
+    assert!(paths.len() >= 10);
+    for path in paths {
+        let (topic, field) = path.rsplit_once('.').unwrap();
+        let field = field.trim_end_matches("[:]");
+        let t = elevib::record::TOPICS
+            .iter()
+            .find(|t| t.topic == topic)
+            .unwrap_or_else(|| panic!("{topic}"));
+        let schema: Value = serde_json::from_str(t.schema).unwrap();
+        assert!(schema["properties"].get(field).is_some(), "{path}");
+    }
+}

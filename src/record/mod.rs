@@ -1,0 +1,208 @@
+//! Runs as MCAP files: the channels (topics, JSON Schemas, message types),
+//! the writer and the reader.
+//!
+//! Messages are JSON (`json` message encoding, `jsonschema` schema encoding)
+//! in Foxglove's conventions: fixed shapes, no nulls, no arrays of arrays,
+//! `number` for signed values. `log_time = publish_time` = simulated time in
+//! ns from the start of the run. Topic names and fields are a public
+//! interface, documented in `schemas/README.md`.
+
+pub mod reader;
+pub mod writer;
+
+use serde::{Deserialize, Serialize};
+
+/// A channel: topic, schema name and the schema text (embedded from schemas/).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Topic {
+    pub topic: &'static str,
+    pub schema_name: &'static str,
+    pub schema: &'static str,
+}
+
+pub const RUN_CONFIG: Topic = Topic {
+    topic: "/run/config",
+    schema_name: "elevib.RunConfig",
+    schema: include_str!("../../schemas/run-config.schema.json"),
+};
+pub const RAIL_PROFILE: Topic = Topic {
+    topic: "/rail/profile",
+    schema_name: "elevib.RailProfile",
+    schema: include_str!("../../schemas/rail-profile.schema.json"),
+};
+pub const SHOE_FORCES: Topic = Topic {
+    topic: "/shoe/forces",
+    schema_name: "elevib.ShoeForces",
+    schema: include_str!("../../schemas/shoe-forces.schema.json"),
+};
+pub const PCE_COEFFICIENTS: Topic = Topic {
+    topic: "/pce/coefficients",
+    schema_name: "elevib.PceCoefficients",
+    schema: include_str!("../../schemas/pce-coefficients.schema.json"),
+};
+pub const RESPONSE_ACCELERATION: Topic = Topic {
+    topic: "/response/acceleration",
+    schema_name: "elevib.ResponseAcceleration",
+    schema: include_str!("../../schemas/response-acceleration.schema.json"),
+};
+pub const MONTECARLO_ACCELERATION: Topic = Topic {
+    topic: "/montecarlo/acceleration",
+    schema_name: "elevib.MonteCarloAcceleration",
+    schema: include_str!("../../schemas/montecarlo-acceleration.schema.json"),
+};
+pub const RESPONSE_SUMMARY: Topic = Topic {
+    topic: "/response/summary",
+    schema_name: "elevib.ResponseSummary",
+    schema: include_str!("../../schemas/response-summary.schema.json"),
+};
+
+/// Every channel elevib writes, in the order they are registered.
+pub const TOPICS: [Topic; 7] = [
+    RUN_CONFIG,
+    RAIL_PROFILE,
+    SHOE_FORCES,
+    PCE_COEFFICIENTS,
+    RESPONSE_ACCELERATION,
+    MONTECARLO_ACCELERATION,
+    RESPONSE_SUMMARY,
+];
+
+/// Name of the metadata record and of the scenario attachment.
+pub const METADATA_NAME: &str = "elevib";
+pub const SCENARIO_ATTACHMENT: &str = "scenario.json";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VariableMsg {
+    pub name: String,
+    pub distribution: String,
+    pub mean: f64,
+    pub sd: f64,
+}
+
+/// `/run/config`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfigMsg {
+    pub elevib_version: String,
+    pub scenario_json: String,
+    pub scenario_sha256: String,
+    pub stats_mode: String,
+    pub shoe_model: String,
+    pub k_lin_n_per_m: f64,
+    pub z_fit_mm: f64,
+    pub rail_source: String,
+    pub rail_seed: u64,
+    pub montecarlo_seed: u64,
+    pub montecarlo_samples: u64,
+    pub random_variables: Vec<VariableMsg>,
+    pub basis_kind: String,
+    pub basis_order: u64,
+    pub basis_terms: u64,
+    pub basis_variables: u64,
+    pub basis_indices: Vec<u64>,
+    pub natural_frequencies_hz: Vec<f64>,
+    pub dt: f64,
+    pub steps: u64,
+    pub record_every: u64,
+}
+
+/// `/rail/profile`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RailProfileMsg {
+    pub source: String,
+    pub position_m: Vec<f64>,
+    pub deviation_mm: Vec<f64>,
+    pub pulse_mm: Vec<f64>,
+    pub noise_mm: Vec<f64>,
+    pub joints_m: Vec<f64>,
+}
+
+/// `/shoe/forces`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShoeForcesMsg {
+    pub t: f64,
+    pub y_upper_m: f64,
+    pub y_lower_m: f64,
+    pub d_upper_mm: f64,
+    pub d_lower_mm: f64,
+    pub f_upper_n: f64,
+    pub f_lower_n: f64,
+    pub f_upper_nonlinear_n: f64,
+    pub f_upper_linear_n: f64,
+    pub f_lower_nonlinear_n: f64,
+    pub f_lower_linear_n: f64,
+    pub fx_n: f64,
+    pub m_theta_nm: f64,
+}
+
+/// `/pce/coefficients`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PceCoefficientsMsg {
+    pub t: f64,
+    pub accel: Vec<f64>,
+    pub x: Vec<f64>,
+    pub theta: Vec<f64>,
+}
+
+/// `/response/acceleration`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccelerationMsg {
+    pub t: f64,
+    pub mean: f64,
+    pub sd: f64,
+    pub sd_param: f64,
+    pub sd_exc: f64,
+    pub mean_plus_sd: f64,
+    pub mean_minus_sd: f64,
+    pub at_mean_parameters: f64,
+    pub mean_xdd: f64,
+    pub mean_thetadd: f64,
+}
+
+/// `/montecarlo/acceleration`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MonteCarloMsg {
+    pub t: f64,
+    pub samples: u64,
+    pub mean: f64,
+    pub sd: f64,
+    pub se_mean: f64,
+    pub se_sd: f64,
+}
+
+/// `/response/summary`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SummaryMsg {
+    pub instants: Vec<crate::report::InstantRow>,
+    pub max_abs_mean: f64,
+    pub max_sd: f64,
+    pub rms_mean: f64,
+    pub max_abs_at_mean_parameters: f64,
+    pub rms_at_mean_parameters: f64,
+    pub montecarlo_samples: u64,
+    pub max_mean_deviation: f64,
+    pub max_sd_deviation: f64,
+    pub mean_relative: f64,
+    pub sd_relative: f64,
+    pub noise_chaos_capture: f64,
+}
+
+/// Simulated time (s) as MCAP log time (ns).
+pub fn nanos(t: f64) -> u64 {
+    (t * 1e9).round() as u64
+}
+
+/// Hex SHA-256 of bytes.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}

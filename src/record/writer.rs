@@ -1,0 +1,344 @@
+//! Writing a run: chunked, zstd-compressed MCAP with summary, indexes and
+//! statistics. A run file is a pure function of its scenario, its inputs and
+//! the elevib version: nothing time- or host-dependent goes in.
+
+use super::*;
+use crate::model::Model;
+use crate::model::rail::joint_heights;
+use crate::report::Report;
+use crate::stochastic::StochasticResult;
+use mcap::records::{MessageHeader, Metadata};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("MCAP write failed: {0}")]
+    Mcap(#[from] mcap::McapError),
+    #[error(
+        "{topic} at t = {t} s: `{field}` is not a finite number (NaN or infinity); nothing was recorded"
+    )]
+    NonFinite {
+        topic: &'static str,
+        t: f64,
+        field: String,
+    },
+    #[error("cannot encode a {topic} message: {message}")]
+    Encode {
+        topic: &'static str,
+        message: String,
+    },
+}
+
+/// What a run file records besides the results.
+#[derive(Debug, Clone, Default)]
+pub struct RecordOptions {
+    /// Per-step channels keep every N-th step (and the last); 1 = all.
+    pub record_every: usize,
+    /// The command line without paths, for the metadata record.
+    pub command_line: String,
+    /// `generated` or `survey`.
+    pub rail_source: String,
+    /// Extra string values for the `elevib` metadata record (e.g. the input
+    /// file of `analyse`).
+    pub extra_metadata: BTreeMap<String, String>,
+}
+
+/// JSON bytes of a message; a NaN or infinity (which serde_json would write
+/// as `null`) is an error naming the field.
+fn encode<T: Serialize>(topic: &'static str, t: f64, msg: &T) -> Result<Vec<u8>, RecordError> {
+    let value = serde_json::to_value(msg).map_err(|e| RecordError::Encode {
+        topic,
+        message: e.to_string(),
+    })?;
+    if let Some(field) = find_null(&value, String::new()) {
+        return Err(RecordError::NonFinite { topic, t, field });
+    }
+    serde_json::to_vec(&value).map_err(|e| RecordError::Encode {
+        topic,
+        message: e.to_string(),
+    })
+}
+
+fn find_null(v: &Value, path: String) -> Option<String> {
+    match v {
+        Value::Null => Some(path),
+        Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .find_map(|(i, x)| find_null(x, format!("{path}[{i}]"))),
+        Value::Object(map) => map.iter().find_map(|(k, x)| {
+            let p = if path.is_empty() {
+                k.clone()
+            } else {
+                format!("{path}.{k}")
+            };
+            find_null(x, p)
+        }),
+        _ => None,
+    }
+}
+
+/// Steps recorded on per-step channels.
+pub fn recorded_steps(steps: usize, every: usize) -> Vec<usize> {
+    let every = every.max(1);
+    let mut v: Vec<usize> = (0..=steps).step_by(every).collect();
+    if v.last() != Some(&steps) {
+        v.push(steps);
+    }
+    v
+}
+
+/// The `/run/config` message of a run.
+pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions) -> RunConfigMsg {
+    let s = &model.scenario;
+    let scenario_json = serde_json::to_string_pretty(s).expect("a scenario serializes");
+    RunConfigMsg {
+        elevib_version: crate::VERSION.to_string(),
+        scenario_sha256: sha256_hex(scenario_json.as_bytes()),
+        scenario_json,
+        stats_mode: lower(&s.stats.mode),
+        shoe_model: lower(&s.shoe.model),
+        k_lin_n_per_m: model.law.k_lin,
+        z_fit_mm: model.law.z_fit * 1e3,
+        rail_source: opts.rail_source.clone(),
+        rail_seed: s.rail.seed,
+        montecarlo_seed: s.montecarlo.seed,
+        montecarlo_samples: s.montecarlo.samples as u64,
+        random_variables: result
+            .variables
+            .iter()
+            .map(|v| VariableMsg {
+                name: v.name().to_string(),
+                distribution: lower(&s.random.by_index()[v.parameter].dist),
+                mean: v.mean,
+                sd: v.sd,
+            })
+            .collect(),
+        basis_kind: lower(&result.basis.kind),
+        basis_order: result.basis.order as u64,
+        basis_terms: result.basis.len() as u64,
+        basis_variables: result.basis.dims() as u64,
+        basis_indices: result
+            .basis
+            .indices
+            .iter()
+            .flatten()
+            .map(|&a| a as u64)
+            .collect(),
+        natural_frequencies_hz: model.car.natural_frequencies_hz().to_vec(),
+        dt: s.solver.dt,
+        steps: s.steps() as u64,
+        record_every: opts.record_every.max(1) as u64,
+    }
+}
+
+fn lower<T: std::fmt::Debug>(v: &T) -> String {
+    let name = format!("{v:?}");
+    // CamelCase variant → snake_case value, as in the scenario file
+    let mut out = String::new();
+    for (i, c) in name.chars().enumerate() {
+        if c.is_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.extend(c.to_lowercase());
+    }
+    out
+}
+
+/// The `/rail/profile` message of a model.
+pub fn rail_profile(model: &Model, source: &str) -> RailProfileMsg {
+    let r = &model.rail;
+    let (lo, hi) = r.range();
+    RailProfileMsg {
+        source: source.to_string(),
+        position_m: r.position_m.clone(),
+        deviation_mm: r.deviation_mm.clone(),
+        pulse_mm: r.pulse_mm.clone().unwrap_or_default(),
+        noise_mm: r.noise_mm.clone().unwrap_or_default(),
+        joints_m: if source == "generated" {
+            joint_heights(&model.scenario.rail, lo, hi)
+        } else {
+            Vec::new()
+        },
+    }
+}
+
+/// The `/response/acceleration` message at step n.
+pub fn acceleration(report: &Report, n: usize) -> AccelerationMsg {
+    let r = &report.response;
+    AccelerationMsg {
+        t: r.t[n],
+        mean: r.mean[n],
+        sd: r.sd[n],
+        sd_param: r.sd_param[n],
+        sd_exc: r.sd_exc[n],
+        mean_plus_sd: r.mean[n] + r.sd[n],
+        mean_minus_sd: r.mean[n] - r.sd[n],
+        at_mean_parameters: r.at_mean_parameters[n],
+        mean_xdd: r.mean_xdd[n],
+        mean_thetadd: r.mean_thetadd[n],
+    }
+}
+
+/// The `/response/summary` message.
+pub fn summary(report: &Report) -> SummaryMsg {
+    let p = &report.peaks;
+    let a = report.montecarlo.as_ref().map(|m| m.agreement);
+    SummaryMsg {
+        instants: report.instants.clone(),
+        max_abs_mean: p.max_abs_mean,
+        max_sd: p.max_sd,
+        rms_mean: p.rms_mean,
+        max_abs_at_mean_parameters: p.max_abs_at_mean_parameters,
+        rms_at_mean_parameters: p.rms_at_mean_parameters,
+        montecarlo_samples: report.montecarlo.as_ref().map_or(0, |m| m.samples as u64),
+        max_mean_deviation: a.map_or(0.0, |a| a.max_mean_deviation),
+        max_sd_deviation: a.map_or(0.0, |a| a.max_sd_deviation),
+        mean_relative: a.map_or(0.0, |a| a.mean_relative),
+        sd_relative: a.map_or(0.0, |a| a.sd_relative),
+        noise_chaos_capture: report.noise_chaos_capture.unwrap_or(1.0),
+    }
+}
+
+struct Channels<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    ids: BTreeMap<&'static str, u16>,
+    sequence: u32,
+}
+
+impl<W: Write + Seek> Channels<W> {
+    fn write<T: Serialize>(&mut self, topic: &Topic, t: f64, msg: &T) -> Result<(), RecordError> {
+        let data = encode(topic.topic, t, msg)?;
+        self.sequence += 1;
+        let time = nanos(t);
+        self.writer.write_to_known_channel(
+            &MessageHeader {
+                channel_id: self.ids[topic.topic],
+                sequence: self.sequence,
+                log_time: time,
+                publish_time: time,
+            },
+            &data,
+        )?;
+        Ok(())
+    }
+}
+
+/// Write a complete run. `finish()` is called here and its error returned.
+pub fn write_run<W: Write + Seek>(
+    out: W,
+    model: &Model,
+    result: &StochasticResult,
+    report: &Report,
+    opts: &RecordOptions,
+) -> Result<W, RecordError> {
+    let options = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("")
+        .library(format!("elevib {}", crate::VERSION))
+        .use_chunks(true)
+        .emit_statistics(true)
+        .emit_summary_offsets(true)
+        .emit_message_indexes(true)
+        .emit_chunk_indexes(true)
+        .emit_attachment_indexes(true)
+        .emit_metadata_indexes(true);
+    let mut writer = options.create(out)?;
+    let mut ids = BTreeMap::new();
+    let with_mc = result.montecarlo.is_some();
+    for topic in TOPICS {
+        if topic == MONTECARLO_ACCELERATION && !with_mc {
+            continue;
+        }
+        let schema = writer.add_schema(topic.schema_name, "jsonschema", topic.schema.as_bytes())?;
+        let id = writer.add_channel(schema, topic.topic, "json", &BTreeMap::new())?;
+        ids.insert(topic.topic, id);
+    }
+    let mut ch = Channels {
+        writer,
+        ids,
+        sequence: 0,
+    };
+    let config = run_config(model, result, opts);
+    ch.write(&RUN_CONFIG, 0.0, &config)?;
+    ch.write(&RAIL_PROFILE, 0.0, &rail_profile(model, &opts.rail_source))?;
+    let e = &model.excitation;
+    let law = &model.law;
+    let p = result.pce.terms;
+    use crate::config::ShoeModel::{Linear, Nonlinear};
+    for n in recorded_steps(e.t.len() - 1, opts.record_every) {
+        let t = e.t[n];
+        let (du, dl) = (e.d_upper_mm[n] * 1e-3, e.d_lower_mm[n] * 1e-3);
+        ch.write(
+            &SHOE_FORCES,
+            t,
+            &ShoeForcesMsg {
+                t,
+                y_upper_m: e.y_upper[n],
+                y_lower_m: e.y_lower[n],
+                d_upper_mm: e.d_upper_mm[n],
+                d_lower_mm: e.d_lower_mm[n],
+                f_upper_n: e.f_upper[n],
+                f_lower_n: e.f_lower[n],
+                f_upper_nonlinear_n: law.force_with(Nonlinear, du),
+                f_upper_linear_n: law.force_with(Linear, du),
+                f_lower_nonlinear_n: law.force_with(Nonlinear, dl),
+                f_lower_linear_n: law.force_with(Linear, dl),
+                fx_n: e.force_x[n],
+                m_theta_nm: e.moment[n],
+            },
+        )?;
+        let slice = |v: &[f64]| v[n * p..(n + 1) * p].to_vec();
+        ch.write(
+            &PCE_COEFFICIENTS,
+            t,
+            &PceCoefficientsMsg {
+                t,
+                accel: slice(&result.pce.accel),
+                x: slice(&result.pce.x),
+                theta: slice(&result.pce.theta),
+            },
+        )?;
+        ch.write(&RESPONSE_ACCELERATION, t, &acceleration(report, n))?;
+        if let Some(mc) = &result.montecarlo {
+            ch.write(
+                &MONTECARLO_ACCELERATION,
+                t,
+                &MonteCarloMsg {
+                    t,
+                    samples: mc.samples as u64,
+                    mean: mc.mean[n],
+                    sd: mc.sd[n],
+                    se_mean: mc.se_mean[n],
+                    se_sd: mc.se_sd[n],
+                },
+            )?;
+        }
+    }
+    let t_end = *e.t.last().expect("at least one step");
+    ch.write(&RESPONSE_SUMMARY, t_end, &summary(report))?;
+    let mut metadata = BTreeMap::from([
+        ("version".to_string(), crate::VERSION.to_string()),
+        (
+            "scenario_sha256".to_string(),
+            config.scenario_sha256.clone(),
+        ),
+        ("command".to_string(), opts.command_line.clone()),
+    ]);
+    metadata.extend(opts.extra_metadata.clone());
+    ch.writer.write_metadata(&Metadata {
+        name: METADATA_NAME.to_string(),
+        metadata,
+    })?;
+    ch.writer.attach(&mcap::Attachment {
+        log_time: 0,
+        create_time: 0,
+        name: SCENARIO_ATTACHMENT.to_string(),
+        media_type: "application/json".to_string(),
+        data: std::borrow::Cow::Borrowed(config.scenario_json.as_bytes()),
+    })?;
+    ch.writer.finish()?;
+    Ok(ch.writer.into_inner())
+}
