@@ -21,13 +21,16 @@
 //! assert!(result.sd.iter().all(|s| *s >= 0.0));
 //! ```
 
+pub mod analyse;
 pub mod config;
 pub mod integrate;
 pub mod model;
+pub mod plot;
 pub mod quadrature;
 pub mod record;
 pub mod report;
 pub mod stochastic;
+pub mod survey;
 
 /// The version written into every output.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

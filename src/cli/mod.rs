@@ -1,5 +1,7 @@
 //! Command-line structure (clap) and what the subcommands share.
 
+mod analyse;
+mod import;
 mod inspect;
 mod simulate;
 
@@ -26,6 +28,10 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Show an MCAP file's channels, scenario and integrity (CRCs, indexes, schemas).
     Inspect(inspect::InspectArgs),
+    /// Import a measured rail survey (CSV) as an MCAP rail profile.
+    Import(import::ImportArgs),
+    /// Re-run the stochastic response on the rail of a recorded MCAP file.
+    Analyse(analyse::AnalyseArgs),
 }
 
 /// The scenario a command runs: defaults, then a file, then overrides.
@@ -62,6 +68,54 @@ pub struct OutputArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Write the machine-readable report (schemas/report.schema.json).
+    #[arg(long, value_name = "FILE.json")]
+    pub report: Option<std::path::PathBuf>,
+    /// Write SVG plots (mean ± SD band, rail profile, shoe force law) into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<std::path::PathBuf>,
+    /// Overwrite existing output files.
+    #[arg(long)]
+    pub force: bool,
+    /// Keep every N-th step on the per-step channels (and the last step).
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub record_every: u64,
+}
+
+/// Run the stochastic analysis of a model and write what was asked for:
+/// the MCAP run file, the report, the plots. Returns the report.
+pub fn run_and_record(
+    model: &elevib::model::Model,
+    out: &OutputArgs,
+    mcap: Option<&Path>,
+    record: elevib::record::writer::RecordOptions,
+) -> Result<elevib::report::Report> {
+    for path in mcap.iter().copied().chain(out.report.as_deref()) {
+        check_overwrite(path, out.force)?;
+    }
+    let deterministic = model.deterministic_response()?;
+    let samples = model.scenario.montecarlo.samples as u64;
+    let bar = out.progress(samples, "Monte Carlo");
+    let result = elevib::stochastic::analyse(model, &|done| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    let report = elevib::report::Report::new(model, &deterministic, &result);
+    if let Some(path) = mcap {
+        create_atomically(path, |w| {
+            elevib::record::writer::write_run(w, model, &result, &report, &record)
+                .with_context(|| format!("cannot record the run to {}", path.display()))
+        })?;
+    }
+    if let Some(path) = &out.report {
+        let json = serde_json::to_vec_pretty(&report).context("cannot encode the report")?;
+        write_atomically(path, &json)?;
+    }
+    if let Some(dir) = &out.plot {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        for (name, svg) in elevib::plot::all(model, &report)? {
+            write_atomically(&dir.join(name), svg.as_bytes())?;
+        }
+    }
+    Ok(report)
 }
 
 impl OutputArgs {
@@ -141,12 +195,61 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate::run(args),
         Command::Inspect(args) => inspect::run(args),
+        Command::Import(args) => import::run(args),
+        Command::Analyse(args) => analyse::run(args),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_subcommand_parses() {
+        for args in [
+            &["elevib", "inspect", "--json", "run.mcap"][..],
+            &[
+                "elevib",
+                "import",
+                "s.csv",
+                "-o",
+                "s.mcap",
+                "--units",
+                "um",
+                "--position-column",
+                "h",
+            ],
+            &[
+                "elevib",
+                "analyse",
+                "s.mcap",
+                "-o",
+                "a.mcap",
+                "--set",
+                "rail.scale=0.5",
+                "--plot",
+                "p",
+                "--accept-truncated",
+            ],
+            &[
+                "elevib",
+                "simulate",
+                "-o",
+                "x.mcap",
+                "--force",
+                "--record-every",
+                "5",
+                "--no-record",
+            ],
+        ] {
+            Cli::try_parse_from(args).unwrap_or_else(|e| panic!("{args:?}: {e}"));
+        }
+        assert!(Cli::try_parse_from(["elevib", "simulate", "--record-every", "0"]).is_err());
+        assert!(
+            Cli::try_parse_from(["elevib", "import", "s.csv", "-o", "x", "--units", "inch"])
+                .is_err()
+        );
+    }
 
     #[test]
     fn simulate_parses_its_flags() {
@@ -167,6 +270,6 @@ mod tests {
         };
         assert_eq!(a.scenario.overrides, ["car.m=900", "rail.scale=0.5"]);
         assert!(a.output.quiet);
-        assert_eq!(a.report.unwrap().to_str(), Some("r.json"));
+        assert_eq!(a.output.report.unwrap().to_str(), Some("r.json"));
     }
 }

@@ -1,12 +1,10 @@
 //! `elevib simulate`: run a scenario, record it, report.
 
-use super::{OutputArgs, ScenarioArgs, check_overwrite, create_atomically, write_atomically};
+use super::{OutputArgs, ScenarioArgs, run_and_record};
 use anyhow::{Context, Result};
 use clap::Args;
 use elevib::model::Model;
-use elevib::record::writer::{RecordOptions, write_run};
-use elevib::report::Report;
-use elevib::stochastic;
+use elevib::record::writer::RecordOptions;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -18,9 +16,6 @@ pub struct SimulateArgs {
     /// Print the fully resolved scenario as JSON and exit.
     #[arg(long)]
     pub print_config: bool,
-    /// Write the machine-readable report (schemas/report.schema.json).
-    #[arg(long, value_name = "FILE.json")]
-    pub report: Option<PathBuf>,
     /// The run's MCAP file.
     #[arg(
         short = 'o',
@@ -29,30 +24,22 @@ pub struct SimulateArgs {
         default_value = "run.mcap"
     )]
     pub mcap: PathBuf,
-    /// Overwrite the MCAP file if it exists.
-    #[arg(long)]
-    pub force: bool,
     /// Do not write an MCAP file.
-    #[arg(long, conflicts_with_all = ["force"])]
+    #[arg(long)]
     pub no_record: bool,
-    /// Keep every N-th step on the per-step channels (and the last step).
-    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
-    pub record_every: u64,
 }
 
-impl SimulateArgs {
-    /// The command line as recorded in the file: overrides and options, no paths.
-    fn recorded_command(&self) -> String {
-        let mut parts = vec!["elevib simulate".to_string()];
-        if self.scenario.config.is_some() {
-            parts.push("--config <file>".to_string());
-        }
-        parts.extend(self.scenario.overrides.iter().map(|o| format!("--set {o}")));
-        if self.record_every != 1 {
-            parts.push(format!("--record-every {}", self.record_every));
-        }
-        parts.join(" ")
+/// The command line as recorded in a file: overrides and options, no paths.
+pub fn recorded_command(name: &str, scenario: &ScenarioArgs, output: &OutputArgs) -> String {
+    let mut parts = vec![format!("elevib {name}")];
+    if scenario.config.is_some() {
+        parts.push("--config <file>".to_string());
     }
+    parts.extend(scenario.overrides.iter().map(|o| format!("--set {o}")));
+    if output.record_every != 1 {
+        parts.push(format!("--record-every {}", output.record_every));
+    }
+    parts.join(" ")
 }
 
 pub fn run(args: SimulateArgs) -> Result<()> {
@@ -61,36 +48,18 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         println!("{scenario}");
         return Ok(());
     }
-    if !args.no_record {
-        check_overwrite(&args.mcap, args.force)?;
-    }
     let model = Model::build(&scenario, None).context("cannot set up the run")?;
-    let deterministic = model.deterministic_response()?;
-    let bar = args
-        .output
-        .progress(scenario.montecarlo.samples as u64, "Monte Carlo");
-    let result = stochastic::analyse(&model, &|done| bar.set_position(done as u64))?;
-    bar.finish_and_clear();
-    let report = Report::new(&model, &deterministic, &result);
-    if !args.no_record {
-        let options = RecordOptions {
-            record_every: args.record_every as usize,
-            command_line: args.recorded_command(),
-            rail_source: "generated".to_string(),
-            extra_metadata: Default::default(),
-        };
-        create_atomically(&args.mcap, |w| {
-            write_run(w, &model, &result, &report, &options)
-                .with_context(|| format!("cannot record the run to {}", args.mcap.display()))
-        })?;
-    }
-    if let Some(path) = &args.report {
-        let json = serde_json::to_vec_pretty(&report).context("cannot encode the report")?;
-        write_atomically(path, &json)?;
-    }
+    let mcap = (!args.no_record).then_some(args.mcap.as_path());
+    let record = RecordOptions {
+        record_every: args.output.record_every as usize,
+        command_line: recorded_command("simulate", &args.scenario, &args.output),
+        rail_source: "generated".to_string(),
+        extra_metadata: Default::default(),
+    };
+    let report = run_and_record(&model, &args.output, mcap, record)?;
     print!("{}", report.summary_table());
-    if !args.no_record {
-        println!("recorded to {}", args.mcap.display());
+    if let Some(path) = mcap {
+        println!("recorded to {}", path.display());
     }
     Ok(())
 }

@@ -22,6 +22,60 @@ pub enum ModelError {
     Rail(#[from] RailError),
     #[error(transparent)]
     Integrate(#[from] IntegrateError),
+    #[error(
+        "the shoes reach heights [{reach_lo:.3}, {reach_hi:.3}] m but the rail profile covers only \
+         [{have_lo:.3}, {have_hi:.3}] m (uncovered: {uncovered}); a run that fits: {fit}"
+    )]
+    Coverage {
+        reach_lo: f64,
+        reach_hi: f64,
+        have_lo: f64,
+        have_hi: f64,
+        uncovered: String,
+        fit: String,
+    },
+}
+
+/// The error for a profile that does not cover the run, with settings that would fit.
+fn coverage_error(scenario: &Scenario, profile: &RailProfile, reach: (f64, f64)) -> ModelError {
+    let (a, b) = profile.range();
+    let (lo, hi) = reach;
+    let mut uncovered = Vec::new();
+    if lo < a {
+        uncovered.push(format!("[{lo:.3}, {a:.3}) m"));
+    }
+    if hi > b {
+        uncovered.push(format!("({b:.3}, {hi:.3}] m"));
+    }
+    let (l1, l2) = (scenario.car.l1, scenario.car.l2);
+    let start = scenario.motion.start.max(a + l2);
+    let travel = b - l1 - start;
+    let fit = if travel <= 0.0 {
+        format!(
+            "none: the profile ({:.3} m) is shorter than the car's shoe span (l1 + l2 = {:.3} m)",
+            b - a,
+            l1 + l2
+        )
+    } else {
+        match scenario.motion.profile {
+            crate::config::MotionProfileKind::Constant => format!(
+                "motion.start={start:.3} with motion.duration ≤ {:.4} (at {} m/s)",
+                travel / scenario.motion.speed,
+                scenario.motion.speed
+            ),
+            crate::config::MotionProfileKind::Trapezoid => {
+                format!("motion.start={start:.3} with at most {travel:.3} m of travel")
+            }
+        }
+    };
+    ModelError::Coverage {
+        reach_lo: lo,
+        reach_hi: hi,
+        have_lo: a,
+        have_hi: b,
+        uncovered: uncovered.join(" and "),
+        fit,
+    }
 }
 
 /// Everything deterministic about a run, resolved from its scenario.
@@ -50,7 +104,9 @@ impl Model {
         let (lo, hi) = stations.reach(&motion, scenario.motion.duration);
         let rail = match survey {
             Some(profile) => {
-                profile.check_covers(lo, hi)?;
+                if profile.check_covers(lo, hi).is_err() {
+                    return Err(coverage_error(scenario, profile, (lo, hi)));
+                }
                 profile.cropped(lo, hi)
             }
             None => {
@@ -241,6 +297,39 @@ mod tests {
             // grid 0.0005 Hz; Wilson's period elongation at dt/T = 0.002 is ~2e-6
             assert!((got - want).abs() < 1e-3, "peaks {top:?} vs {expect:?}");
         }
+    }
+
+    #[test]
+    fn a_short_survey_names_the_uncovered_heights_and_a_fitting_run() {
+        let s = Scenario::default();
+        let survey = RailProfile::survey(vec![0.0, 30.0], vec![0.0, 0.0]).unwrap();
+        let e = Model::build(&s, Some(&survey)).unwrap_err().to_string();
+        assert!(
+            e.contains("[-1.400, 0.000) m") && e.contains("(30.000, 51.600] m"),
+            "{e}"
+        );
+        // start at 1.4 m (lower shoe at 0) and stop before the upper shoe passes 30 m
+        assert!(
+            e.contains("motion.start=1.400") && e.contains("motion.duration ≤ 3.3750"),
+            "{e}"
+        );
+        let fit = s
+            .with_overrides(&["motion.start=1.4", "motion.duration=3.375"])
+            .unwrap();
+        Model::build(&fit, Some(&survey)).unwrap();
+    }
+
+    #[test]
+    fn a_longer_survey_is_cropped_to_the_travel() {
+        let s = Scenario::default();
+        let y: Vec<f64> = (0..=1000).map(|i| -10.0 + 0.1 * i as f64).collect();
+        let d: Vec<f64> = y.iter().map(|v| (v * 0.7).sin()).collect();
+        let m = Model::build(&s, Some(&RailProfile::survey(y, d).unwrap())).unwrap();
+        let (a, b) = m.rail.range();
+        assert!(
+            (-1.7..=-1.4).contains(&a) && (51.6..51.9).contains(&b),
+            "{a} {b}"
+        );
     }
 
     #[test]

@@ -146,15 +146,17 @@ impl RailProfile {
         Ok(())
     }
 
-    /// The same profile restricted to the samples needed for `[lo, hi]`
-    /// (one sample beyond each end).
+    /// The same profile restricted to `[lo, hi]`: the samples bracketing
+    /// the range and one more each side, the margin a generated profile has —
+    /// so cropping a generated profile to its own range changes nothing.
     pub fn cropped(&self, lo: f64, hi: f64) -> Self {
         let n = self.position_m.len();
-        let first = self
+        let below = self
             .position_m
             .partition_point(|&p| p <= lo)
             .saturating_sub(1);
-        let last = (self.position_m.partition_point(|&p| p < hi) + 1).min(n);
+        let above = self.position_m.partition_point(|&p| p < hi).min(n - 1);
+        let (first, last) = (below.saturating_sub(1), (above + 2).min(n));
         let pick = |v: &Vec<f64>| v[first..last].to_vec();
         Self {
             position_m: pick(&self.position_m),
@@ -287,6 +289,9 @@ mod tests {
         let p = RailProfile::generate(&rail, 0.0, 100.0, 0);
         let c = p.cropped(10.05, 20.0);
         c.check_covers(10.05, 20.0).unwrap();
+        // a generated profile is already cropped to its own range
+        let g = RailProfile::generate(&rail, -1.4, 51.6, 0);
+        assert_eq!(g.cropped(-1.4, 51.6), g);
         assert!(c.position_m.len() < p.position_m.len());
         for y in [10.05, 12.34, 19.99] {
             assert_eq!(c.deviation_at(y).unwrap(), p.deviation_at(y).unwrap());

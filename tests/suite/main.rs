@@ -2,5 +2,6 @@
 
 mod cli;
 mod record;
+mod replay;
 mod schemas;
 mod stochastic;

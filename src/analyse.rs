@@ -1,0 +1,198 @@
+//! Re-running the stochastic response against a recorded rail: the input
+//! side of `elevib analyse` (which file, which profile, which scenario) and
+//! the comparison of a re-run with what was recorded.
+
+use crate::config::Scenario;
+use crate::model::rail::RailProfile;
+use crate::record::reader::{self, ReadError, Recording};
+use crate::record::{AccelerationMsg, RAIL_PROFILE, RUN_CONFIG, RailProfileMsg, RunConfigMsg};
+use crate::report::Report;
+
+#[derive(Debug, thiserror::Error)]
+pub enum AnalyseError {
+    #[error("{file}: {source}")]
+    NotMcap { file: String, source: ReadError },
+    #[error("{file} is damaged: {problem}")]
+    Damaged { file: String, problem: String },
+    #[error(
+        "{file} has no `{topic}` channel (its topics: {topics}); pass --rail-topic to name the rail profile"
+    )]
+    NoRail {
+        file: String,
+        topic: String,
+        topics: String,
+    },
+    #[error(
+        "{file}: channel `{topic}` has schema `{schema}`, not {expected}; it is not an elevib rail profile"
+    )]
+    WrongSchema {
+        file: String,
+        topic: String,
+        schema: String,
+        expected: &'static str,
+    },
+    #[error(
+        "{file}: message {index} on `{topic}` does not match the rail-profile schema: {message}"
+    )]
+    BadRailMessage {
+        file: String,
+        topic: String,
+        index: usize,
+        message: String,
+    },
+    #[error("{file}: the recorded /run/config does not hold a usable scenario: {message}")]
+    BadConfig { file: String, message: String },
+}
+
+/// What an input file offers to a re-run.
+#[derive(Debug, Clone)]
+pub struct Input {
+    pub recording: Recording,
+    /// The rail profile (from the first message on the rail topic).
+    pub rail: RailProfile,
+    /// `generated` or `survey`.
+    pub rail_source: String,
+    /// The recorded run's scenario, if the file is a run.
+    pub scenario: Option<Scenario>,
+    /// The recorded `/response/acceleration`, if any.
+    pub recorded: Vec<AccelerationMsg>,
+    /// A warning for the user (e.g. truncation), if any.
+    pub warning: Option<String>,
+}
+
+/// Read an input file: a run or an imported survey.
+pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, AnalyseError> {
+    let recording = reader::read(bytes).map_err(|source| AnalyseError::NotMcap {
+        file: file.to_string(),
+        source,
+    })?;
+    if let Some(p) = recording.errors().next() {
+        let at = p.offset.map(|o| format!(" (byte {o})")).unwrap_or_default();
+        return Err(AnalyseError::Damaged {
+            file: file.to_string(),
+            problem: format!("{}{at}", p.message),
+        });
+    }
+    let warning = recording.truncated.as_ref().map(|t| {
+        format!(
+            "{file}: {t}; read by linear scan up to the break ({} messages)",
+            recording.messages.len()
+        )
+    });
+    let channel = recording.channels.values().find(|c| c.topic == rail_topic);
+    let Some(channel) = channel else {
+        let topics = recording.topics();
+        return Err(AnalyseError::NoRail {
+            file: file.to_string(),
+            topic: rail_topic.to_string(),
+            topics: if topics.is_empty() {
+                "none".to_string()
+            } else {
+                topics.join(", ")
+            },
+        });
+    };
+    let schema = recording
+        .schemas
+        .get(&channel.schema_id)
+        .map_or("", |s| s.name.as_str());
+    if schema != RAIL_PROFILE.schema_name {
+        return Err(AnalyseError::WrongSchema {
+            file: file.to_string(),
+            topic: rail_topic.to_string(),
+            schema: schema.to_string(),
+            expected: RAIL_PROFILE.schema_name,
+        });
+    }
+    let bad = |index: usize, message: String| AnalyseError::BadRailMessage {
+        file: file.to_string(),
+        topic: rail_topic.to_string(),
+        index,
+        message,
+    };
+    let msg = recording
+        .topic_messages(rail_topic)
+        .next()
+        .ok_or_else(|| bad(0, "the channel has no messages".to_string()))?;
+    let profile: RailProfileMsg =
+        serde_json::from_slice(&msg.data).map_err(|e| bad(0, e.to_string()))?;
+    let mut rail = RailProfile::survey(profile.position_m.clone(), profile.deviation_mm.clone())
+        .map_err(|e| bad(0, e.to_string()))?;
+    if !profile.pulse_mm.is_empty() && profile.pulse_mm.len() == rail.position_m.len() {
+        rail.pulse_mm = Some(profile.pulse_mm);
+    }
+    if !profile.noise_mm.is_empty() && profile.noise_mm.len() == rail.position_m.len() {
+        rail.noise_mm = Some(profile.noise_mm);
+    }
+    let scenario = match recording.topic_messages(RUN_CONFIG.topic).next() {
+        None => None,
+        Some(m) => {
+            let config: RunConfigMsg =
+                serde_json::from_slice(&m.data).map_err(|e| AnalyseError::BadConfig {
+                    file: file.to_string(),
+                    message: e.to_string(),
+                })?;
+            Some(
+                Scenario::from_json(&config.scenario_json, file).map_err(|e| {
+                    AnalyseError::BadConfig {
+                        file: file.to_string(),
+                        message: e.to_string(),
+                    }
+                })?,
+            )
+        }
+    };
+    let recorded = recording
+        .topic_messages(crate::record::RESPONSE_ACCELERATION.topic)
+        .filter_map(|m| serde_json::from_slice(&m.data).ok())
+        .collect();
+    Ok(Input {
+        rail_source: if profile.source.is_empty() {
+            "survey".to_string()
+        } else {
+            profile.source
+        },
+        recording,
+        rail,
+        scenario,
+        recorded,
+        warning,
+    })
+}
+
+/// A re-run against the recorded response, at the recorded instants.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ReplayComparison {
+    /// Recorded instants that the re-run also has.
+    pub compared: usize,
+    pub max_abs_diff_mean: f64,
+    pub max_abs_diff_sd: f64,
+    /// Every compared value equal to the bit.
+    pub identical: bool,
+}
+
+pub fn compare(recorded: &[AccelerationMsg], rerun: &Report) -> ReplayComparison {
+    let r = &rerun.response;
+    let dt = rerun.scenario.solver.dt;
+    let mut out = ReplayComparison {
+        compared: 0,
+        max_abs_diff_mean: 0.0,
+        max_abs_diff_sd: 0.0,
+        identical: true,
+    };
+    for m in recorded {
+        let n = (m.t / dt).round() as usize;
+        if n >= r.t.len() || r.t[n] != m.t {
+            continue;
+        }
+        out.compared += 1;
+        out.max_abs_diff_mean = out.max_abs_diff_mean.max((r.mean[n] - m.mean).abs());
+        out.max_abs_diff_sd = out.max_abs_diff_sd.max((r.sd[n] - m.sd).abs());
+        out.identical &= r.mean[n].to_bits() == m.mean.to_bits()
+            && r.sd[n].to_bits() == m.sd.to_bits()
+            && r.sd_param[n].to_bits() == m.sd_param.to_bits()
+            && r.sd_exc[n].to_bits() == m.sd_exc.to_bits();
+    }
+    out.identical &= out.compared > 0;
+    out
+}

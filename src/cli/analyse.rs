@@ -1,0 +1,154 @@
+//! `elevib analyse`: re-run the stochastic response on a recorded rail.
+
+use super::{OutputArgs, ScenarioArgs, run_and_record};
+use anyhow::{Context, Result};
+use clap::Args;
+use elevib::analyse::{compare, load};
+use elevib::config::Scenario;
+use elevib::model::Model;
+use elevib::record::sha256_hex;
+use elevib::record::writer::RecordOptions;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Args)]
+pub struct AnalyseArgs {
+    /// A run file or an imported survey (MCAP).
+    pub input: PathBuf,
+    /// Output run file; default `<input name>.analysis.mcap` here.
+    #[arg(short = 'o', long = "output", value_name = "FILE.mcap")]
+    pub mcap: Option<PathBuf>,
+    /// Topic of the rail profile.
+    #[arg(long, default_value = "/rail/profile")]
+    pub rail_topic: String,
+    /// Run on the intact part of a truncated file instead of refusing it.
+    #[arg(long)]
+    pub accept_truncated: bool,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    #[command(flatten)]
+    pub output: OutputArgs,
+}
+
+/// The scenario of the re-run: the recorded one (defaults for a survey),
+/// then the keys of `--config` over it, then `--set`.
+fn resolve(recorded: Option<Scenario>, args: &ScenarioArgs) -> Result<Scenario> {
+    let mut tree = serde_json::to_value(recorded.unwrap_or_default())?;
+    if let Some(path) = &args.config {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        // parse (and so check) the file as a scenario, then lay its keys over
+        Scenario::from_json(&text, &path.display().to_string())?;
+        let overlay: serde_json::Value = serde_json::from_str(&text)?;
+        merge(&mut tree, overlay);
+    }
+    let scenario = Scenario::from_value(tree, "scenario")?.with_overrides(&args.overrides)?;
+    scenario.validate()?;
+    Ok(scenario)
+}
+
+fn merge(base: &mut serde_json::Value, overlay: serde_json::Value) {
+    match (base, overlay) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                merge(b.entry(k).or_insert(serde_json::Value::Null), v);
+            }
+        }
+        (slot, v) => *slot = v,
+    }
+}
+
+fn default_output(input: &Path) -> PathBuf {
+    let stem = input
+        .file_stem()
+        .map_or("input".into(), |s| s.to_string_lossy().into_owned());
+    PathBuf::from(format!("{stem}.analysis.mcap"))
+}
+
+pub fn run(args: AnalyseArgs) -> Result<()> {
+    let name = args.input.display().to_string();
+    let bytes = std::fs::read(&args.input).with_context(|| format!("cannot read {name}"))?;
+    let input = load(&bytes, &name, &args.rail_topic)?;
+    if let Some(w) = &input.warning {
+        if !args.accept_truncated {
+            anyhow::bail!("{w}; pass --accept-truncated to analyse what is intact");
+        }
+        eprintln!("warning: {w}");
+    }
+    let recorded = input.scenario.clone();
+    let scenario = resolve(recorded.clone(), &args.scenario)?;
+    let model = Model::build(&scenario, Some(&input.rail))
+        .with_context(|| format!("cannot run on the rail of {name}"))?;
+    let mcap = args
+        .mcap
+        .clone()
+        .unwrap_or_else(|| default_output(&args.input));
+    let file_name = args
+        .input
+        .file_name()
+        .map_or(name.clone(), |f| f.to_string_lossy().into_owned());
+    let record = RecordOptions {
+        record_every: args.output.record_every as usize,
+        command_line: super::simulate::recorded_command("analyse", &args.scenario, &args.output),
+        rail_source: input.rail_source.clone(),
+        extra_metadata: BTreeMap::from([
+            ("input_file".to_string(), file_name),
+            ("input_sha256".to_string(), sha256_hex(&bytes)),
+        ]),
+    };
+    let report = run_and_record(&model, &args.output, Some(&mcap), record)?;
+    print!("{}", report.summary_table());
+    if !input.recorded.is_empty() {
+        let c = compare(&input.recorded, &report);
+        let unchanged = recorded.as_ref() == Some(&scenario);
+        println!();
+        if c.identical {
+            println!(
+                "replay: identical to the recorded /response/acceleration at {} instants (max |Δ| = 0)",
+                c.compared
+            );
+        } else {
+            println!(
+                "replay: {} the recording at {} instants: max |Δmean| {:.3e}, max |ΔSD| {:.3e} m/s²",
+                if unchanged {
+                    "DIFFERS from"
+                } else {
+                    "re-run with overrides vs"
+                },
+                c.compared,
+                c.max_abs_diff_mean,
+                c.max_abs_diff_sd
+            );
+            print_side_by_side(&input.recorded, &report);
+        }
+    }
+    println!("recorded to {}", mcap.display());
+    Ok(())
+}
+
+/// Recorded and re-run mean and SD at the ten instants of the re-run.
+fn print_side_by_side(
+    recorded: &[elevib::record::AccelerationMsg],
+    report: &elevib::report::Report,
+) {
+    println!("  time (s)   recorded mean   re-run mean   recorded SD   re-run SD");
+    for row in &report.instants {
+        let Some(r) = recorded
+            .iter()
+            .min_by(|a, b| (a.t - row.t).abs().total_cmp(&(b.t - row.t).abs()))
+        else {
+            return;
+        };
+        if (r.t - row.t).abs() > 0.5 * report.scenario.solver.dt {
+            println!(
+                "  {:>8.3}   {:>13}   {:>11.5}   {:>11}   {:>9.5}",
+                row.t, "—", row.mean, "—", row.sd
+            );
+        } else {
+            println!(
+                "  {:>8.3}   {:>13.5}   {:>11.5}   {:>11.5}   {:>9.5}",
+                row.t, r.mean, row.mean, r.sd, row.sd
+            );
+        }
+    }
+}

@@ -1,0 +1,87 @@
+//! `elevib import`: a survey CSV becomes an MCAP rail profile.
+
+use super::{check_overwrite, create_atomically};
+use anyhow::{Context, Result};
+use clap::Args;
+use elevib::record::sha256_hex;
+use elevib::survey::{DeviationUnit, SurveyFormat, parse};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// Survey CSV with a header row (`#` lines are comments).
+    pub survey: PathBuf,
+    /// Output MCAP file.
+    #[arg(short = 'o', long = "output", value_name = "FILE.mcap")]
+    pub output: PathBuf,
+    /// Column of the height along the hoistway (m).
+    #[arg(long, default_value = "position_m")]
+    pub position_column: String,
+    /// Column of the lateral deviation of the rail.
+    #[arg(long, default_value = "deviation_mm")]
+    pub deviation_column: String,
+    /// Unit of the deviation column.
+    #[arg(long, value_enum, default_value = "mm")]
+    pub units: Units,
+    /// Overwrite the output if it exists.
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum Units {
+    Mm,
+    Um,
+    M,
+}
+
+pub fn run(args: ImportArgs) -> Result<()> {
+    check_overwrite(&args.output, args.force)?;
+    let bytes = std::fs::read(&args.survey)
+        .with_context(|| format!("cannot read {}", args.survey.display()))?;
+    let name = args.survey.display().to_string();
+    let text =
+        String::from_utf8(bytes.clone()).with_context(|| format!("{name} is not UTF-8 text"))?;
+    let format = SurveyFormat {
+        position_column: args.position_column.clone(),
+        deviation_column: args.deviation_column.clone(),
+        units: match args.units {
+            Units::Mm => DeviationUnit::Mm,
+            Units::Um => DeviationUnit::Um,
+            Units::M => DeviationUnit::M,
+        },
+    };
+    let profile = parse(&text, &name, &format)?;
+    let (lo, hi) = profile.range();
+    let file_name = args
+        .survey
+        .file_name()
+        .map_or(name.clone(), |f| f.to_string_lossy().into_owned());
+    let metadata = BTreeMap::from([
+        ("source_file".to_string(), file_name),
+        ("source_sha256".to_string(), sha256_hex(&bytes)),
+        (
+            "position_column".to_string(),
+            format.position_column.clone(),
+        ),
+        (
+            "deviation_column".to_string(),
+            format.deviation_column.clone(),
+        ),
+        ("units".to_string(), format.units.name().to_string()),
+        ("points".to_string(), profile.position_m.len().to_string()),
+        ("range_m".to_string(), format!("{lo} {hi}")),
+    ]);
+    create_atomically(&args.output, |w| {
+        elevib::record::writer::write_survey(w, &profile, metadata)
+            .with_context(|| format!("cannot write {}", args.output.display()))
+    })?;
+    println!(
+        "imported {} points over [{lo}, {hi}] m (max |deviation| {:.4} mm) to {}",
+        profile.position_m.len(),
+        profile.max_abs_mm(),
+        args.output.display()
+    );
+    Ok(())
+}

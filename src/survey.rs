@@ -1,0 +1,213 @@
+//! Measured rail surveys: CSV in, a rail profile out.
+//!
+//! A survey is a CSV with a header row; `#` lines are comments; positions
+//! must increase strictly (non-uniform spacing is fine). Every problem names
+//! the file, the line and the column.
+
+use crate::model::rail::RailProfile;
+
+/// Unit of the deviation column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviationUnit {
+    #[default]
+    Mm,
+    Um,
+    M,
+}
+
+impl DeviationUnit {
+    /// Factor to millimetres.
+    pub fn to_mm(self) -> f64 {
+        match self {
+            DeviationUnit::Mm => 1.0,
+            DeviationUnit::Um => 1e-3,
+            DeviationUnit::M => 1e3,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            DeviationUnit::Mm => "mm",
+            DeviationUnit::Um => "um",
+            DeviationUnit::M => "m",
+        }
+    }
+}
+
+/// How to read a survey CSV.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurveyFormat {
+    pub position_column: String,
+    pub deviation_column: String,
+    pub units: DeviationUnit,
+}
+
+impl Default for SurveyFormat {
+    fn default() -> Self {
+        Self {
+            position_column: "position_m".into(),
+            deviation_column: "deviation_mm".into(),
+            units: DeviationUnit::Mm,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SurveyError {
+    #[error("{file}: {message}")]
+    File { file: String, message: String },
+    #[error("{file}, line {line}, column `{column}`: {message}")]
+    Cell {
+        file: String,
+        line: u64,
+        column: String,
+        message: String,
+    },
+}
+
+/// Parse survey CSV text; `file` names it in messages.
+pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfile, SurveyError> {
+    let file_err = |message: String| SurveyError::File {
+        file: file.to_string(),
+        message,
+    };
+    let mut reader = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .flexible(false)
+        .from_reader(text.as_bytes());
+    let headers = reader
+        .headers()
+        .map_err(|e| file_err(format!("cannot read the header row: {e}")))?
+        .clone();
+    let find = |name: &str| {
+        headers.iter().position(|h| h == name).ok_or_else(|| {
+            file_err(format!(
+                "no column `{name}`; the header has {:?} (choose with --position-column / --deviation-column)",
+                headers.iter().collect::<Vec<_>>()
+            ))
+        })
+    };
+    let (pi, di) = (
+        find(&format.position_column)?,
+        find(&format.deviation_column)?,
+    );
+    let mut position_m = Vec::new();
+    let mut deviation_mm = Vec::new();
+    for row in reader.records() {
+        let row = row.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line());
+            SurveyError::Cell {
+                file: file.to_string(),
+                line,
+                column: String::new(),
+                message: format!("malformed row: {e}"),
+            }
+        })?;
+        let line = row.position().map_or(0, |p| p.line());
+        let cell = |i: usize, name: &str| -> Result<f64, SurveyError> {
+            let raw = row.get(i).unwrap_or("");
+            let bad = |message: String| SurveyError::Cell {
+                file: file.to_string(),
+                line,
+                column: name.to_string(),
+                message,
+            };
+            let v: f64 = raw
+                .parse()
+                .map_err(|_| bad(format!("`{raw}` is not a number")))?;
+            if !v.is_finite() {
+                return Err(bad(format!("`{raw}` is not a finite number")));
+            }
+            Ok(v)
+        };
+        let y = cell(pi, &format.position_column)?;
+        let d = cell(di, &format.deviation_column)? * format.units.to_mm();
+        if let Some(&prev) = position_m.last() {
+            if y == prev {
+                return Err(SurveyError::Cell {
+                    file: file.to_string(),
+                    line,
+                    column: format.position_column.clone(),
+                    message: format!("duplicate position {y} m"),
+                });
+            }
+            if y < prev {
+                return Err(SurveyError::Cell {
+                    file: file.to_string(),
+                    line,
+                    column: format.position_column.clone(),
+                    message: format!(
+                        "position {y} m is below the previous {prev} m; sort the survey by position"
+                    ),
+                });
+            }
+        }
+        position_m.push(y);
+        deviation_mm.push(d);
+    }
+    if position_m.len() < 2 {
+        return Err(file_err(format!(
+            "a survey needs at least 2 points, found {}",
+            position_m.len()
+        )));
+    }
+    RailProfile::survey(position_m, deviation_mm).map_err(|e| file_err(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(text: &str) -> String {
+        parse(text, "s.csv", &SurveyFormat::default())
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn parses_comments_spacing_and_units() {
+        let p = parse(
+            "# laser survey\nposition_m,deviation_mm\n0,0.1\n0.3,-0.2\n# gap\n1.0,0.05\n",
+            "s.csv",
+            &SurveyFormat::default(),
+        )
+        .unwrap();
+        assert_eq!(p.position_m, [0.0, 0.3, 1.0]);
+        assert_eq!(p.deviation_mm, [0.1, -0.2, 0.05]);
+        let um = SurveyFormat {
+            position_column: "h".into(),
+            deviation_column: "dev".into(),
+            units: DeviationUnit::Um,
+        };
+        let p = parse("dev,h\n100,0\n-50,2\n", "u.csv", &um).unwrap();
+        assert_eq!(p.deviation_mm, [0.1, -0.05]);
+    }
+
+    #[test]
+    fn every_bad_input_names_file_line_and_column() {
+        let e = err("position_m,deviation_mm\n0,0\n1,abc\n");
+        assert!(
+            e.contains("s.csv, line 3, column `deviation_mm`") && e.contains("abc"),
+            "{e}"
+        );
+        let e = err("position_m,deviation_mm\n0,0\n1,NaN\n");
+        assert!(e.contains("line 3") && e.contains("finite"), "{e}");
+        let e = err("position_m,deviation_mm\n0,0\n1,inf\n");
+        assert!(e.contains("finite"), "{e}");
+        let e = err("position_m,deviation_mm\n0,0\n0,1\n");
+        assert!(e.contains("line 3") && e.contains("duplicate"), "{e}");
+        let e = err("position_m,deviation_mm\n1,0\n0,1\n");
+        assert!(e.contains("line 3") && e.contains("sort"), "{e}");
+        let e = err("position_m,deviation_mm\n0,0\n");
+        assert!(e.contains("at least 2"), "{e}");
+        let e = err("height,deviation_mm\n0,0\n1,1\n");
+        assert!(
+            e.contains("no column `position_m`") && e.contains("height"),
+            "{e}"
+        );
+        let e = err("position_m,deviation_mm\n0,0\n1,1,7\n");
+        assert!(e.contains("line 3") && e.contains("malformed"), "{e}");
+    }
+}
