@@ -22,6 +22,7 @@
 //! ```
 
 pub mod analyse;
+pub mod campaign;
 pub mod config;
 pub mod integrate;
 pub mod model;

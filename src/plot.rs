@@ -222,3 +222,55 @@ pub fn all(model: &Model, report: &Report) -> Result<Vec<(&'static str, String)>
         ("shoe-force.svg", shoe(model)?),
     ])
 }
+
+/// Several runs' histories on one chart (campaign comparisons).
+pub fn compare(
+    title: &str,
+    y_label: &str,
+    series: &[(String, Vec<f64>, Vec<f64>)],
+) -> Result<String, PlotError> {
+    let what = "a comparison plot";
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(err(what))?;
+        let t_end = series
+            .iter()
+            .filter_map(|s| s.1.last().copied())
+            .fold(0.0, f64::max)
+            .max(1e-9);
+        let (y0, y1) = range(series.iter().flat_map(|s| s.2.iter().copied()));
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..t_end, y0..y1)
+            .map_err(err(what))?;
+        chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc(y_label)
+            .draw()
+            .map_err(err(what))?;
+        for (i, (name, t, v)) in series.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            chart
+                .draw_series(LineSeries::new(
+                    t.iter().copied().zip(v.iter().copied()),
+                    color,
+                ))
+                .map_err(err(what))?
+                .label(name.clone())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err(what))?;
+        root.present().map_err(err(what))?;
+    }
+    Ok(svg)
+}

@@ -1,6 +1,7 @@
 //! Command-line structure (clap) and what the subcommands share.
 
 mod analyse;
+mod campaign;
 mod import;
 mod inspect;
 mod simulate;
@@ -32,6 +33,8 @@ pub enum Command {
     Import(import::ImportArgs),
     /// Re-run the stochastic response on the rail of a recorded MCAP file.
     Analyse(analyse::AnalyseArgs),
+    /// Run a campaign of variants (parallel, shardable, resumable), or merge shards.
+    Campaign(campaign::CampaignArgs),
 }
 
 /// The scenario a command runs: defaults, then a file, then overrides.
@@ -197,6 +200,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Inspect(args) => inspect::run(args),
         Command::Import(args) => import::run(args),
         Command::Analyse(args) => analyse::run(args),
+        Command::Campaign(args) => campaign::run(args),
     }
 }
 

@@ -123,3 +123,25 @@ fn foxglove_layout_paths_exist() {
         assert!(schema["properties"].get(field).is_some(), "{path}");
     }
 }
+
+#[test]
+fn sample_campaigns_validate_and_expand() {
+    let v = jsonschema::validator_for(&load("campaign.schema.json")).unwrap();
+    for name in ["paper-studies.json"] {
+        let path = format!("{}/samples/{name}", env!("CARGO_MANIFEST_DIR"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let value: Value = serde_json::from_str(&text).unwrap();
+        let errors: Vec<String> = v.iter_errors(&value).map(|e| e.to_string()).collect();
+        assert!(errors.is_empty(), "{name}: {errors:?}");
+        let file = elevib::campaign::CampaignFile::parse(&text, name).unwrap();
+        let runs = file.expand(&Scenario::default(), name).unwrap();
+        for study in &file.studies {
+            for r in &study.runs {
+                assert!(
+                    runs.iter().any(|p| &p.name == r),
+                    "{name}: study run {r} does not exist"
+                );
+            }
+        }
+    }
+}

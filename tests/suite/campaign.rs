@@ -1,0 +1,206 @@
+//! Campaigns at the process boundary: shards, resume, kills, bad input.
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn elevib(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_elevib"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+fn manifest(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+fn runs(m: &Value) -> Vec<(String, String)> {
+    let mut v: Vec<(String, String)> = m["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["name"].as_str().unwrap().to_string(),
+                r["sha256"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+const SMALL: &str = r#"{
+  "name": "small",
+  "base": {"motion": {"duration": 0.6}},
+  "sweep": {"rail.scale": [1, 0.5], "shoe.model": ["nonlinear", "linear"]},
+  "runs": [{"name": "a"}, {"name": "mc", "set": {"montecarlo.samples": 40}}],
+  "studies": [{"title": "shoe", "kind": "shoe_law", "runs": ["a_rail.scale-1_shoe.model-nonlinear", "a_rail.scale-1_shoe.model-linear"]}]
+}"#;
+
+#[test]
+fn shards_together_equal_one_unsharded_run_and_resume_skips_done_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("c.json"), SMALL).unwrap();
+    let o = elevib(
+        &["campaign", "c.json", "-o", "whole", "--jobs", "2", "-q"],
+        d,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let whole = manifest(&d.join("whole/manifest.json"));
+    assert_eq!(runs(&whole).len(), 8);
+    let schema: Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas/manifest.schema.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let v = jsonschema::validator_for(&schema).unwrap();
+    let errors: Vec<String> = v
+        .iter_errors(&whole)
+        .map(|e| format!("{e} at {}", e.instance_path))
+        .collect();
+    assert!(errors.is_empty(), "{errors:?}");
+    let summary = std::fs::read_to_string(d.join("whole/summary.md")).unwrap();
+    assert!(
+        summary.contains("| a_rail.scale-0.5_shoe.model-linear |")
+            && summary.contains("compare-mean.svg"),
+        "{summary}"
+    );
+    assert!(d.join("whole/compare-sd.svg").exists());
+    // three shards in separate folders (separate machines), then merged
+    for i in 0..3 {
+        let shard = format!("{i}/3");
+        let out = format!("shard{i}");
+        let o = elevib(
+            &["campaign", "c.json", "-o", &out, "--shard", &shard, "-q"],
+            d,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let o = elevib(&["campaign", "merge", "shard0", "shard1", "shard2"], d);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let merged = manifest(&d.join("shard0/manifest.json"));
+    assert_eq!(runs(&merged), runs(&whole), "same names, same sha256");
+    for (name, _) in runs(&whole) {
+        let a = std::fs::read(d.join("whole").join(format!("{name}.mcap"))).unwrap();
+        let b = std::fs::read(d.join("shard0").join(format!("{name}.mcap"))).unwrap();
+        assert!(a == b, "{name} differs");
+    }
+    // resume: nothing to do; a damaged file is re-run
+    let o = elevib(&["campaign", "c.json", "-o", "whole", "-q"], d);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(out.contains("0 run, 8 already done"), "{out}");
+    std::fs::write(
+        d.join("whole/a_rail.scale-1_shoe.model-linear.mcap"),
+        b"damaged",
+    )
+    .unwrap();
+    let o = elevib(&["campaign", "c.json", "-o", "whole", "-q"], d);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(out.contains("1 run, 7 already done"), "{out}");
+    assert_eq!(
+        runs(&manifest(&d.join("whole/manifest.json"))),
+        runs(&whole)
+    );
+    // merging an incomplete set of shards is refused
+    let o = elevib(&["campaign", "merge", "shard1"], d);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("have no manifest"));
+}
+
+#[test]
+fn a_killed_campaign_leaves_no_partial_file_under_a_final_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("c.json"),
+        r#"{"runs": [{"name": "long", "set": {"montecarlo.samples": 400000}}]}"#,
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_elevib"))
+        .args(["campaign", "c.json", "-o", "out", "-q"])
+        .current_dir(d)
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run finished before it could be killed"
+    );
+    // SIGKILL: no cleanup code runs
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!d.join("out/long.mcap").exists());
+    assert!(!d.join("out/manifest.json").exists());
+}
+
+#[test]
+fn bad_campaigns_are_refused_before_any_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for (text, args, needle) in [
+        (
+            r#"{"sweep": {"car.mass": [1, 2]}}"#,
+            &[][..],
+            "unknown key `car.mass`",
+        ),
+        (
+            r#"{"sweep": {"rail.scale": []}}"#,
+            &[],
+            "`rail.scale` has no values",
+        ),
+        (
+            r#"{"sweep": {"rail.scale": [1]}}"#,
+            &["--shard", "3/3"],
+            "not of the form i/N",
+        ),
+        (
+            r#"{"sweep": {"rail.scale": [1]}}"#,
+            &["--shard", "x"],
+            "not of the form i/N",
+        ),
+        (r#"{"sweep": {"rail.scale": [-1]}}"#, &[], "rail.scale"),
+        (r#"{"base": "missing.json"}"#, &[], "missing.json"),
+    ] {
+        std::fs::write(d.join("c.json"), text).unwrap();
+        let mut all = vec!["campaign", "c.json", "-o", "out"];
+        all.extend_from_slice(args);
+        let o = elevib(&all, d);
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(1), "{text}: {err}");
+        assert!(err.contains(needle), "{text}: `{needle}` not in {err}");
+        assert!(!d.join("out").exists(), "{text}: ran something");
+    }
+}
+
+#[test]
+fn a_failing_run_is_reported_and_the_others_go_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // h = 1e308 passes validation but overflows a = ẍ − h·θ̈ to infinity,
+    // which the recorder refuses (NaN/∞ never become a silent null).
+    std::fs::write(
+        d.join("c.json"),
+        r#"{"base": {"motion": {"duration": 0.3}}, "runs": [{"name": "ok"}, {"name": "overflow", "set": {"car.observation_height": 1e308}}, {"name": "ok2", "set": {"rail.scale": 0.5}}]}"#,
+    )
+    .unwrap();
+    let o = elevib(&["campaign", "c.json", "-o", "out", "-q"], d);
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("run `overflow` failed") && err.contains("not a finite number"),
+        "{err}"
+    );
+    let m = manifest(&d.join("out/manifest.json"));
+    assert_eq!(
+        runs(&m).iter().map(|r| r.0.as_str()).collect::<Vec<_>>(),
+        ["ok", "ok2"]
+    );
+    assert_eq!(m["failures"][0]["name"], "overflow");
+    assert!(d.join("out/ok2.mcap").exists() && !d.join("out/overflow.mcap").exists());
+}
