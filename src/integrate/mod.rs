@@ -47,25 +47,41 @@ where
     pub a: OVector<f64, D>,
 }
 
-/// A linear second-order system ready to step with a fixed dt.
-pub struct Integrator<D: Dim>
+/// The matrices of `M ü + C u̇ + K u = R` as operators: what a scheme needs
+/// of a system, whether it is stored densely or in some structure.
+pub trait Operators<D: Dim>
+where
+    DefaultAllocator: Allocator<D>,
+{
+    /// The dimension (as nalgebra's shape type).
+    fn shape(&self) -> D;
+    /// `out += alpha·M·x`.
+    fn mul_m(&self, alpha: f64, x: &OVector<f64, D>, out: &mut OVector<f64, D>);
+    /// `out += alpha·C·x`.
+    fn mul_c(&self, alpha: f64, x: &OVector<f64, D>, out: &mut OVector<f64, D>);
+    /// `out += alpha·K·x`.
+    fn mul_k(&self, alpha: f64, x: &OVector<f64, D>, out: &mut OVector<f64, D>);
+    /// Prepare solves with the effective stiffness `K + c0·M + c1·C`.
+    fn prepare_effective(&mut self, c0: f64, c1: f64, dt: f64) -> Result<(), IntegrateError>;
+    /// `b ← (K + c0·M + c1·C)⁻¹ b`.
+    fn solve_effective(&mut self, b: &mut OVector<f64, D>);
+    /// `b ← M⁻¹ b` (used once, for the initial acceleration).
+    fn solve_mass(&self, b: &mut OVector<f64, D>);
+}
+
+/// A system stored as dense matrices, solved by Cholesky factorisation.
+pub struct Dense<D: Dim>
 where
     DefaultAllocator: Allocator<D, D> + Allocator<D>,
 {
-    scheme: Scheme,
-    dt: f64,
     m: OMatrix<f64, D, D>,
     c: OMatrix<f64, D, D>,
     k: OMatrix<f64, D, D>,
-    effective: Cholesky<f64, D>,
     mass: Cholesky<f64, D>,
-    /// Scheme constants; see `new`.
-    coef: [f64; 9],
-    rhs: OVector<f64, D>,
-    work: OVector<f64, D>,
+    effective: Option<Cholesky<f64, D>>,
 }
 
-impl<D: Dim> Integrator<D>
+impl<D: Dim> Dense<D>
 where
     DefaultAllocator: Allocator<D, D> + Allocator<D>,
 {
@@ -74,9 +90,86 @@ where
         m: OMatrix<f64, D, D>,
         c: OMatrix<f64, D, D>,
         k: OMatrix<f64, D, D>,
+    ) -> Result<Self, IntegrateError> {
+        let mass = Cholesky::new(m.clone()).ok_or(IntegrateError::SingularMass)?;
+        Ok(Self {
+            m,
+            c,
+            k,
+            mass,
+            effective: None,
+        })
+    }
+}
+
+impl<D: Dim> Operators<D> for Dense<D>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D>,
+{
+    fn shape(&self) -> D {
+        self.m.shape_generic().0
+    }
+    fn mul_m(&self, alpha: f64, x: &OVector<f64, D>, out: &mut OVector<f64, D>) {
+        out.gemv(alpha, &self.m, x, 1.0);
+    }
+    fn mul_c(&self, alpha: f64, x: &OVector<f64, D>, out: &mut OVector<f64, D>) {
+        out.gemv(alpha, &self.c, x, 1.0);
+    }
+    fn mul_k(&self, alpha: f64, x: &OVector<f64, D>, out: &mut OVector<f64, D>) {
+        out.gemv(alpha, &self.k, x, 1.0);
+    }
+    fn prepare_effective(&mut self, c0: f64, c1: f64, dt: f64) -> Result<(), IntegrateError> {
+        let k_hat = &self.k + &self.m * c0 + &self.c * c1;
+        self.effective =
+            Some(Cholesky::new(k_hat).ok_or(IntegrateError::SingularEffectiveStiffness { dt })?);
+        Ok(())
+    }
+    fn solve_effective(&mut self, b: &mut OVector<f64, D>) {
+        self.effective
+            .as_ref()
+            .expect("prepared by Integrator::with_system")
+            .solve_mut(b);
+    }
+    fn solve_mass(&self, b: &mut OVector<f64, D>) {
+        self.mass.solve_mut(b);
+    }
+}
+
+/// A linear second-order system ready to step with a fixed dt.
+pub struct Integrator<D: Dim, S = Dense<D>>
+where
+    DefaultAllocator: Allocator<D>,
+{
+    scheme: Scheme,
+    dt: f64,
+    system: S,
+    /// Scheme constants; see `with_system`.
+    coef: [f64; 9],
+    rhs: OVector<f64, D>,
+    work: OVector<f64, D>,
+}
+
+impl<D: Dim> Integrator<D, Dense<D>>
+where
+    DefaultAllocator: Allocator<D, D> + Allocator<D>,
+{
+    /// A dense system: `m`, `c`, `k` symmetric, `m` positive definite.
+    pub fn new(
+        m: OMatrix<f64, D, D>,
+        c: OMatrix<f64, D, D>,
+        k: OMatrix<f64, D, D>,
         dt: f64,
         scheme: Scheme,
     ) -> Result<Self, IntegrateError> {
+        Self::with_system(Dense::new(m, c, k)?, dt, scheme)
+    }
+}
+
+impl<D: Dim, S: Operators<D>> Integrator<D, S>
+where
+    DefaultAllocator: Allocator<D>,
+{
+    pub fn with_system(mut system: S, dt: f64, scheme: Scheme) -> Result<Self, IntegrateError> {
         let coef = match scheme {
             Scheme::Wilson { theta } => {
                 let tau = theta * dt;
@@ -106,28 +199,25 @@ where
                 0.0,
             ],
         };
-        let k_hat = &k + &m * coef[0] + &c * coef[1];
-        let effective =
-            Cholesky::new(k_hat).ok_or(IntegrateError::SingularEffectiveStiffness { dt })?;
-        let mass = Cholesky::new(m.clone()).ok_or(IntegrateError::SingularMass)?;
-        let (rows, _) = m.shape_generic();
-        let zeros = OVector::<f64, D>::zeros_generic(rows, nalgebra::Const::<1>);
+        system.prepare_effective(coef[0], coef[1], dt)?;
+        let zeros = OVector::<f64, D>::zeros_generic(system.shape(), nalgebra::Const::<1>);
         Ok(Self {
             scheme,
             dt,
-            m,
-            c,
-            k,
-            effective,
-            mass,
+            system,
             coef,
             rhs: zeros.clone(),
             work: zeros,
         })
     }
 
+    /// The system being integrated.
+    pub fn system(&self) -> &S {
+        &self.system
+    }
+
     pub fn dim(&self) -> usize {
-        self.m.nrows()
+        self.rhs.len()
     }
 
     pub fn dt(&self) -> f64 {
@@ -143,9 +233,9 @@ where
         r0: &OVector<f64, D>,
     ) -> State<D> {
         let mut a = r0.clone();
-        a.gemv(-1.0, &self.c, &v0, 1.0);
-        a.gemv(-1.0, &self.k, &u0, 1.0);
-        self.mass.solve_mut(&mut a);
+        self.system.mul_c(-1.0, &v0, &mut a);
+        self.system.mul_k(-1.0, &u0, &mut a);
+        self.system.solve_mass(&mut a);
         State { u: u0, v: v0, a }
     }
 
@@ -166,12 +256,12 @@ where
                 self.work.copy_from(&s.u);
                 self.work.axpy(c[2], &s.v, c[0]);
                 self.work.axpy(2.0, &s.a, 1.0);
-                self.rhs.gemv(1.0, &self.m, &self.work, 1.0);
+                self.system.mul_m(1.0, &self.work, &mut self.rhs);
                 self.work.copy_from(&s.u);
                 self.work.axpy(2.0, &s.v, c[1]);
                 self.work.axpy(c[3], &s.a, 1.0);
-                self.rhs.gemv(1.0, &self.c, &self.work, 1.0);
-                self.effective.solve_mut(&mut self.rhs);
+                self.system.mul_c(1.0, &self.work, &mut self.rhs);
+                self.system.solve_effective(&mut self.rhs);
                 // rhs = u(t + θdt); a_new = a4(u_θ − u) + a5 v + a6 a
                 self.rhs.axpy(-1.0, &s.u, 1.0);
                 self.work.copy_from(&s.a);
@@ -191,12 +281,12 @@ where
                 self.work.copy_from(&s.u);
                 self.work.axpy(c[2], &s.v, c[0]);
                 self.work.axpy(c[3], &s.a, 1.0);
-                self.rhs.gemv(1.0, &self.m, &self.work, 1.0);
+                self.system.mul_m(1.0, &self.work, &mut self.rhs);
                 self.work.copy_from(&s.u);
                 self.work.axpy(c[4], &s.v, c[1]);
                 self.work.axpy(c[5], &s.a, 1.0);
-                self.rhs.gemv(1.0, &self.c, &self.work, 1.0);
-                self.effective.solve_mut(&mut self.rhs);
+                self.system.mul_c(1.0, &self.work, &mut self.rhs);
+                self.system.solve_effective(&mut self.rhs);
                 // a_new = c0 (u_new − u) − c2 v − c3 a
                 self.work.copy_from(&self.rhs);
                 self.work.axpy(-1.0, &s.u, 1.0);
@@ -215,8 +305,7 @@ where
     /// `z_{n+1} = T z_n + L0 r_n + L1 r_{n+1}`, found by stepping unit vectors.
     pub fn transition(&mut self) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
         let n = self.dim();
-        let (rows, _) = self.m.shape_generic();
-        let zero = OVector::<f64, D>::zeros_generic(rows, nalgebra::Const::<1>);
+        let zero = OVector::<f64, D>::zeros_generic(self.system.shape(), nalgebra::Const::<1>);
         let mut t = DMatrix::zeros(3 * n, 3 * n);
         let mut l0 = DMatrix::zeros(3 * n, n);
         let mut l1 = DMatrix::zeros(3 * n, n);

@@ -178,6 +178,11 @@ pub struct Response {
 }
 
 /// Acceleration of the observation point of one car under a generalized load.
+///
+/// The hot loop of Monte Carlo: the scheme's step is applied as its exact
+/// linear map on the stacked state, `z ← T z + L0 r_n + L1 r_{n+1}` (6×6 and
+/// 6×2, on the stack): the same scheme as `for_each_step`, with no solve and
+/// no allocation per step.
 pub fn observation_accel(
     car: &CarParameters,
     force_x: &[f64],
@@ -186,11 +191,62 @@ pub fn observation_accel(
     scheme: Scheme,
     dt: f64,
 ) -> Result<Vec<f64>, ModelError> {
-    let mut accel = Vec::with_capacity(force_x.len());
-    for_each_step(car, force_x, moment, scheme, dt, |s| {
-        accel.push(s.a[0] - h_obs * s.a[1])
-    })?;
+    let mut it = Integrator::new(car.mass(), car.damping(), car.stiffness(), dt, scheme)?;
+    let (t, l0, l1) = it.transition();
+    let t: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)]));
+    // Both load matrices act on (fx, mθ) pairs: fold them into one 6×4 map.
+    let l: [[f64; 4]; 6] =
+        std::array::from_fn(|i| [l0[(i, 0)], l0[(i, 1)], l1[(i, 0)], l1[(i, 1)]]);
+    let n = force_x.len();
+    let mut accel = Vec::with_capacity(n);
+    // at rest, acceleration M⁻¹ r_0 (M is diagonal)
+    let mut z = [0.0, 0.0, 0.0, 0.0, force_x[0] / car.m, moment[0] / car.j];
+    accel.push(z[4] - h_obs * z[5]);
+    for k in 1..n {
+        let r = [force_x[k - 1], moment[k - 1], force_x[k], moment[k]];
+        let mut next = [0.0; 6];
+        for (i, out) in next.iter_mut().enumerate() {
+            let row = &t[i];
+            let lr = &l[i];
+            *out = row[0] * z[0]
+                + row[1] * z[1]
+                + row[2] * z[2]
+                + row[3] * z[3]
+                + row[4] * z[4]
+                + row[5] * z[5]
+                + lr[0] * r[0]
+                + lr[1] * r[1]
+                + lr[2] * r[2]
+                + lr[3] * r[3];
+        }
+        z = next;
+        accel.push(z[4] - h_obs * z[5]);
+    }
     Ok(accel)
+}
+
+#[cfg(test)]
+#[test]
+fn the_transition_form_equals_the_stepped_scheme() {
+    let s = Scenario::default();
+    let m = Model::build(&s, None).unwrap();
+    let fast = observation_accel(
+        &m.car,
+        &m.excitation.force_x,
+        &m.excitation.moment,
+        -1.2,
+        m.scheme,
+        1e-3,
+    )
+    .unwrap();
+    let slow = m.deterministic_response().unwrap().accel;
+    let peak = slow.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    let worst = fast
+        .iter()
+        .zip(&slow)
+        .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+    // same linear map, different rounding order: agreement to ~1e-12 of the peak
+    assert!(worst < 1e-10 * peak, "{worst}");
 }
 
 /// Integrate one car under an excitation.

@@ -100,6 +100,7 @@ pub struct RunConfigMsg {
     pub basis_terms: u64,
     pub basis_variables: u64,
     pub basis_indices: Vec<u64>,
+    pub pce_recorded_terms: Vec<u64>,
     pub natural_frequencies_hz: Vec<f64>,
     pub dt: f64,
     pub steps: u64,
@@ -145,6 +146,9 @@ pub struct PceCoefficientsMsg {
     pub accel: Vec<f64>,
     pub x: Vec<f64>,
     pub theta: Vec<f64>,
+    pub accel_rest_energy: f64,
+    pub x_rest_energy: f64,
+    pub theta_rest_energy: f64,
 }
 
 /// `/response/acceleration`.

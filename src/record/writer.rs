@@ -127,6 +127,7 @@ pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions
             .flatten()
             .map(|&a| a as u64)
             .collect(),
+        pce_recorded_terms: result.pce.recorded.iter().map(|&a| a as u64).collect(),
         natural_frequencies_hz: model.car.natural_frequencies_hz().to_vec(),
         dt: s.solver.dt,
         steps: s.steps() as u64,
@@ -266,7 +267,7 @@ pub fn write_run<W: Write + Seek>(
     ch.write(&RAIL_PROFILE, 0.0, &rail_profile(model, &opts.rail_source))?;
     let e = &model.excitation;
     let law = &model.law;
-    let p = result.pce.terms;
+    let kept = result.pce.recorded.len();
     use crate::config::ShoeModel::{Linear, Nonlinear};
     for n in recorded_steps(e.t.len() - 1, opts.record_every) {
         let t = e.t[n];
@@ -290,15 +291,18 @@ pub fn write_run<W: Write + Seek>(
                 m_theta_nm: e.moment[n],
             },
         )?;
-        let slice = |v: &[f64]| v[n * p..(n + 1) * p].to_vec();
+        let pce = &result.pce;
         ch.write(
             &PCE_COEFFICIENTS,
             t,
             &PceCoefficientsMsg {
                 t,
-                accel: slice(&result.pce.accel),
-                x: slice(&result.pce.x),
-                theta: slice(&result.pce.theta),
+                accel: pce.accel.at(n, kept).to_vec(),
+                x: pce.x.at(n, kept).to_vec(),
+                theta: pce.theta.at(n, kept).to_vec(),
+                accel_rest_energy: pce.accel.rest_energy[n],
+                x_rest_energy: pce.x.rest_energy[n],
+                theta_rest_energy: pce.theta.rest_energy[n],
             },
         )?;
         ch.write(&RESPONSE_ACCELERATION, t, &acceleration(report, n))?;

@@ -142,21 +142,23 @@ impl CarExpansion {
     }
 }
 
-/// One term `G ⊗ B` of the extended operator; `g` holds (α, β, value).
+/// One sparse Galerkin matrix `G_e[α, β] = ⟨η^e ψ_α ψ_β⟩` (a monomial's pattern).
 #[derive(Debug, Clone, PartialEq)]
-pub struct OperatorTerm {
+pub struct Pattern {
     pub exponent: Vec<u8>,
-    pub g: Vec<(usize, usize, f64)>,
-    pub block: Matrix2<f64>,
+    /// (α, β, value), rows ascending.
+    pub entries: Vec<(u32, u32, f64)>,
 }
 
-/// The Galerkin-extended M, C, K as sums of Kronecker terms.
+/// The Galerkin-extended M, C, K as sums `Σ_e G_e ⊗ B_e`: each matrix is a
+/// list of (pattern index, 2×2 block); patterns are shared between M, C, K.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExtendedSystem {
     pub basis: Basis,
-    pub mass: Vec<OperatorTerm>,
-    pub damping: Vec<OperatorTerm>,
-    pub stiffness: Vec<OperatorTerm>,
+    pub patterns: Vec<Pattern>,
+    pub mass: Vec<(usize, Matrix2<f64>)>,
+    pub damping: Vec<(usize, Matrix2<f64>)>,
+    pub stiffness: Vec<(usize, Matrix2<f64>)>,
 }
 
 impl ExtendedSystem {
@@ -173,21 +175,32 @@ impl ExtendedSystem {
                     .collect()
             })
             .collect();
-        let project = |terms: &BTreeMap<Vec<u8>, Matrix2<f64>>| {
+        let mut exponents: Vec<Vec<u8>> = [&car.mass, &car.damping, &car.stiffness]
+            .iter()
+            .flat_map(|t| t.keys().cloned())
+            .collect();
+        exponents.sort();
+        exponents.dedup();
+        let lookup = IndexLookup::new(&basis);
+        let patterns: Vec<Pattern> = exponents
+            .iter()
+            .map(|e| Pattern {
+                exponent: e.clone(),
+                entries: galerkin_matrix(&basis, &lookup, &tables, e),
+            })
+            .collect();
+        let refer = |terms: &BTreeMap<Vec<u8>, Matrix2<f64>>| {
             terms
                 .iter()
-                .map(|(exponent, block)| OperatorTerm {
-                    exponent: exponent.clone(),
-                    g: galerkin_matrix(&basis, &tables, exponent),
-                    block: *block,
-                })
+                .map(|(e, block)| (exponents.binary_search(e).expect("collected above"), *block))
                 .collect()
         };
         Self {
-            mass: project(&car.mass),
-            damping: project(&car.damping),
-            stiffness: project(&car.stiffness),
-            basis: basis.clone(),
+            mass: refer(&car.mass),
+            damping: refer(&car.damping),
+            stiffness: refer(&car.stiffness),
+            patterns,
+            basis,
         }
     }
 
@@ -196,20 +209,65 @@ impl ExtendedSystem {
         2 * self.basis.len()
     }
 
+    /// Stored nonzeros of all patterns.
+    pub fn nonzeros(&self) -> usize {
+        self.patterns.iter().map(|p| p.entries.len()).sum()
+    }
+
     /// `Σ G ⊗ B` as a dense matrix (DOF index = 2·α + dof).
-    pub fn dense(&self, terms: &[OperatorTerm]) -> DMatrix<f64> {
+    pub fn dense(&self, terms: &[(usize, Matrix2<f64>)]) -> DMatrix<f64> {
         let n = self.dofs();
         let mut out = DMatrix::zeros(n, n);
-        for term in terms {
-            for &(a, b, g) in &term.g {
+        for (pattern, block) in terms {
+            for &(a, b, g) in &self.patterns[*pattern].entries {
+                let (a, b) = (a as usize, b as usize);
                 for i in 0..2 {
                     for j in 0..2 {
-                        out[(2 * a + i, 2 * b + j)] += g * term.block[(i, j)];
+                        out[(2 * a + i, 2 * b + j)] += g * block[(i, j)];
                     }
                 }
             }
         }
         out
+    }
+}
+
+/// Position of a multi-index in the basis.
+enum IndexLookup {
+    /// Tensor basis: mixed radix, last variable fastest.
+    Tensor {
+        radix: usize,
+        dims: usize,
+    },
+    Map(std::collections::HashMap<Vec<usize>, usize>),
+}
+
+impl IndexLookup {
+    fn new(basis: &Basis) -> Self {
+        match basis.kind {
+            crate::config::BasisKind::Tensor => IndexLookup::Tensor {
+                radix: basis.order + 1,
+                dims: basis.dims(),
+            },
+            crate::config::BasisKind::Total => IndexLookup::Map(
+                basis
+                    .indices
+                    .iter()
+                    .enumerate()
+                    .map(|(i, a)| (a.clone(), i))
+                    .collect(),
+            ),
+        }
+    }
+
+    fn find(&self, beta: &[usize]) -> Option<usize> {
+        match self {
+            IndexLookup::Tensor { radix, dims } => {
+                debug_assert_eq!(beta.len(), *dims);
+                Some(beta.iter().fold(0, |acc, &b| acc * radix + b))
+            }
+            IndexLookup::Map(m) => m.get(beta).copied(),
+        }
     }
 }
 
@@ -232,64 +290,340 @@ pub fn galerkin_table(family: Family, order: usize, e: usize, points: usize) -> 
     t
 }
 
-/// Entries of G_e above a relative threshold (exact zeros come back from
-/// quadrature as ~1e-17).
+/// Nonzeros of G_e. The univariate tables are banded (⟨η^e ψ_a ψ_b⟩ = 0 for
+/// |a − b| > e), so row α has candidates β_i ∈ [α_i − e_i, α_i + e_i] only;
+/// entries below 1e-13 are the quadrature's rendering of exact zeros.
 fn galerkin_matrix(
     basis: &Basis,
+    lookup: &IndexLookup,
     tables: &[Vec<DMatrix<f64>>],
     exponent: &[u8],
-) -> Vec<(usize, usize, f64)> {
+) -> Vec<(u32, u32, f64)> {
+    let order = basis.order;
+    let dims = basis.dims();
     let mut out = Vec::new();
+    let mut beta = vec![0usize; dims];
     for (a, alpha) in basis.indices.iter().enumerate() {
-        for (b, beta) in basis.indices.iter().enumerate() {
+        let lo: Vec<usize> = (0..dims)
+            .map(|v| alpha[v].saturating_sub(exponent[v] as usize))
+            .collect();
+        let hi: Vec<usize> = (0..dims)
+            .map(|v| (alpha[v] + exponent[v] as usize).min(order))
+            .collect();
+        beta.copy_from_slice(&lo);
+        loop {
             let mut g = 1.0;
-            for (v, table) in tables.iter().enumerate() {
-                g *= table[exponent[v] as usize][(alpha[v], beta[v])];
-                if g.abs() < 1e-13 {
-                    g = 0.0;
+            for v in 0..dims {
+                g *= tables[v][exponent[v] as usize][(alpha[v], beta[v])];
+            }
+            if g.abs() >= 1e-13
+                && let Some(b) = lookup.find(&beta)
+            {
+                out.push((a as u32, b as u32, g));
+            }
+            // odometer over the candidate box
+            let mut v = dims;
+            loop {
+                if v == 0 {
                     break;
                 }
+                v -= 1;
+                if beta[v] < hi[v] {
+                    beta[v] += 1;
+                    break;
+                }
+                beta[v] = lo[v];
             }
-            if g != 0.0 {
-                out.push((a, b, g));
+            if v == 0 && beta == lo {
+                break;
             }
         }
     }
+    out.sort_by_key(|&(a, b, _)| (a, b));
     out
 }
 
-/// Expansion coefficients of the response at every time step.
+/// The extended system kept in its structure: `Σ G_e ⊗ B_e` applied from
+/// the sparse patterns, the effective stiffness solved by preconditioned
+/// conjugate gradients (block-diagonal preconditioner, warm start from the
+/// previous step). Never forms an (nP)² matrix.
+pub struct Structured {
+    system: ExtendedSystem,
+    /// Effective stiffness `K + c0 M + c1 C` as (pattern, block).
+    effective: Vec<(usize, Matrix2<f64>)>,
+    /// Inverses of the 2×2 diagonal blocks of the effective stiffness and of M.
+    effective_precond: Vec<Matrix2<f64>>,
+    mass_precond: Vec<Matrix2<f64>>,
+    guess: DVector<f64>,
+    work: [DVector<f64>; 4],
+    /// Relative residual at which PCG stops.
+    pub tolerance: f64,
+    /// Largest number of PCG iterations any solve took.
+    pub max_iterations: usize,
+    pub total_iterations: usize,
+    pub solves: usize,
+}
+
+fn apply(
+    system: &ExtendedSystem,
+    terms: &[(usize, Matrix2<f64>)],
+    alpha: f64,
+    x: &DVector<f64>,
+    out: &mut DVector<f64>,
+) {
+    let (xs, os) = (x.as_slice(), out.as_mut_slice());
+    for (pattern, block) in terms {
+        let b = block * alpha;
+        for &(r, c, g) in &system.patterns[*pattern].entries {
+            let (r, c) = (2 * r as usize, 2 * c as usize);
+            let (x0, x1) = (g * xs[c], g * xs[c + 1]);
+            os[r] += b[(0, 0)] * x0 + b[(0, 1)] * x1;
+            os[r + 1] += b[(1, 0)] * x0 + b[(1, 1)] * x1;
+        }
+    }
+}
+
+fn diagonal_block_inverses(
+    system: &ExtendedSystem,
+    terms: &[(usize, Matrix2<f64>)],
+) -> Option<Vec<Matrix2<f64>>> {
+    let mut diag = vec![Matrix2::zeros(); system.basis.len()];
+    for (pattern, block) in terms {
+        for &(r, c, g) in &system.patterns[*pattern].entries {
+            if r == c {
+                diag[r as usize] += block * g;
+            }
+        }
+    }
+    diag.into_iter().map(|d| d.try_inverse()).collect()
+}
+
+impl Structured {
+    pub fn new(system: ExtendedSystem) -> Result<Self, crate::integrate::IntegrateError> {
+        let n = system.dofs();
+        let mass_precond = diagonal_block_inverses(&system, &system.mass)
+            .ok_or(crate::integrate::IntegrateError::SingularMass)?;
+        Ok(Self {
+            effective: Vec::new(),
+            effective_precond: Vec::new(),
+            mass_precond,
+            guess: DVector::zeros(n),
+            work: std::array::from_fn(|_| DVector::zeros(n)),
+            tolerance: 1e-13,
+            max_iterations: 0,
+            total_iterations: 0,
+            solves: 0,
+            system,
+        })
+    }
+
+    /// Solve `A x = b` (A given by its terms) by PCG from `x`; returns iterations.
+    fn pcg(
+        system: &ExtendedSystem,
+        terms: &[(usize, Matrix2<f64>)],
+        precond: &[Matrix2<f64>],
+        b: &DVector<f64>,
+        x: &mut DVector<f64>,
+        work: &mut [DVector<f64>; 4],
+        tolerance: f64,
+    ) -> usize {
+        let [r, z, p, ap] = work;
+        let precondition = |r: &DVector<f64>, z: &mut DVector<f64>| {
+            for (i, m) in precond.iter().enumerate() {
+                let (a, b) = (r[2 * i], r[2 * i + 1]);
+                z[2 * i] = m[(0, 0)] * a + m[(0, 1)] * b;
+                z[2 * i + 1] = m[(1, 0)] * a + m[(1, 1)] * b;
+            }
+        };
+        r.copy_from(b);
+        apply(system, terms, -1.0, x, r);
+        let b_norm = b.norm().max(f64::MIN_POSITIVE);
+        if r.norm() <= tolerance * b_norm {
+            return 0;
+        }
+        precondition(r, z);
+        p.copy_from(z);
+        let mut rz = r.dot(z);
+        for it in 1..=10 * b.len().max(10) {
+            ap.fill(0.0);
+            apply(system, terms, 1.0, p, ap);
+            let step = rz / p.dot(ap);
+            x.axpy(step, p, 1.0);
+            r.axpy(-step, ap, 1.0);
+            if r.norm() <= tolerance * b_norm {
+                return it;
+            }
+            precondition(r, z);
+            let rz_next = r.dot(z);
+            p.axpy(1.0, z, rz_next / rz);
+            rz = rz_next;
+        }
+        10 * b.len().max(10)
+    }
+
+    pub fn mean_iterations(&self) -> f64 {
+        self.total_iterations as f64 / self.solves.max(1) as f64
+    }
+}
+
+impl crate::integrate::Operators<nalgebra::Dyn> for Structured {
+    fn shape(&self) -> nalgebra::Dyn {
+        nalgebra::Dyn(self.system.dofs())
+    }
+    fn mul_m(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
+        apply(&self.system, &self.system.mass, alpha, x, out);
+    }
+    fn mul_c(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
+        apply(&self.system, &self.system.damping, alpha, x, out);
+    }
+    fn mul_k(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
+        apply(&self.system, &self.system.stiffness, alpha, x, out);
+    }
+    fn prepare_effective(
+        &mut self,
+        c0: f64,
+        c1: f64,
+        dt: f64,
+    ) -> Result<(), crate::integrate::IntegrateError> {
+        let mut blocks: BTreeMap<usize, Matrix2<f64>> = BTreeMap::new();
+        for (terms, scale) in [
+            (&self.system.stiffness, 1.0),
+            (&self.system.mass, c0),
+            (&self.system.damping, c1),
+        ] {
+            for (pattern, block) in terms {
+                *blocks.entry(*pattern).or_insert_with(Matrix2::zeros) += block * scale;
+            }
+        }
+        self.effective = blocks.into_iter().collect();
+        self.effective_precond = diagonal_block_inverses(&self.system, &self.effective)
+            .ok_or(crate::integrate::IntegrateError::SingularEffectiveStiffness { dt })?;
+        Ok(())
+    }
+    fn solve_effective(&mut self, b: &mut DVector<f64>) {
+        let mut x = std::mem::replace(&mut self.guess, DVector::zeros(0));
+        let it = Self::pcg(
+            &self.system,
+            &self.effective,
+            &self.effective_precond,
+            b,
+            &mut x,
+            &mut self.work,
+            self.tolerance,
+        );
+        self.max_iterations = self.max_iterations.max(it);
+        self.total_iterations += it;
+        self.solves += 1;
+        b.copy_from(&x);
+        self.guess = x;
+    }
+    fn solve_mass(&self, b: &mut DVector<f64>) {
+        let mut x = DVector::zeros(b.len());
+        let mut work = std::array::from_fn(|_| DVector::zeros(b.len()));
+        Self::pcg(
+            &self.system,
+            &self.system.mass,
+            &self.mass_precond,
+            b,
+            &mut x,
+            &mut work,
+            self.tolerance,
+        );
+        b.copy_from(&x);
+    }
+}
+
+/// Above this many DOF the extended system is integrated in its structure
+/// (PCG); below it a dense Cholesky factorisation is faster.
+pub const DENSE_MAX_DOFS: usize = 256;
+
+/// Most coefficients kept per step and quantity; larger bases keep the
+/// terms of lowest total degree and the energy of the rest (so the SD can
+/// still be rebuilt from a recording).
+pub const MAX_RECORDED_TERMS: usize = 64;
+
+/// Basis positions kept: all when there are few, else the lowest total degrees.
+pub fn recorded_terms(basis: &Basis) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..basis.len()).collect();
+    order.sort_by_key(|&i| (basis.indices[i].iter().sum::<usize>(), i));
+    order.truncate(MAX_RECORDED_TERMS);
+    order.sort_unstable();
+    order
+}
+
+/// Statistics and kept coefficients of one response quantity, every step.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CoefficientHistory {
+    /// Kept coefficients, `[step][k]` flattened (k over `PceResponse::recorded`).
+    pub recorded: Vec<f64>,
+    /// Σ a_α² over the non-mean terms not kept (0 when all are kept).
+    pub rest_energy: Vec<f64>,
+    /// a_0.
+    pub mean: Vec<f64>,
+    /// √(Σ_{α≠0} a_α²).
+    pub sd: Vec<f64>,
+}
+
+impl CoefficientHistory {
+    fn with_capacity(steps: usize, kept: usize) -> Self {
+        Self {
+            recorded: Vec::with_capacity(steps * kept),
+            rest_energy: Vec::with_capacity(steps),
+            mean: Vec::with_capacity(steps),
+            sd: Vec::with_capacity(steps),
+        }
+    }
+
+    /// Add one step: `coefficient(α)` for every α.
+    fn push(
+        &mut self,
+        terms: usize,
+        keep: &[bool],
+        recorded: &[usize],
+        coefficient: impl Fn(usize) -> f64,
+    ) {
+        let (mut energy, mut rest) = (0.0, 0.0);
+        for (a, &kept) in keep.iter().enumerate().take(terms).skip(1) {
+            let c = coefficient(a);
+            energy += c * c;
+            if !kept {
+                rest += c * c;
+            }
+        }
+        self.mean.push(coefficient(0));
+        self.sd.push(energy.sqrt());
+        self.rest_energy.push(rest);
+        self.recorded
+            .extend(recorded.iter().map(|&a| coefficient(a)));
+    }
+
+    /// The kept coefficients of step n.
+    pub fn at(&self, n: usize, kept: usize) -> &[f64] {
+        &self.recorded[n * kept..(n + 1) * kept]
+    }
+}
+
+/// The expansion of the response at every time step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PceResponse {
     /// Number of basis terms P.
     pub terms: usize,
-    /// Observation acceleration coefficients, `[step][α]` flattened (m/s²).
-    pub accel: Vec<f64>,
-    /// Lateral displacement coefficients (m).
-    pub x: Vec<f64>,
-    /// Rotation coefficients (rad).
-    pub theta: Vec<f64>,
-    /// Coefficients of ẍ and θ̈.
-    pub xdd: Vec<f64>,
-    pub thetadd: Vec<f64>,
+    /// Basis positions whose coefficients are kept.
+    pub recorded: Vec<usize>,
+    /// Observation acceleration (m/s²).
+    pub accel: CoefficientHistory,
+    /// Lateral displacement (m).
+    pub x: CoefficientHistory,
+    /// Rotation (rad).
+    pub theta: CoefficientHistory,
+    /// Means of ẍ (m/s²) and θ̈ (rad/s²).
+    pub mean_xdd: Vec<f64>,
+    pub mean_thetadd: Vec<f64>,
 }
 
 impl PceResponse {
     pub fn steps(&self) -> usize {
-        self.accel.len() / self.terms
-    }
-
-    /// Mean (the α = 0 coefficient) of a coefficient history.
-    pub fn mean_of(&self, coeffs: &[f64]) -> Vec<f64> {
-        coeffs.chunks(self.terms).map(|c| c[0]).collect()
-    }
-
-    /// SD (root sum of squares of the α ≠ 0 coefficients).
-    pub fn sd_of(&self, coeffs: &[f64]) -> Vec<f64> {
-        coeffs
-            .chunks(self.terms)
-            .map(|c| c[1..].iter().map(|v| v * v).sum::<f64>().sqrt())
-            .collect()
+        self.accel.mean.len()
     }
 }
 
@@ -303,41 +637,99 @@ pub fn solve(
     dt: f64,
     scheme: Scheme,
 ) -> Result<PceResponse, ModelError> {
-    let mut it = Integrator::new(
-        system.dense(&system.mass),
-        system.dense(&system.damping),
-        system.dense(&system.stiffness),
-        dt,
-        scheme,
-    )?;
-    let p = system.basis.len();
-    let n = system.dofs();
-    let load = |k: usize| {
-        let mut r = DVector::zeros(n);
-        r[0] = force_x[k];
-        r[1] = moment[k];
-        r
+    solve_with(system, force_x, moment, h_obs, dt, scheme, Assembly::Auto)
+}
+
+/// How the extended system is stored and solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Assembly {
+    /// Dense up to `DENSE_MAX_DOFS`, structured above.
+    Auto,
+    Dense,
+    Structured,
+}
+
+/// `solve` with a chosen assembly.
+pub fn solve_with(
+    system: &ExtendedSystem,
+    force_x: &[f64],
+    moment: &[f64],
+    h_obs: f64,
+    dt: f64,
+    scheme: Scheme,
+    assembly: Assembly,
+) -> Result<PceResponse, ModelError> {
+    let dense = match assembly {
+        Assembly::Auto => system.dofs() <= DENSE_MAX_DOFS,
+        Assembly::Dense => true,
+        Assembly::Structured => false,
     };
+    if dense {
+        let it = Integrator::new(
+            system.dense(&system.mass),
+            system.dense(&system.damping),
+            system.dense(&system.stiffness),
+            dt,
+            scheme,
+        )?;
+        integrate_extended(
+            it,
+            system.basis.len(),
+            recorded_terms(&system.basis),
+            force_x,
+            moment,
+            h_obs,
+        )
+    } else {
+        let it = Integrator::with_system(Structured::new(system.clone())?, dt, scheme)?;
+        integrate_extended(
+            it,
+            system.basis.len(),
+            recorded_terms(&system.basis),
+            force_x,
+            moment,
+            h_obs,
+        )
+    }
+}
+
+fn integrate_extended<S: crate::integrate::Operators<nalgebra::Dyn>>(
+    mut it: Integrator<nalgebra::Dyn, S>,
+    p: usize,
+    recorded: Vec<usize>,
+    force_x: &[f64],
+    moment: &[f64],
+    h_obs: f64,
+) -> Result<PceResponse, ModelError> {
+    let n = 2 * p;
     let steps = force_x.len();
+    let kept = recorded.len();
+    let mut keep = vec![false; p];
+    for &a in &recorded {
+        keep[a] = true;
+    }
     let mut out = PceResponse {
         terms: p,
-        accel: Vec::with_capacity(steps * p),
-        x: Vec::with_capacity(steps * p),
-        theta: Vec::with_capacity(steps * p),
-        xdd: Vec::with_capacity(steps * p),
-        thetadd: Vec::with_capacity(steps * p),
+        accel: CoefficientHistory::with_capacity(steps, kept),
+        x: CoefficientHistory::with_capacity(steps, kept),
+        theta: CoefficientHistory::with_capacity(steps, kept),
+        mean_xdd: Vec::with_capacity(steps),
+        mean_thetadd: Vec::with_capacity(steps),
+        recorded,
     };
     let mut record = |s: &crate::integrate::State<nalgebra::Dyn>| {
-        for a in 0..p {
-            out.x.push(s.u[2 * a]);
-            out.theta.push(s.u[2 * a + 1]);
-            out.xdd.push(s.a[2 * a]);
-            out.thetadd.push(s.a[2 * a + 1]);
-            out.accel.push(s.a[2 * a] - h_obs * s.a[2 * a + 1]);
-        }
+        let rec = &out.recorded;
+        out.accel
+            .push(p, &keep, rec, |a| s.a[2 * a] - h_obs * s.a[2 * a + 1]);
+        out.x.push(p, &keep, rec, |a| s.u[2 * a]);
+        out.theta.push(p, &keep, rec, |a| s.u[2 * a + 1]);
+        out.mean_xdd.push(s.a[0]);
+        out.mean_thetadd.push(s.a[1]);
     };
-    let mut r_now = load(0);
-    let mut r_next = load(0);
+    let mut r_now = DVector::zeros(n);
+    r_now[0] = force_x[0];
+    r_now[1] = moment[0];
+    let mut r_next = r_now.clone();
     let mut state = it.rest(&r_now);
     record(&state);
     for k in 1..steps {

@@ -75,8 +75,8 @@ pub fn analyse(
         None => (&model.excitation.force_x, &model.excitation.moment),
     };
     let pce = solve(&system, fx, mt, h, dt, model.scheme)?;
-    let mean = pce.mean_of(&pce.accel);
-    let sd_param = pce.sd_of(&pce.accel);
+    let mean = pce.accel.mean.clone();
+    let sd_param = pce.accel.sd.clone();
     let sd_exc = match &chaos {
         Some(c) => process::excitation_variance(model, &vars, c)?
             .into_iter()
@@ -121,8 +121,8 @@ pub fn analyse(
     Ok(StochasticResult {
         variables: vars,
         basis: system.basis.clone(),
-        mean_xdd: pce.mean_of(&pce.xdd),
-        mean_thetadd: pce.mean_of(&pce.thetadd),
+        mean_xdd: pce.mean_xdd.clone(),
+        mean_thetadd: pce.mean_thetadd.clone(),
         pce,
         mean,
         sd,

@@ -61,10 +61,10 @@ impl Accumulator {
 
     pub fn push(&mut self, x: &[f64]) {
         self.n += 1;
-        let n = self.n as f64;
+        let inv_n = 1.0 / self.n as f64;
         for ((m, s), &v) in self.mean.iter_mut().zip(&mut self.m2).zip(x) {
             let d = v - *m;
-            *m += d / n;
+            *m += d * inv_n;
             *s += d * (v - *m);
         }
     }

@@ -217,3 +217,124 @@ fn other_families_against_monte_carlo() {
     // 4000 samples: MC SE of the SD ≈ 1.1 % of it; allow 3 %
     assert!(a.mean_relative < 0.005 && a.sd_relative < 0.03, "{a:?}");
 }
+
+/// The structured operator (sparse Σ G ⊗ B, PCG) integrates the same system
+/// as the dense factorisation: 4 random variables, total degree 3 (35 terms).
+#[test]
+fn structured_and_dense_extended_systems_agree() {
+    use elevib::stochastic::galerkin::{Assembly, extended_system, solve_with};
+    let s = Scenario::default()
+        .with_overrides(&[
+            "random.m.cv=0.05",
+            "random.k.dist=uniform",
+            "random.k.cv=0.1",
+            "pce.basis=total",
+            "motion.duration=1.5",
+        ])
+        .unwrap();
+    s.validate().unwrap();
+    let model = Model::build(&s, None).unwrap();
+    let vars = random_variables(&s);
+    let system = extended_system(s.car.means(), &vars, &s.pce);
+    assert_eq!(system.basis.len(), 35);
+    // the Kronecker patterns reproduce the dense Galerkin matrices exactly
+    let e = &model.excitation;
+    let run = |a| solve_with(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme, a).unwrap();
+    let (dense, structured) = (run(Assembly::Dense), run(Assembly::Structured));
+    assert_eq!(dense.recorded.len(), 35, "every term kept below 64");
+    let (a, b) = (&dense.accel.recorded, &structured.accel.recorded);
+    let peak = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let worst = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    // PCG stops at a relative residual of 1e-13; the histories agree to ~1e-10
+    assert!(worst < 1e-9 * peak, "worst {worst} of peak {peak}");
+}
+
+/// The sparse patterns equal a brute-force projection by tensor Gauss
+/// quadrature of the same polynomial matrix.
+#[test]
+fn sparse_galerkin_patterns_match_brute_force_quadrature() {
+    use elevib::stochastic::galerkin::extended_system;
+    let s = Scenario::default()
+        .with_overrides(&[
+            "random.k.cv=0.1",
+            "random.c.dist=exponential",
+            "random.c.cv=0.2",
+            "pce.order=2",
+        ])
+        .unwrap();
+    let vars = random_variables(&s);
+    let system = extended_system(s.car.means(), &vars, &s.pce);
+    let k = system.dense(&system.stiffness);
+    // brute force: E[ψ_α K(ξ) ψ_β] by a 6-point rule per variable
+    let rules: Vec<_> = vars.iter().map(|v| v.family.gauss(6)).collect();
+    let n = system.basis.len();
+    let mut brute = DMatrix::<f64>::zeros(2 * n, 2 * n);
+    let mut idx = vec![0usize; vars.len()];
+    loop {
+        let (mut w, mut xi) = (1.0, vec![0.0; vars.len()]);
+        for (v, &i) in idx.iter().enumerate() {
+            w *= rules[v].weights[i];
+            xi[v] = rules[v].nodes[i];
+        }
+        let mut p = s.car.means();
+        for (v, &x) in vars.iter().zip(&xi) {
+            p[v.parameter] = v.value(x);
+        }
+        let kk = elevib::model::car::CarParameters::from_array(p).stiffness();
+        let psi = system.basis.evaluate(&xi);
+        for a in 0..n {
+            for b in 0..n {
+                for i in 0..2 {
+                    for j in 0..2 {
+                        brute[(2 * a + i, 2 * b + j)] += w * psi[a] * psi[b] * kk[(i, j)];
+                    }
+                }
+            }
+        }
+        let mut v = 0;
+        while v < idx.len() {
+            idx[v] += 1;
+            if idx[v] < 6 {
+                break;
+            }
+            idx[v] = 0;
+            v += 1;
+        }
+        if v == idx.len() {
+            break;
+        }
+    }
+    let diff = (&k - &brute).abs().max();
+    assert!(diff < 1e-9 * brute.abs().max(), "max |Δ| = {diff}");
+}
+
+/// A large basis keeps 64 coefficients per step plus the energy of the rest,
+/// from which the SD is rebuilt exactly.
+#[test]
+fn large_bases_keep_leading_terms_and_the_rest_energy() {
+    let r = run(&["random.k.cv=0.05", "pce.order=4", "motion.duration=0.5"]);
+    let pce = &r.pce;
+    assert_eq!(pce.terms, 125);
+    assert_eq!(pce.recorded.len(), 64);
+    assert_eq!(pce.recorded[0], 0, "the mean is always kept");
+    let degree = |i: usize| r.basis.indices[i].iter().sum::<usize>();
+    let kept_max = pce.recorded.iter().map(|&i| degree(i)).max().unwrap();
+    let left_min = (0..125)
+        .filter(|i| !pce.recorded.contains(i))
+        .map(degree)
+        .min()
+        .unwrap();
+    assert!(kept_max <= left_min, "lowest degrees first");
+    for n in (0..pce.steps()).step_by(50) {
+        let kept = pce.accel.at(n, 64);
+        let energy: f64 = kept[1..].iter().map(|a| a * a).sum::<f64>() + pce.accel.rest_energy[n];
+        let sd = pce.accel.sd[n];
+        assert!(
+            (energy.sqrt() - sd).abs() <= 1e-12 * sd.max(1e-300),
+            "step {n}"
+        );
+    }
+}
