@@ -46,19 +46,24 @@ pub struct RecordOptions {
 }
 
 /// JSON bytes of a message; a NaN or infinity (which serde_json would write
-/// as `null`) is an error naming the field.
+/// as `null`) is an error naming the field. A null value always shows as the
+/// bytes `null`, so only a message containing them (a non-finite number, or
+/// text such as the scenario inside `scenario_json`) is walked as a JSON tree
+/// to tell the two apart and name the field.
 fn encode<T: Serialize>(topic: &'static str, t: f64, msg: &T) -> Result<Vec<u8>, RecordError> {
-    let value = serde_json::to_value(msg).map_err(|e| RecordError::Encode {
+    let encode_error = |e: serde_json::Error| RecordError::Encode {
         topic,
         message: e.to_string(),
-    })?;
-    if let Some(field) = find_null(&value, String::new()) {
-        return Err(RecordError::NonFinite { topic, t, field });
+    };
+    let bytes = serde_json::to_vec(msg).map_err(encode_error)?;
+    if !bytes.windows(4).any(|w| w == b"null") {
+        return Ok(bytes);
     }
-    serde_json::to_vec(&value).map_err(|e| RecordError::Encode {
-        topic,
-        message: e.to_string(),
-    })
+    let value = serde_json::to_value(msg).map_err(encode_error)?;
+    match find_null(&value, String::new()) {
+        Some(field) => Err(RecordError::NonFinite { topic, t, field }),
+        None => Ok(bytes),
+    }
 }
 
 fn find_null(v: &Value, path: String) -> Option<String> {

@@ -344,11 +344,17 @@ fn galerkin_matrix(
 }
 
 /// The extended system kept in its structure: `Σ G_e ⊗ B_e` applied from
-/// the sparse patterns, the effective stiffness solved by preconditioned
-/// conjugate gradients (block-diagonal preconditioner, warm start from the
-/// previous step). Never forms an (nP)² matrix.
+/// the sparse patterns; the effective stiffness solved by a dense Cholesky
+/// factorisation up to `DENSE_MAX_DOFS` (faster there) and above it by
+/// preconditioned conjugate gradients (block-diagonal preconditioner, warm
+/// start from the previous step), never forming an (nP)² matrix.
 pub struct Structured {
     system: ExtendedSystem,
+    /// Inverse of the effective stiffness (from its Cholesky factor), for
+    /// small systems: one matrix-vector product per step vectorises better
+    /// than two dependent triangular solves.
+    inverse: Option<DMatrix<f64>>,
+    iterative: bool,
     /// Effective stiffness `K + c0 M + c1 C` as (pattern, block).
     effective: Vec<(usize, Matrix2<f64>)>,
     /// Inverses of the 2×2 diagonal blocks of the effective stiffness and of M.
@@ -399,11 +405,17 @@ fn diagonal_block_inverses(
 }
 
 impl Structured {
-    pub fn new(system: ExtendedSystem) -> Result<Self, crate::integrate::IntegrateError> {
+    /// `iterative`: solve by PCG whatever the size (otherwise only above `DENSE_MAX_DOFS`).
+    pub fn new(
+        system: ExtendedSystem,
+        iterative: bool,
+    ) -> Result<Self, crate::integrate::IntegrateError> {
         let n = system.dofs();
         let mass_precond = diagonal_block_inverses(&system, &system.mass)
             .ok_or(crate::integrate::IntegrateError::SingularMass)?;
         Ok(Self {
+            inverse: None,
+            iterative: iterative || n > DENSE_MAX_DOFS,
             effective: Vec::new(),
             effective_precond: Vec::new(),
             mass_precond,
@@ -496,11 +508,24 @@ impl crate::integrate::Operators<nalgebra::Dyn> for Structured {
             }
         }
         self.effective = blocks.into_iter().collect();
-        self.effective_precond = diagonal_block_inverses(&self.system, &self.effective)
-            .ok_or(crate::integrate::IntegrateError::SingularEffectiveStiffness { dt })?;
+        let singular = crate::integrate::IntegrateError::SingularEffectiveStiffness { dt };
+        if self.iterative {
+            self.effective_precond =
+                diagonal_block_inverses(&self.system, &self.effective).ok_or(singular)?;
+        } else {
+            let factor =
+                nalgebra::Cholesky::new(self.system.dense(&self.effective)).ok_or(singular)?;
+            self.inverse = Some(factor.inverse());
+        }
         Ok(())
     }
     fn solve_effective(&mut self, b: &mut DVector<f64>) {
+        if let Some(inverse) = &self.inverse {
+            let out = &mut self.work[0];
+            out.gemv(1.0, inverse, b, 0.0);
+            b.copy_from(out);
+            return;
+        }
         let mut x = std::mem::replace(&mut self.guess, DVector::zeros(0));
         let it = Self::pcg(
             &self.system,
@@ -643,9 +668,12 @@ pub fn solve(
 /// How the extended system is stored and solved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Assembly {
-    /// Dense up to `DENSE_MAX_DOFS`, structured above.
+    /// Sparse operators; dense Cholesky of the effective stiffness up to
+    /// `DENSE_MAX_DOFS`, PCG above.
     Auto,
+    /// Dense matrices throughout (the reference).
     Dense,
+    /// Sparse operators and PCG at any size.
     Structured,
 }
 
@@ -659,12 +687,7 @@ pub fn solve_with(
     scheme: Scheme,
     assembly: Assembly,
 ) -> Result<PceResponse, ModelError> {
-    let dense = match assembly {
-        Assembly::Auto => system.dofs() <= DENSE_MAX_DOFS,
-        Assembly::Dense => true,
-        Assembly::Structured => false,
-    };
-    if dense {
+    if assembly == Assembly::Dense {
         let it = Integrator::new(
             system.dense(&system.mass),
             system.dense(&system.damping),
@@ -681,7 +704,8 @@ pub fn solve_with(
             h_obs,
         )
     } else {
-        let it = Integrator::with_system(Structured::new(system.clone())?, dt, scheme)?;
+        let iterative = assembly == Assembly::Structured;
+        let it = Integrator::with_system(Structured::new(system.clone(), iterative)?, dt, scheme)?;
         integrate_extended(
             it,
             system.basis.len(),

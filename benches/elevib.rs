@@ -1,0 +1,321 @@
+//! elevib's benchmarks: `cargo bench` (everything) or `cargo bench -- NAME…`
+//! to run the groups whose names contain NAME: `pce`, `montecarlo`,
+//! `process`, `simulate`, `scaling`, `steps`. Prints a Markdown table per
+//! group; docs/performance.md records the figures.
+//!
+//! A plain timing harness (min and median of repeated runs) rather than a
+//! statistics framework: the cases run from milliseconds to tens of seconds,
+//! and the figures are read against targets, not against noise.
+
+use elevib::config::{BasisKind, Scenario};
+use elevib::model::{Model, observation_accel};
+use elevib::record::writer::{RecordOptions, write_run};
+use elevib::report::Report;
+use elevib::stochastic::basis::random_variables;
+use elevib::stochastic::galerkin::{extended_system, solve};
+use elevib::stochastic::{self, process};
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+/// Min and median wall time of `reps` runs (after one warm-up when reps > 1).
+fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> (Duration, Duration) {
+    if reps > 1 {
+        black_box(f());
+    }
+    let mut t: Vec<Duration> = (0..reps)
+        .map(|_| {
+            let start = Instant::now();
+            black_box(f());
+            start.elapsed()
+        })
+        .collect();
+    t.sort();
+    (t[0], t[t.len() / 2])
+}
+
+fn ms(d: Duration) -> String {
+    format!("{:.3}", d.as_secs_f64() * 1e3)
+}
+
+fn scenario(overrides: &[String]) -> Scenario {
+    let s = Scenario::default().with_overrides(overrides).unwrap();
+    s.validate().unwrap();
+    s
+}
+
+/// Random variables in order of influence: l1, l2, k, c, m, J.
+fn random(r: usize) -> Vec<String> {
+    let names = ["l1", "l2", "k", "c", "m", "J"];
+    let mut o: Vec<String> = names.iter().map(|n| format!("random.{n}.cv=0")).collect();
+    for n in &names[..r] {
+        o.push(format!("random.{n}.cv=0.05"));
+    }
+    o
+}
+
+fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .map(|l| l.to_string())
+        })
+        .and_then(|l| {
+            l.split_whitespace()
+                .nth(1)
+                .and_then(|v| v.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kib| kib / 1024.0)
+}
+
+fn pce() {
+    println!("\n## Default PCE solve (order 3 tensor, 16 terms, 32 DOF, 6 251 steps)\n");
+    println!("| case | min (ms) | median (ms) |\n|---|---|---|");
+    let s = Scenario::default();
+    let model = Model::build(&s, None).unwrap();
+    let vars = random_variables(&s);
+    let (a, b) = time(20, || extended_system(s.car.means(), &vars, &s.pce));
+    println!("| assemble the extended system | {} | {} |", ms(a), ms(b));
+    let system = extended_system(s.car.means(), &vars, &s.pce);
+    let e = &model.excitation;
+    let (a, b) = time(20, || {
+        solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap()
+    });
+    println!("| integrate (Wilson-θ) | {} | {} |", ms(a), ms(b));
+    let (a, b) = time(20, || Model::build(&s, None).unwrap());
+    println!(
+        "| model: rail, shoe law, excitation | {} | {} |",
+        ms(a),
+        ms(b)
+    );
+}
+
+fn montecarlo() {
+    println!("\n## Monte Carlo (default scenario, 6 251 steps per sample)\n");
+    println!("| case | min (ms) | median (ms) |\n|---|---|---|");
+    let s = Scenario::default();
+    let model = Model::build(&s, None).unwrap();
+    let e = &model.excitation;
+    let (a, b) = time(50, || {
+        observation_accel(&model.car, &e.force_x, &e.moment, -1.2, model.scheme, 1e-3).unwrap()
+    });
+    println!("| one sample | {} | {} |", ms(a), ms(b));
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let s = scenario(&["montecarlo.samples=10000".into()]);
+        let model = Model::build(&s, None).unwrap();
+        let (a, b) = time(3, || {
+            pool.install(|| stochastic::analyse(&model, &|_| {}).unwrap())
+        });
+        println!(
+            "| 10⁴ samples + PCE, {threads} thread(s) | {} | {} |",
+            ms(a),
+            ms(b)
+        );
+    }
+}
+
+fn process_mode() {
+    println!("\n## Process mode (SD under the random rail excitation)\n");
+    println!("| case | min (ms) | median (ms) |\n|---|---|---|");
+    let s = scenario(&["stats.mode=process".into()]);
+    let model = Model::build(&s, None).unwrap();
+    let noise = process::NoiseGrid::of(&model);
+    let (a, b) = time(10, || process::chaos_loads(&model, &noise, 3));
+    println!(
+        "| noise chaos of the shoe force (degree 3) | {} | {} |",
+        ms(a),
+        ms(b)
+    );
+    let loads = process::chaos_loads(&model, &noise, 3);
+    let vars = random_variables(&s);
+    let (a, b) = time(5, || {
+        process::excitation_variance(&model, &vars, &loads).unwrap()
+    });
+    println!(
+        "| E_ξ[Var(a|ξ)], {} parameter nodes, {} features | {} | {} |",
+        process::parameter_rule(&vars, process::points_per_variable(2, 3)).len(),
+        loads.last.len(),
+        ms(a),
+        ms(b)
+    );
+    let (a, b) = time(5, || stochastic::analyse(&model, &|_| {}).unwrap());
+    println!("| whole process-mode analysis | {} | {} |", ms(a), ms(b));
+}
+
+fn simulate() {
+    println!("\n## The whole `simulate` (model, PCE, report, MCAP in memory)\n");
+    println!("| case | min (ms) | median (ms) | MCAP bytes |\n|---|---|---|---|");
+    for (label, over) in [
+        ("default", vec![]),
+        (
+            "default + 10⁴ MC",
+            vec!["montecarlo.samples=10000".to_string()],
+        ),
+        ("process mode", vec!["stats.mode=process".to_string()]),
+    ] {
+        let s = scenario(&over);
+        let mut size = 0;
+        let (a, b) = time(if over.is_empty() { 10 } else { 3 }, || {
+            let model = Model::build(&s, None).unwrap();
+            let det = model.deterministic_response().unwrap();
+            let result = stochastic::analyse(&model, &|_| {}).unwrap();
+            let report = Report::new(&model, &det, &result);
+            let out = write_run(
+                std::io::Cursor::new(Vec::new()),
+                &model,
+                &result,
+                &report,
+                &RecordOptions::default(),
+            )
+            .unwrap();
+            size = out.into_inner().len();
+        });
+        println!("| {label} | {} | {} | {size} |", ms(a), ms(b));
+    }
+    let s = Scenario::default();
+    let model = Model::build(&s, None).unwrap();
+    let det = model.deterministic_response().unwrap();
+    let result = stochastic::analyse(&model, &|_| {}).unwrap();
+    let report = Report::new(&model, &det, &result);
+    let (a, b) = time(10, || {
+        write_run(
+            std::io::Cursor::new(Vec::new()),
+            &model,
+            &result,
+            &report,
+            &RecordOptions::default(),
+        )
+        .unwrap()
+    });
+    println!("| MCAP write alone (default) | {} | {} | |", ms(a), ms(b));
+}
+
+fn scaling() {
+    println!("\n## Scaling: R random variables × order p (default motion, 6 251 steps)\n");
+    println!(
+        "| basis | R | p | terms | DOF | solver | nonzeros | assemble (ms) | solve (ms) | µs/step | MCAP MB | peak RSS MiB |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for kind in [BasisKind::Total, BasisKind::Tensor] {
+        for r in 1..=6 {
+            for p in 1..=5 {
+                let terms = elevib::stochastic::basis::basis_size(r, p, kind);
+                if terms > 4096 {
+                    continue;
+                }
+                let mut over = random(r);
+                over.push(format!("pce.order={p}"));
+                over.push(format!(
+                    "pce.basis={}",
+                    if kind == BasisKind::Tensor {
+                        "tensor"
+                    } else {
+                        "total"
+                    }
+                ));
+                let s = scenario(&over);
+                let model = Model::build(&s, None).unwrap();
+                let vars = random_variables(&s);
+                let start = Instant::now();
+                let system = extended_system(s.car.means(), &vars, &s.pce);
+                let assemble = start.elapsed();
+                let e = &model.excitation;
+                let reps = if terms <= 64 { 3 } else { 1 };
+                let (solve_t, _) = time(reps, || {
+                    solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap()
+                });
+                let dofs = system.dofs();
+                let solver = if dofs <= elevib::stochastic::galerkin::DENSE_MAX_DOFS {
+                    "dense"
+                } else {
+                    "PCG"
+                };
+                let mcap = if terms >= 84 {
+                    let det = model.deterministic_response().unwrap();
+                    let result = stochastic::analyse(&model, &|_| {}).unwrap();
+                    let report = Report::new(&model, &det, &result);
+                    let out = write_run(
+                        std::io::Cursor::new(Vec::new()),
+                        &model,
+                        &result,
+                        &report,
+                        &RecordOptions::default(),
+                    )
+                    .unwrap();
+                    format!("{:.1}", out.into_inner().len() as f64 / 1e6)
+                } else {
+                    String::new()
+                };
+                println!(
+                    "| {kind:?} | {r} | {p} | {terms} | {dofs} | {solver} | {} | {} | {} | {:.1} | {mcap} | {:.0} |",
+                    system.nonzeros(),
+                    ms(assemble),
+                    ms(solve_t),
+                    solve_t.as_secs_f64() * 1e6 / 6250.0,
+                    peak_rss_mib()
+                );
+            }
+        }
+    }
+}
+
+fn steps() {
+    println!("\n## Cost against duration and dt (default PCE, order 3 tensor)\n");
+    println!(
+        "| duration (s) | dt (ms) | steps | PCE solve (ms) | µs/step |\n|---|---|---|---|---|"
+    );
+    for (duration, dt) in [
+        (6.25, 1e-3),
+        (12.5, 1e-3),
+        (25.0, 1e-3),
+        (6.25, 5e-4),
+        (6.25, 2e-3),
+    ] {
+        let s = scenario(&[
+            format!("motion.duration={duration}"),
+            format!("solver.dt={dt}"),
+        ]);
+        let model = Model::build(&s, None).unwrap();
+        let vars = random_variables(&s);
+        let system = extended_system(s.car.means(), &vars, &s.pce);
+        let e = &model.excitation;
+        let (a, _) = time(5, || {
+            solve(&system, &e.force_x, &e.moment, -1.2, dt, model.scheme).unwrap()
+        });
+        let n = s.steps();
+        println!(
+            "| {duration} | {} | {n} | {} | {:.2} |",
+            dt * 1e3,
+            ms(a),
+            a.as_secs_f64() * 1e6 / n as f64
+        );
+    }
+}
+
+fn main() {
+    let filters: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let groups: [(&str, fn()); 6] = [
+        ("pce", pce),
+        ("montecarlo", montecarlo),
+        ("process", process_mode),
+        ("simulate", simulate),
+        ("steps", steps),
+        ("scaling", scaling),
+    ];
+    println!(
+        "# elevib benchmarks ({} threads available)",
+        rayon::current_num_threads()
+    );
+    for (name, run) in groups {
+        if filters.is_empty() || filters.iter().any(|f| name.contains(f.as_str())) {
+            run();
+        }
+    }
+}
