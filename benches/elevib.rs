@@ -10,7 +10,6 @@
 use elevib::config::{BasisKind, Scenario};
 use elevib::model::{Model, observation_accel};
 use elevib::record::writer::{RecordOptions, write_run};
-use elevib::report::Report;
 use elevib::stochastic::basis::random_variables;
 use elevib::stochastic::galerkin::{extended_system, solve};
 use elevib::stochastic::{self, process};
@@ -67,6 +66,20 @@ fn peak_rss_mib() -> f64 {
                 .and_then(|v| v.parse::<f64>().ok())
         })
         .map_or(f64::NAN, |kib| kib / 1024.0)
+}
+
+/// The whole run of a model into MCAP bytes in memory.
+fn record(model: &Model) -> Vec<u8> {
+    let (result, report) = elevib::report::run(model, &|_| {}).unwrap();
+    write_run(
+        std::io::Cursor::new(Vec::new()),
+        model,
+        &result,
+        &report,
+        &RecordOptions::default(),
+    )
+    .unwrap()
+    .into_inner()
 }
 
 fn pce() {
@@ -161,27 +174,12 @@ fn simulate() {
         let s = scenario(&over);
         let mut size = 0;
         let (a, b) = time(if over.is_empty() { 10 } else { 3 }, || {
-            let model = Model::build(&s, None).unwrap();
-            let det = model.deterministic_response().unwrap();
-            let result = stochastic::analyse(&model, &|_| {}).unwrap();
-            let report = Report::new(&model, &det, &result);
-            let out = write_run(
-                std::io::Cursor::new(Vec::new()),
-                &model,
-                &result,
-                &report,
-                &RecordOptions::default(),
-            )
-            .unwrap();
-            size = out.into_inner().len();
+            size = record(&Model::build(&s, None).unwrap()).len();
         });
         println!("| {label} | {} | {} | {size} |", ms(a), ms(b));
     }
-    let s = Scenario::default();
-    let model = Model::build(&s, None).unwrap();
-    let det = model.deterministic_response().unwrap();
-    let result = stochastic::analyse(&model, &|_| {}).unwrap();
-    let report = Report::new(&model, &det, &result);
+    let model = Model::build(&Scenario::default(), None).unwrap();
+    let (result, report) = elevib::report::run(&model, &|_| {}).unwrap();
     let (a, b) = time(10, || {
         write_run(
             std::io::Cursor::new(Vec::new()),
@@ -196,15 +194,33 @@ fn simulate() {
 }
 
 fn scaling() {
+    let only: Option<(usize, usize, String)> =
+        std::env::var("ELEVIB_BENCH_CASE").ok().and_then(|v| {
+            let mut it = v.split(',');
+            Some((
+                it.next()?.parse().ok()?,
+                it.next()?.parse().ok()?,
+                it.next()?.to_string(),
+            ))
+        });
     println!("\n## Scaling: R random variables × order p (default motion, 6 251 steps)\n");
     println!(
-        "| basis | R | p | terms | DOF | solver | nonzeros | assemble (ms) | solve (ms) | µs/step | MCAP MB | peak RSS MiB |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| basis | R | p | terms | DOF | solver | pattern entries / merged 2×2 blocks | assemble (ms) | solve (ms) | µs/step | MCAP MB | peak RSS MiB |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for kind in [BasisKind::Total, BasisKind::Tensor] {
         for r in 1..=6 {
             for p in 1..=5 {
                 let terms = elevib::stochastic::basis::basis_size(r, p, kind);
-                if terms > 4096 {
+                let kind_name = if kind == BasisKind::Tensor {
+                    "tensor"
+                } else {
+                    "total"
+                };
+                if terms > 4096
+                    || only
+                        .as_ref()
+                        .is_some_and(|(rr, pp, k)| (*rr, *pp, k.as_str()) != (r, p, kind_name))
+                {
                     continue;
                 }
                 let mut over = random(r);
@@ -225,34 +241,33 @@ fn scaling() {
                 let assemble = start.elapsed();
                 let e = &model.excitation;
                 let reps = if terms <= 64 { 3 } else { 1 };
+                let mut stats = Default::default();
                 let (solve_t, _) = time(reps, || {
-                    solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap()
+                    let r =
+                        solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap();
+                    stats = r.solver;
                 });
                 let dofs = system.dofs();
-                let solver = if dofs <= elevib::stochastic::galerkin::DENSE_MAX_DOFS {
-                    "dense"
+                let solver = if stats.solves == 0 {
+                    "dense inverse".to_string()
                 } else {
-                    "PCG"
+                    format!(
+                        "PCG, {:.1} it/step (max {})",
+                        stats.mean_iterations, stats.max_iterations
+                    )
                 };
                 let mcap = if terms >= 84 {
-                    let det = model.deterministic_response().unwrap();
-                    let result = stochastic::analyse(&model, &|_| {}).unwrap();
-                    let report = Report::new(&model, &det, &result);
-                    let out = write_run(
-                        std::io::Cursor::new(Vec::new()),
-                        &model,
-                        &result,
-                        &report,
-                        &RecordOptions::default(),
-                    )
-                    .unwrap();
-                    format!("{:.1}", out.into_inner().len() as f64 / 1e6)
+                    format!("{:.1}", record(&model).len() as f64 / 1e6)
                 } else {
                     String::new()
                 };
                 println!(
                     "| {kind:?} | {r} | {p} | {terms} | {dofs} | {solver} | {} | {} | {} | {:.1} | {mcap} | {:.0} |",
-                    system.nonzeros(),
+                    format!("{} / {}", system.nonzeros(), {
+                        let mut all = system.stiffness.clone();
+                        all.extend(system.mass.iter().chain(&system.damping).cloned());
+                        elevib::stochastic::galerkin::BlockCsr::new(&system, &all).nonzero_blocks()
+                    }),
                     ms(assemble),
                     ms(solve_t),
                     solve_t.as_secs_f64() * 1e6 / 6250.0,

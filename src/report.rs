@@ -113,6 +113,17 @@ pub struct MonteCarloSection {
     pub agreement: Agreement,
 }
 
+/// Run the stochastic analysis of a model and assemble its report.
+pub fn run(
+    model: &Model,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<(StochasticResult, Report), crate::stochastic::StochasticError> {
+    let deterministic = model.deterministic_response()?;
+    let result = crate::stochastic::analyse(model, progress)?;
+    let report = Report::new(model, &deterministic, &result);
+    Ok((result, report))
+}
+
 /// Indices of ten equal instants `duration·k/10`, k = 1…10.
 pub fn instant_indices(steps: usize) -> Vec<usize> {
     (1..=10).map(|k| (k * steps + 5) / 10).collect()

@@ -12,7 +12,6 @@ use elevib::config::Scenario;
 use elevib::model::Model;
 use elevib::record::writer::{RecordOptions, write_run};
 use elevib::record::{AccelerationMsg, RESPONSE_ACCELERATION, reader, sha256_hex};
-use elevib::report::Report;
 use rayon::prelude::*;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -89,9 +88,7 @@ fn recorded_command(campaign: &str, run: &PlannedRun) -> String {
 fn execute(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun> {
     let start = Instant::now();
     let model = Model::build(&run.scenario, None)?;
-    let deterministic = model.deterministic_response()?;
-    let result = elevib::stochastic::analyse(&model, &|_| {})?;
-    let report = Report::new(&model, &deterministic, &result);
+    let (result, report) = elevib::report::run(&model, &|_| {})?;
     let options = RecordOptions {
         record_every: 1,
         command_line: recorded_command(campaign, run),

@@ -96,12 +96,10 @@ pub fn run_and_record(
     for path in mcap.iter().copied().chain(out.report.as_deref()) {
         check_overwrite(path, out.force)?;
     }
-    let deterministic = model.deterministic_response()?;
     let samples = model.scenario.montecarlo.samples as u64;
     let bar = out.progress(samples, "Monte Carlo");
-    let result = elevib::stochastic::analyse(model, &|done| bar.set_position(done as u64))?;
+    let (result, report) = elevib::report::run(model, &|done| bar.set_position(done as u64))?;
     bar.finish_and_clear();
-    let report = elevib::report::Report::new(model, &deterministic, &result);
     if let Some(path) = mcap {
         create_atomically(path, |w| {
             elevib::record::writer::write_run(w, model, &result, &report, &record)

@@ -47,6 +47,15 @@ where
     pub a: OVector<f64, D>,
 }
 
+/// Statistics of an iterative solver over one integration.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct SolverStats {
+    /// Iterative solves made (0 for a direct solver).
+    pub solves: usize,
+    pub mean_iterations: f64,
+    pub max_iterations: usize,
+}
+
 /// The matrices of `M ü + C u̇ + K u = R` as operators: what a scheme needs
 /// of a system, whether it is stored densely or in some structure.
 pub trait Operators<D: Dim>
@@ -67,6 +76,10 @@ where
     fn solve_effective(&mut self, b: &mut OVector<f64, D>);
     /// `b ← M⁻¹ b` (used once, for the initial acceleration).
     fn solve_mass(&self, b: &mut OVector<f64, D>);
+    /// Iterative solver statistics, for systems solved iteratively.
+    fn statistics(&self) -> Option<SolverStats> {
+        None
+    }
 }
 
 /// A system stored as dense matrices, solved by Cholesky factorisation.

@@ -9,7 +9,7 @@
 
 use super::basis::{Basis, Family, RandomVariable};
 use crate::config::{MatrixExpansion, PceConfig};
-use crate::integrate::{Integrator, Scheme};
+use crate::integrate::{Integrator, Operators, Scheme, SolverStats};
 use crate::model::ModelError;
 use nalgebra::{DMatrix, DVector, Matrix2};
 use std::collections::BTreeMap;
@@ -343,65 +343,128 @@ fn galerkin_matrix(
     out
 }
 
-/// The extended system kept in its structure: `Σ G_e ⊗ B_e` applied from
-/// the sparse patterns; the effective stiffness solved by a dense Cholesky
-/// factorisation up to `DENSE_MAX_DOFS` (faster there) and above it by
-/// preconditioned conjugate gradients (block-diagonal preconditioner, warm
+/// A sum of Kronecker terms `Σ_e G_e ⊗ B_e` merged into one sparse matrix of
+/// 2×2 blocks (rows = basis terms): patterns that share positions (all the
+/// exponent-1 patterns of one variable do) cost one block product, not one each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlockCsr {
+    row_start: Vec<usize>,
+    cols: Vec<u32>,
+    /// Row-major 2×2 blocks.
+    blocks: Vec<[f64; 4]>,
+}
+
+/// Operators with fewer rows than this are applied on one thread.
+const PARALLEL_MIN_ROWS: usize = 1024;
+
+impl BlockCsr {
+    pub fn new(system: &ExtendedSystem, terms: &[(usize, Matrix2<f64>)]) -> Self {
+        let rows = system.basis.len();
+        let mut per_row: Vec<BTreeMap<u32, [f64; 4]>> = vec![BTreeMap::new(); rows];
+        for (pattern, block) in terms {
+            for &(r, c, g) in &system.patterns[*pattern].entries {
+                let e = per_row[r as usize].entry(c).or_insert([0.0; 4]);
+                e[0] += g * block[(0, 0)];
+                e[1] += g * block[(0, 1)];
+                e[2] += g * block[(1, 0)];
+                e[3] += g * block[(1, 1)];
+            }
+        }
+        let mut out = BlockCsr {
+            row_start: Vec::with_capacity(rows + 1),
+            cols: Vec::new(),
+            blocks: Vec::new(),
+        };
+        out.row_start.push(0);
+        for row in per_row {
+            for (c, b) in row {
+                out.cols.push(c);
+                out.blocks.push(b);
+            }
+            out.row_start.push(out.cols.len());
+        }
+        out
+    }
+
+    pub fn nonzero_blocks(&self) -> usize {
+        self.cols.len()
+    }
+
+    /// `out[2r..2r+2] += alpha·Σ_c B_rc x[2c..2c+2]` for rows `first..`.
+    fn rows_into(&self, first: usize, alpha: f64, x: &[f64], out: &mut [f64]) {
+        for (k, o) in out.chunks_exact_mut(2).enumerate() {
+            let r = first + k;
+            let (mut y0, mut y1) = (0.0, 0.0);
+            for i in self.row_start[r]..self.row_start[r + 1] {
+                let c = 2 * self.cols[i] as usize;
+                let b = &self.blocks[i];
+                y0 += b[0] * x[c] + b[1] * x[c + 1];
+                y1 += b[2] * x[c] + b[3] * x[c + 1];
+            }
+            o[0] += alpha * y0;
+            o[1] += alpha * y1;
+        }
+    }
+
+    /// `out += alpha·A·x`; rows in parallel for large operators (each row is
+    /// summed in a fixed order, so the result is the same on any thread count).
+    pub fn apply(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
+        use rayon::prelude::*;
+        let (xs, os) = (x.as_slice(), out.as_mut_slice());
+        let rows = self.row_start.len() - 1;
+        if rows < PARALLEL_MIN_ROWS {
+            self.rows_into(0, alpha, xs, os);
+        } else {
+            // one task per thread: each step applies the operator ~8 times,
+            // and finer tasks cost more in hand-overs than they balance
+            let per_task = rows.div_ceil(rayon::current_num_threads());
+            os.par_chunks_mut(2 * per_task)
+                .enumerate()
+                .for_each(|(t, chunk)| self.rows_into(t * per_task, alpha, xs, chunk));
+        }
+    }
+
+    /// Inverses of the diagonal blocks (the block-Jacobi preconditioner).
+    fn diagonal_inverses(&self) -> Option<Vec<Matrix2<f64>>> {
+        (0..self.row_start.len() - 1)
+            .map(|r| {
+                let i = (self.row_start[r]..self.row_start[r + 1])
+                    .find(|&i| self.cols[i] as usize == r)?;
+                let b = self.blocks[i];
+                Matrix2::new(b[0], b[1], b[2], b[3]).try_inverse()
+            })
+            .collect()
+    }
+}
+
+/// The extended system kept in its structure: `Σ G_e ⊗ B_e` applied as
+/// merged sparse block matrices; the effective stiffness solved with its
+/// dense inverse up to `DENSE_MAX_DOFS` (faster there) and above it by
+/// preconditioned conjugate gradients (block-Jacobi preconditioner, warm
 /// start from the previous step), never forming an (nP)² matrix.
 pub struct Structured {
     system: ExtendedSystem,
+    mass: BlockCsr,
+    damping: BlockCsr,
+    stiffness: BlockCsr,
+    effective: Option<BlockCsr>,
     /// Inverse of the effective stiffness (from its Cholesky factor), for
     /// small systems: one matrix-vector product per step vectorises better
     /// than two dependent triangular solves.
     inverse: Option<DMatrix<f64>>,
     iterative: bool,
-    /// Effective stiffness `K + c0 M + c1 C` as (pattern, block).
-    effective: Vec<(usize, Matrix2<f64>)>,
-    /// Inverses of the 2×2 diagonal blocks of the effective stiffness and of M.
     effective_precond: Vec<Matrix2<f64>>,
     mass_precond: Vec<Matrix2<f64>>,
+    /// The last two solutions: the next solve starts from their linear
+    /// extrapolation (u(t + θdt) moves smoothly from step to step).
+    previous: [DVector<f64>; 2],
     guess: DVector<f64>,
     work: [DVector<f64>; 4],
-    /// Relative residual at which PCG stops.
+    /// Relative residual at which PCG stops: 1e-11 keeps the accelerations
+    /// (u_θ amplified by 6/(θ³dt²) ≈ 2e6) to ~1e-8 of their size.
     pub tolerance: f64,
-    /// Largest number of PCG iterations any solve took.
-    pub max_iterations: usize,
-    pub total_iterations: usize,
-    pub solves: usize,
-}
-
-fn apply(
-    system: &ExtendedSystem,
-    terms: &[(usize, Matrix2<f64>)],
-    alpha: f64,
-    x: &DVector<f64>,
-    out: &mut DVector<f64>,
-) {
-    let (xs, os) = (x.as_slice(), out.as_mut_slice());
-    for (pattern, block) in terms {
-        let b = block * alpha;
-        for &(r, c, g) in &system.patterns[*pattern].entries {
-            let (r, c) = (2 * r as usize, 2 * c as usize);
-            let (x0, x1) = (g * xs[c], g * xs[c + 1]);
-            os[r] += b[(0, 0)] * x0 + b[(0, 1)] * x1;
-            os[r + 1] += b[(1, 0)] * x0 + b[(1, 1)] * x1;
-        }
-    }
-}
-
-fn diagonal_block_inverses(
-    system: &ExtendedSystem,
-    terms: &[(usize, Matrix2<f64>)],
-) -> Option<Vec<Matrix2<f64>>> {
-    let mut diag = vec![Matrix2::zeros(); system.basis.len()];
-    for (pattern, block) in terms {
-        for &(r, c, g) in &system.patterns[*pattern].entries {
-            if r == c {
-                diag[r as usize] += block * g;
-            }
-        }
-    }
-    diag.into_iter().map(|d| d.try_inverse()).collect()
+    pub stats: SolverStats,
+    total_iterations: usize,
 }
 
 impl Structured {
@@ -411,28 +474,32 @@ impl Structured {
         iterative: bool,
     ) -> Result<Self, crate::integrate::IntegrateError> {
         let n = system.dofs();
-        let mass_precond = diagonal_block_inverses(&system, &system.mass)
+        let mass = BlockCsr::new(&system, &system.mass);
+        let mass_precond = mass
+            .diagonal_inverses()
             .ok_or(crate::integrate::IntegrateError::SingularMass)?;
         Ok(Self {
+            damping: BlockCsr::new(&system, &system.damping),
+            stiffness: BlockCsr::new(&system, &system.stiffness),
+            mass,
+            effective: None,
             inverse: None,
             iterative: iterative || n > DENSE_MAX_DOFS,
-            effective: Vec::new(),
             effective_precond: Vec::new(),
             mass_precond,
+            previous: [DVector::zeros(n), DVector::zeros(n)],
             guess: DVector::zeros(n),
             work: std::array::from_fn(|_| DVector::zeros(n)),
-            tolerance: 1e-13,
-            max_iterations: 0,
+            tolerance: 1e-11,
+            stats: SolverStats::default(),
             total_iterations: 0,
-            solves: 0,
             system,
         })
     }
 
-    /// Solve `A x = b` (A given by its terms) by PCG from `x`; returns iterations.
+    /// Solve `A x = b` by PCG from `x`; returns the iterations taken.
     fn pcg(
-        system: &ExtendedSystem,
-        terms: &[(usize, Matrix2<f64>)],
+        a: &BlockCsr,
         precond: &[Matrix2<f64>],
         b: &DVector<f64>,
         x: &mut DVector<f64>,
@@ -448,7 +515,7 @@ impl Structured {
             }
         };
         r.copy_from(b);
-        apply(system, terms, -1.0, x, r);
+        a.apply(-1.0, x, r);
         let b_norm = b.norm().max(f64::MIN_POSITIVE);
         if r.norm() <= tolerance * b_norm {
             return 0;
@@ -456,9 +523,10 @@ impl Structured {
         precondition(r, z);
         p.copy_from(z);
         let mut rz = r.dot(z);
-        for it in 1..=10 * b.len().max(10) {
+        let limit = 10 * b.len().max(10);
+        for it in 1..=limit {
             ap.fill(0.0);
-            apply(system, terms, 1.0, p, ap);
+            a.apply(1.0, p, ap);
             let step = rz / p.dot(ap);
             x.axpy(step, p, 1.0);
             r.axpy(-step, ap, 1.0);
@@ -470,26 +538,22 @@ impl Structured {
             p.axpy(1.0, z, rz_next / rz);
             rz = rz_next;
         }
-        10 * b.len().max(10)
-    }
-
-    pub fn mean_iterations(&self) -> f64 {
-        self.total_iterations as f64 / self.solves.max(1) as f64
+        limit
     }
 }
 
-impl crate::integrate::Operators<nalgebra::Dyn> for Structured {
+impl Operators<nalgebra::Dyn> for Structured {
     fn shape(&self) -> nalgebra::Dyn {
         nalgebra::Dyn(self.system.dofs())
     }
     fn mul_m(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
-        apply(&self.system, &self.system.mass, alpha, x, out);
+        self.mass.apply(alpha, x, out);
     }
     fn mul_c(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
-        apply(&self.system, &self.system.damping, alpha, x, out);
+        self.damping.apply(alpha, x, out);
     }
     fn mul_k(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
-        apply(&self.system, &self.system.stiffness, alpha, x, out);
+        self.stiffness.apply(alpha, x, out);
     }
     fn prepare_effective(
         &mut self,
@@ -507,14 +571,14 @@ impl crate::integrate::Operators<nalgebra::Dyn> for Structured {
                 *blocks.entry(*pattern).or_insert_with(Matrix2::zeros) += block * scale;
             }
         }
-        self.effective = blocks.into_iter().collect();
+        let terms: Vec<(usize, Matrix2<f64>)> = blocks.into_iter().collect();
         let singular = crate::integrate::IntegrateError::SingularEffectiveStiffness { dt };
         if self.iterative {
-            self.effective_precond =
-                diagonal_block_inverses(&self.system, &self.effective).ok_or(singular)?;
+            let effective = BlockCsr::new(&self.system, &terms);
+            self.effective_precond = effective.diagonal_inverses().ok_or(singular)?;
+            self.effective = Some(effective);
         } else {
-            let factor =
-                nalgebra::Cholesky::new(self.system.dense(&self.effective)).ok_or(singular)?;
+            let factor = nalgebra::Cholesky::new(self.system.dense(&terms)).ok_or(singular)?;
             self.inverse = Some(factor.inverse());
         }
         Ok(())
@@ -526,41 +590,47 @@ impl crate::integrate::Operators<nalgebra::Dyn> for Structured {
             b.copy_from(out);
             return;
         }
-        let mut x = std::mem::replace(&mut self.guess, DVector::zeros(0));
+        let a = self
+            .effective
+            .as_ref()
+            .expect("prepared by Integrator::with_system");
+        let [older, last] = &mut self.previous;
+        // guess = 2·last − older (just `last` for the first solves)
+        self.guess.copy_from(last);
+        if self.stats.solves >= 2 {
+            self.guess.axpy(-1.0, older, 2.0);
+        }
         let it = Self::pcg(
-            &self.system,
-            &self.effective,
+            a,
             &self.effective_precond,
             b,
-            &mut x,
+            &mut self.guess,
             &mut self.work,
             self.tolerance,
         );
-        self.max_iterations = self.max_iterations.max(it);
         self.total_iterations += it;
-        self.solves += 1;
-        b.copy_from(&x);
-        self.guess = x;
+        self.stats.solves += 1;
+        self.stats.max_iterations = self.stats.max_iterations.max(it);
+        self.stats.mean_iterations = self.total_iterations as f64 / self.stats.solves as f64;
+        b.copy_from(&self.guess);
+        std::mem::swap(older, last);
+        last.copy_from(&self.guess);
     }
     fn solve_mass(&self, b: &mut DVector<f64>) {
         let mut x = DVector::zeros(b.len());
         let mut work = std::array::from_fn(|_| DVector::zeros(b.len()));
-        Self::pcg(
-            &self.system,
-            &self.system.mass,
-            &self.mass_precond,
-            b,
-            &mut x,
-            &mut work,
-            self.tolerance,
-        );
+        Self::pcg(&self.mass, &self.mass_precond, b, &mut x, &mut work, 1e-14);
         b.copy_from(&x);
+    }
+    fn statistics(&self) -> Option<SolverStats> {
+        Some(self.stats)
     }
 }
 
-/// Above this many DOF the extended system is integrated in its structure
-/// (PCG); below it a dense Cholesky factorisation is faster.
-pub const DENSE_MAX_DOFS: usize = 256;
+/// Above this many DOF the effective stiffness is solved by PCG; below it one
+/// product with its dense inverse is faster (measured crossover ≈ 500 DOF on
+/// the benchmark machine, docs/performance.md).
+pub const DENSE_MAX_DOFS: usize = 512;
 
 /// Most coefficients kept per step and quantity; larger bases keep the
 /// terms of lowest total degree and the energy of the rest (so the SD can
@@ -644,6 +714,8 @@ pub struct PceResponse {
     /// Means of ẍ (m/s²) and θ̈ (rad/s²).
     pub mean_xdd: Vec<f64>,
     pub mean_thetadd: Vec<f64>,
+    /// How the effective stiffness was solved (zero solves: a direct solve).
+    pub solver: SolverStats,
 }
 
 impl PceResponse {
@@ -717,7 +789,7 @@ pub fn solve_with(
     }
 }
 
-fn integrate_extended<S: crate::integrate::Operators<nalgebra::Dyn>>(
+fn integrate_extended<S: Operators<nalgebra::Dyn>>(
     mut it: Integrator<nalgebra::Dyn, S>,
     p: usize,
     recorded: Vec<usize>,
@@ -740,6 +812,7 @@ fn integrate_extended<S: crate::integrate::Operators<nalgebra::Dyn>>(
         mean_xdd: Vec::with_capacity(steps),
         mean_thetadd: Vec::with_capacity(steps),
         recorded,
+        solver: SolverStats::default(),
     };
     let mut record = |s: &crate::integrate::State<nalgebra::Dyn>| {
         let rec = &out.recorded;
@@ -763,6 +836,7 @@ fn integrate_extended<S: crate::integrate::Operators<nalgebra::Dyn>>(
         record(&state);
         std::mem::swap(&mut r_now, &mut r_next);
     }
+    out.solver = it.system().statistics().unwrap_or_default();
     Ok(out)
 }
 

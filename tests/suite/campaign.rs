@@ -1,16 +1,9 @@
 //! Campaigns at the process boundary: shards, resume, kills, bad input.
 
+use crate::util::elevib;
 use serde_json::Value;
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn elevib(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_elevib"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .unwrap()
-}
+use std::process::Command;
 
 fn manifest(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()

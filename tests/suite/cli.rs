@@ -1,30 +1,11 @@
 //! The command line at the process boundary: exit codes, messages, files.
 
+use crate::util::{elevib, files_in, stderr, stdout};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn elevib(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_elevib"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .unwrap()
-}
+use std::process::Output;
 
 fn text(o: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
-
-fn files_in(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
+    (stdout(o), stderr(o))
 }
 
 #[test]

@@ -6,3 +6,4 @@ mod record;
 mod replay;
 mod schemas;
 mod stochastic;
+mod util;

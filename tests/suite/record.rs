@@ -7,16 +7,13 @@ use elevib::record::reader::{self, Severity};
 use elevib::record::writer::{RecordOptions, write_run};
 use elevib::record::*;
 use elevib::report::Report;
-use elevib::stochastic;
 use std::path::PathBuf;
 
 fn record(overrides: &[&str]) -> (Vec<u8>, Report) {
     let s = Scenario::default().with_overrides(overrides).unwrap();
     s.validate().unwrap();
     let model = Model::build(&s, None).unwrap();
-    let det = model.deterministic_response().unwrap();
-    let result = stochastic::analyse(&model, &|_| {}).unwrap();
-    let report = Report::new(&model, &det, &result);
+    let (result, report) = elevib::report::run(&model, &|_| {}).unwrap();
     let opts = RecordOptions {
         record_every: 1,
         command_line: "elevib simulate".into(),

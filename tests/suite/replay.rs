@@ -1,24 +1,29 @@
 //! Surveys and `analyse`: import, replay, coverage, bad input.
 
+use crate::util::{elevib, stderr, stdout};
 use elevib::record::reader;
 use elevib::record::{AccelerationMsg, RAIL_PROFILE, RESPONSE_ACCELERATION, RailProfileMsg};
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn elevib(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_elevib"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
+/// An MCAP file with one `/rail/profile` channel of the given schema and one message.
+fn one_message_mcap(schema_name: &str, schema: &[u8], data: &[u8]) -> Vec<u8> {
+    use mcap::records::MessageHeader;
+    let mut out = std::io::Cursor::new(Vec::new());
+    let mut w = mcap::WriteOptions::new().create(&mut out).unwrap();
+    let s = w.add_schema(schema_name, "jsonschema", schema).unwrap();
+    let c = w
+        .add_channel(s, "/rail/profile", "json", &Default::default())
+        .unwrap();
+    let header = MessageHeader {
+        channel_id: c,
+        sequence: 0,
+        log_time: 0,
+        publish_time: 0,
+    };
+    w.write_to_known_channel(&header, data).unwrap();
+    w.finish().unwrap();
+    drop(w);
+    out.into_inner()
 }
 
 fn accel(path: &Path) -> Vec<AccelerationMsg> {
@@ -247,57 +252,21 @@ fn bad_input_is_refused_clearly() {
             .success()
     );
     // a rail channel with a foreign schema, and one whose message does not fit
-    let mut wrong = std::io::Cursor::new(Vec::new());
-    {
-        use mcap::records::MessageHeader;
-        let mut w = mcap::WriteOptions::new()
-            .compression(None)
-            .create(&mut wrong)
-            .unwrap();
-        let s = w.add_schema("foreign.Thing", "jsonschema", b"{}").unwrap();
-        let c = w
-            .add_channel(s, "/rail/profile", "json", &Default::default())
-            .unwrap();
-        w.write_to_known_channel(
-            &MessageHeader {
-                channel_id: c,
-                sequence: 0,
-                log_time: 0,
-                publish_time: 0,
-            },
-            b"{}",
-        )
-        .unwrap();
-        w.finish().unwrap();
-    }
-    std::fs::write(d.join("foreign.mcap"), wrong.into_inner()).unwrap();
-    let mut mismatch = std::io::Cursor::new(Vec::new());
-    {
-        use mcap::records::MessageHeader;
-        let mut w = mcap::WriteOptions::new().create(&mut mismatch).unwrap();
-        let s = w
-            .add_schema(
-                RAIL_PROFILE.schema_name,
-                "jsonschema",
-                RAIL_PROFILE.schema.as_bytes(),
-            )
-            .unwrap();
-        let c = w
-            .add_channel(s, "/rail/profile", "json", &Default::default())
-            .unwrap();
-        w.write_to_known_channel(
-            &MessageHeader {
-                channel_id: c,
-                sequence: 0,
-                log_time: 0,
-                publish_time: 0,
-            },
-            br#"{"position_m": "high"}"#,
-        )
-        .unwrap();
-        w.finish().unwrap();
-    }
-    std::fs::write(d.join("mismatch.mcap"), mismatch.into_inner()).unwrap();
+    std::fs::write(
+        d.join("foreign.mcap"),
+        one_message_mcap("foreign.Thing", b"{}", b"{}"),
+    )
+    .unwrap();
+    let bad_profile = br#"{"position_m": "high"}"#;
+    std::fs::write(
+        d.join("mismatch.mcap"),
+        one_message_mcap(
+            RAIL_PROFILE.schema_name,
+            RAIL_PROFILE.schema.as_bytes(),
+            bad_profile,
+        ),
+    )
+    .unwrap();
     let before = |f: &str| std::fs::read(d.join(f)).unwrap();
     let inputs = [
         "run.mcap",

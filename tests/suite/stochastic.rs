@@ -248,8 +248,10 @@ fn structured_and_dense_extended_systems_agree() {
         .iter()
         .zip(b)
         .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-    // PCG stops at a relative residual of 1e-13; the histories agree to ~1e-10
-    assert!(worst < 1e-9 * peak, "worst {worst} of peak {peak}");
+    // PCG stops at a relative residual of 1e-11 on u(t + θdt), which the
+    // scheme amplifies by a4 = 6/(θ³dt²) ≈ 2e6 into the accelerations:
+    // ~1e-8 of their size, 1e-6 allowed.
+    assert!(worst < 1e-6 * peak, "worst {worst} of peak {peak}");
 }
 
 /// The sparse patterns equal a brute-force projection by tensor Gauss
