@@ -261,13 +261,13 @@ fn scaling() {
                 } else {
                     String::new()
                 };
+                let mut all = system.stiffness.clone();
+                all.extend(system.mass.iter().chain(&system.damping).cloned());
+                let blocks =
+                    elevib::stochastic::galerkin::BlockCsr::new(&system, &all).nonzero_blocks();
                 println!(
-                    "| {kind:?} | {r} | {p} | {terms} | {dofs} | {solver} | {} | {} | {} | {:.1} | {mcap} | {:.0} |",
-                    format!("{} / {}", system.nonzeros(), {
-                        let mut all = system.stiffness.clone();
-                        all.extend(system.mass.iter().chain(&system.damping).cloned());
-                        elevib::stochastic::galerkin::BlockCsr::new(&system, &all).nonzero_blocks()
-                    }),
+                    "| {kind:?} | {r} | {p} | {terms} | {dofs} | {solver} | {} / {blocks} | {} | {} | {:.1} | {mcap} | {:.0} |",
+                    system.nonzeros(),
                     ms(assemble),
                     ms(solve_t),
                     solve_t.as_secs_f64() * 1e6 / 6250.0,
