@@ -340,3 +340,41 @@ fn large_bases_keep_leading_terms_and_the_rest_energy() {
         );
     }
 }
+
+/// Spectral convergence in the order, and the hard case: at the resonant
+/// speed (joint rate at the rotational mode) the truncation error of a
+/// fixed order grows with time, so order 3 is further from the converged
+/// answer (order 8) there than on the default run.
+#[test]
+fn truncation_error_falls_with_order_and_grows_at_resonance() {
+    let sd_error = |extra: &[&str], order: usize| {
+        let mut over: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+        over.push(format!("pce.order={order}"));
+        let refs: Vec<&str> = over.iter().map(String::as_str).collect();
+        let r = run(&refs);
+        over.pop();
+        over.push("pce.order=8".into());
+        let refs: Vec<&str> = over.iter().map(String::as_str).collect();
+        let reference = run(&refs);
+        let peak = reference.sd.iter().cloned().fold(0.0, f64::max);
+        r.sd.iter()
+            .zip(&reference.sd)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+            / peak
+    };
+    let default: Vec<f64> = [2, 3, 4, 5].iter().map(|&o| sd_error(&[], o)).collect();
+    for w in default.windows(2) {
+        assert!(w[1] < w[0] / 2.0, "{default:?}");
+    }
+    assert!(
+        default[1] < 0.01,
+        "order 3 within 1 % of converged: {default:?}"
+    );
+    let resonant = sd_error(&["motion.speed=5.375", "motion.duration=10"], 3);
+    assert!(
+        resonant > 2.0 * default[1],
+        "resonant {resonant} vs default {}",
+        default[1]
+    );
+}
