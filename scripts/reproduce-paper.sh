@@ -4,6 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=target/paper-studies
+rm -rf "$out" # a fresh archive: no run resumed from an earlier build
 cargo run --release --quiet -- campaign samples/paper-studies.json -o "$out" --quiet
 mkdir -p docs/paper
 cp "$out/summary.md" "$out/compare-mean.svg" "$out/compare-sd.svg" docs/paper/

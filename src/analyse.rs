@@ -5,7 +5,7 @@
 use crate::config::Scenario;
 use crate::model::rail::RailProfile;
 use crate::record::reader::{self, ReadError, Recording};
-use crate::record::{AccelerationMsg, RAIL_PROFILE, RUN_CONFIG, RailProfileMsg, RunConfigMsg};
+use crate::record::{AccelerationMsg, RAIL_PROFILE, RUN_CONFIG, RailProfileMsg};
 use crate::report::Report;
 
 #[derive(Debug, thiserror::Error)]
@@ -127,19 +127,18 @@ pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, Analyse
     let scenario = match recording.topic_messages(RUN_CONFIG.topic).next() {
         None => None,
         Some(m) => {
-            let config: RunConfigMsg =
-                serde_json::from_slice(&m.data).map_err(|e| AnalyseError::BadConfig {
-                    file: file.to_string(),
-                    message: e.to_string(),
-                })?;
-            Some(
-                Scenario::from_json(&config.scenario_json, file).map_err(|e| {
-                    AnalyseError::BadConfig {
-                        file: file.to_string(),
-                        message: e.to_string(),
-                    }
-                })?,
-            )
+            // Only the scenario text is needed: read it alone, so run files
+            // whose /run/config has other fields (other versions) still replay.
+            let bad = |message: String| AnalyseError::BadConfig {
+                file: file.to_string(),
+                message,
+            };
+            let config: serde_json::Value =
+                serde_json::from_slice(&m.data).map_err(|e| bad(e.to_string()))?;
+            let text = config["scenario_json"]
+                .as_str()
+                .ok_or_else(|| bad("no `scenario_json` text field".to_string()))?;
+            Some(Scenario::from_json(text, file).map_err(|e| bad(e.to_string()))?)
         }
     };
     let recorded = recording

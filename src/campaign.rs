@@ -109,6 +109,15 @@ impl PlannedRun {
     pub fn file_name(&self) -> String {
         format!("{}.mcap", self.name)
     }
+
+    /// SHA-256 of the resolved scenario, as recorded in the run's `/run/config`.
+    pub fn scenario_sha256(&self) -> String {
+        crate::record::sha256_hex(
+            serde_json::to_string_pretty(&self.scenario)
+                .expect("serializes")
+                .as_bytes(),
+        )
+    }
 }
 
 /// `i/N`.
@@ -311,6 +320,8 @@ pub struct ManifestRun {
     pub overrides: BTreeMap<String, Value>,
     pub file: String,
     pub sha256: String,
+    /// SHA-256 of the run's resolved scenario: a resumed run must match it.
+    pub scenario_sha256: String,
     pub elevib_version: String,
     pub key_figures: KeyFigures,
     /// Wall time of the run (s); 0 when it was resumed from an earlier one.

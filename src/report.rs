@@ -81,6 +81,12 @@ pub struct ResponseSection {
     /// Means of ẍ (m/s²) and θ̈ (rad/s²).
     pub mean_xdd: Vec<f64>,
     pub mean_thetadd: Vec<f64>,
+    /// Mean and SD over the car parameters of the lateral displacement (m)
+    /// and rotation (rad) of the centroid.
+    pub mean_x: Vec<f64>,
+    pub sd_x: Vec<f64>,
+    pub mean_theta: Vec<f64>,
+    pub sd_theta: Vec<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
@@ -206,6 +212,10 @@ impl Report {
                 at_mean_parameters: deterministic.accel.clone(),
                 mean_xdd: result.mean_xdd.clone(),
                 mean_thetadd: result.mean_thetadd.clone(),
+                mean_x: result.pce.x.mean.clone(),
+                sd_x: result.pce.x.sd.clone(),
+                mean_theta: result.pce.theta.mean.clone(),
+                sd_theta: result.pce.theta.sd.clone(),
             },
             instants,
             montecarlo: result.montecarlo.as_ref().map(|mc| MonteCarloSection {

@@ -110,6 +110,7 @@ fn execute(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun> 
         overrides: run.overrides.clone(),
         file: run.file_name(),
         sha256: sha256_hex(&bytes),
+        scenario_sha256: run.scenario_sha256(),
         elevib_version: elevib::VERSION.to_string(),
         key_figures: KeyFigures::of(&report),
         wall_time_s: start.elapsed().as_secs_f64(),
@@ -117,12 +118,13 @@ fn execute(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun> 
     })
 }
 
-/// A finished run from an earlier manifest whose file is still intact.
+/// A finished run from an earlier manifest whose file is still intact and
+/// whose scenario is the one planned now (a changed base re-runs everything).
 fn resumable(previous: Option<&Manifest>, run: &PlannedRun, dir: &Path) -> Option<ManifestRun> {
     let entry = previous?
         .runs
         .iter()
-        .find(|r| r.name == run.name && r.overrides == run.overrides)?;
+        .find(|r| r.name == run.name && r.scenario_sha256 == run.scenario_sha256())?;
     let bytes = std::fs::read(dir.join(&entry.file)).ok()?;
     (sha256_hex(&bytes) == entry.sha256 && entry.elevib_version == elevib::VERSION)
         .then(|| entry.clone())

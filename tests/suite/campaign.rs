@@ -100,6 +100,11 @@ fn shards_together_equal_one_unsharded_run_and_resume_skips_done_runs() {
         runs(&manifest(&d.join("whole/manifest.json"))),
         runs(&whole)
     );
+    // a changed base scenario re-runs everything, though names are unchanged
+    std::fs::write(d.join("c.json"), SMALL.replace("0.6", "0.5")).unwrap();
+    let o = elevib(&["campaign", "c.json", "-o", "whole", "-q"], d);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(out.contains("8 run, 0 already done"), "{out}");
     // merging an incomplete set of shards is refused
     let o = elevib(&["campaign", "merge", "shard1"], d);
     assert_eq!(o.status.code(), Some(1));
