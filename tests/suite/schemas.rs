@@ -127,14 +127,26 @@ fn foxglove_layout_paths_exist() {
 #[test]
 fn sample_campaigns_validate_and_expand() {
     let v = jsonschema::validator_for(&load("campaign.schema.json")).unwrap();
-    for name in ["paper-studies.json"] {
+    for name in ["paper-studies.json", "speed-sweep.json"] {
         let path = format!("{}/samples/{name}", env!("CARGO_MANIFEST_DIR"));
         let text = std::fs::read_to_string(&path).unwrap();
         let value: Value = serde_json::from_str(&text).unwrap();
         let errors: Vec<String> = v.iter_errors(&value).map(|e| e.to_string()).collect();
         assert!(errors.is_empty(), "{name}: {errors:?}");
         let file = elevib::campaign::CampaignFile::parse(&text, name).unwrap();
-        let runs = file.expand(&Scenario::default(), name).unwrap();
+        let base = match &file.base {
+            Some(Value::String(rel)) => {
+                let text = std::fs::read_to_string(format!(
+                    "{}/samples/{rel}",
+                    env!("CARGO_MANIFEST_DIR")
+                ))
+                .unwrap();
+                Scenario::from_json(&text, rel).unwrap()
+            }
+            _ => Scenario::default(),
+        };
+        let runs = file.expand(&base, name).unwrap();
+        assert!(!runs.is_empty());
         for study in &file.studies {
             for r in &study.runs {
                 assert!(

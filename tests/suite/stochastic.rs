@@ -378,3 +378,18 @@ fn truncation_error_falls_with_order_and_grows_at_resonance() {
         default[1]
     );
 }
+
+/// Process mode with four random variables (the parameter rule then has two
+/// points per variable) against joint Monte Carlo.
+#[test]
+fn process_mode_with_four_random_variables_against_joint_monte_carlo() {
+    let r = run(&[
+        "stats.mode=process",
+        "random.k.cv=0.1",
+        "random.m.cv=0.05",
+        "montecarlo.samples=4000",
+        "motion.duration=3",
+    ]);
+    let a = r.agreement().unwrap();
+    assert!(a.sd_relative < 0.04 && a.mean_relative < 0.005, "{a:?}");
+}
