@@ -437,6 +437,101 @@ impl BlockCsr {
     }
 }
 
+/// A preconditioner for PCG on the extended system.
+enum Preconditioner {
+    /// Inverses of the 2×2 diagonal blocks.
+    BlockJacobi(Vec<Matrix2<f64>>),
+    /// `(M/scale)⁻¹` exactly: the mass couples basis terms only within small
+    /// groups (a random m couples the terms along its own variable), so its
+    /// inverse is one small dense inverse per group, per DOF (x, θ).
+    MassGroups {
+        groups: [Vec<(Vec<usize>, DMatrix<f64>)>; 2],
+        scale: f64,
+    },
+}
+
+/// Largest group of mass-coupled basis terms inverted densely.
+const MAX_MASS_GROUP: usize = 64;
+
+impl Preconditioner {
+    fn apply(&self, r: &DVector<f64>, z: &mut DVector<f64>) {
+        match self {
+            Preconditioner::BlockJacobi(blocks) => {
+                for (i, m) in blocks.iter().enumerate() {
+                    let (a, b) = (r[2 * i], r[2 * i + 1]);
+                    z[2 * i] = m[(0, 0)] * a + m[(0, 1)] * b;
+                    z[2 * i + 1] = m[(1, 0)] * a + m[(1, 1)] * b;
+                }
+            }
+            Preconditioner::MassGroups { groups, scale } => {
+                for (dof, list) in groups.iter().enumerate() {
+                    for (members, inverse) in list {
+                        for (i, &a) in members.iter().enumerate() {
+                            let mut sum = 0.0;
+                            for (j, &b) in members.iter().enumerate() {
+                                sum += inverse[(i, j)] * r[2 * b + dof];
+                            }
+                            z[2 * a + dof] = scale * sum;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The mass groups of a (block-diagonal in x, θ) mass operator, if the
+    /// mass couples any terms at all and every group is small.
+    fn mass_groups(mass: &BlockCsr, scale: f64) -> Option<Self> {
+        let rows = mass.row_start.len() - 1;
+        let mut groups: [Vec<(Vec<usize>, DMatrix<f64>)>; 2] = [Vec::new(), Vec::new()];
+        let mut coupled = false;
+        for (dof, out) in groups.iter_mut().enumerate() {
+            // connected components of the scalar mass matrix of this DOF
+            let mut component: Vec<usize> = (0..rows).collect();
+            fn root(c: &mut [usize], mut i: usize) -> usize {
+                while c[i] != i {
+                    c[i] = c[c[i]];
+                    i = c[i];
+                }
+                i
+            }
+            for r in 0..rows {
+                for i in mass.row_start[r]..mass.row_start[r + 1] {
+                    let b = mass.blocks[i];
+                    if b[1] != 0.0 || b[2] != 0.0 {
+                        return None; // not block-diagonal in (x, θ)
+                    }
+                    if b[3 * dof] != 0.0 {
+                        let (a, c) = (root(&mut component, r), root(&mut component, mass.cols[i] as usize));
+                        component[a.max(c)] = a.min(c);
+                    }
+                }
+            }
+            let mut members: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+            for r in 0..rows {
+                let c = root(&mut component, r);
+                members.entry(c).or_default().push(r);
+            }
+            for list in members.into_values() {
+                if list.len() > MAX_MASS_GROUP {
+                    return None;
+                }
+                coupled |= list.len() > 1;
+                let mut dense = DMatrix::zeros(list.len(), list.len());
+                for (i, &r) in list.iter().enumerate() {
+                    for k in mass.row_start[r]..mass.row_start[r + 1] {
+                        if let Ok(j) = list.binary_search(&(mass.cols[k] as usize)) {
+                            dense[(i, j)] = mass.blocks[k][3 * dof];
+                        }
+                    }
+                }
+                out.push((list, dense.cholesky()?.inverse()));
+            }
+        }
+        coupled.then_some(Preconditioner::MassGroups { groups, scale })
+    }
+}
+
 /// The extended system kept in its structure: `Σ G_e ⊗ B_e` applied as
 /// merged sparse block matrices; the effective stiffness solved with its
 /// dense inverse up to `DENSE_MAX_DOFS` (faster there) and above it by
@@ -453,8 +548,8 @@ pub struct Structured {
     /// than two dependent triangular solves.
     inverse: Option<DMatrix<f64>>,
     iterative: bool,
-    effective_precond: Vec<Matrix2<f64>>,
-    mass_precond: Vec<Matrix2<f64>>,
+    effective_precond: Option<Preconditioner>,
+    mass_precond: Preconditioner,
     /// The last two solutions: the next solve starts from their linear
     /// extrapolation (u(t + θdt) moves smoothly from step to step).
     previous: [DVector<f64>; 2],
@@ -475,9 +570,12 @@ impl Structured {
     ) -> Result<Self, crate::integrate::IntegrateError> {
         let n = system.dofs();
         let mass = BlockCsr::new(&system, &system.mass);
-        let mass_precond = mass
-            .diagonal_inverses()
-            .ok_or(crate::integrate::IntegrateError::SingularMass)?;
+        let mass_precond = match Preconditioner::mass_groups(&mass, 1.0) {
+            Some(groups) => groups,
+            None => Preconditioner::BlockJacobi(
+                mass.diagonal_inverses().ok_or(crate::integrate::IntegrateError::SingularMass)?,
+            ),
+        };
         Ok(Self {
             damping: BlockCsr::new(&system, &system.damping),
             stiffness: BlockCsr::new(&system, &system.stiffness),
@@ -485,7 +583,7 @@ impl Structured {
             effective: None,
             inverse: None,
             iterative: iterative || n > DENSE_MAX_DOFS,
-            effective_precond: Vec::new(),
+            effective_precond: None,
             mass_precond,
             previous: [DVector::zeros(n), DVector::zeros(n)],
             guess: DVector::zeros(n),
@@ -500,20 +598,14 @@ impl Structured {
     /// Solve `A x = b` by PCG from `x`; returns the iterations taken.
     fn pcg(
         a: &BlockCsr,
-        precond: &[Matrix2<f64>],
+        precond: &Preconditioner,
         b: &DVector<f64>,
         x: &mut DVector<f64>,
         work: &mut [DVector<f64>; 4],
         tolerance: f64,
     ) -> usize {
         let [r, z, p, ap] = work;
-        let precondition = |r: &DVector<f64>, z: &mut DVector<f64>| {
-            for (i, m) in precond.iter().enumerate() {
-                let (a, b) = (r[2 * i], r[2 * i + 1]);
-                z[2 * i] = m[(0, 0)] * a + m[(0, 1)] * b;
-                z[2 * i + 1] = m[(1, 0)] * a + m[(1, 1)] * b;
-            }
-        };
+        let precondition = |r: &DVector<f64>, z: &mut DVector<f64>| precond.apply(r, z);
         r.copy_from(b);
         a.apply(-1.0, x, r);
         let b_norm = b.norm().max(f64::MIN_POSITIVE);
@@ -575,7 +667,12 @@ impl Operators<nalgebra::Dyn> for Structured {
         let singular = crate::integrate::IntegrateError::SingularEffectiveStiffness { dt };
         if self.iterative {
             let effective = BlockCsr::new(&self.system, &terms);
-            self.effective_precond = effective.diagonal_inverses().ok_or(singular)?;
+            // A random mass dominates the effective stiffness (c0 = 6/(θdt)² ≈
+            // 3e6 s⁻²): invert it exactly; otherwise the block diagonal.
+            self.effective_precond = Some(match Preconditioner::mass_groups(&self.mass, 1.0 / c0) {
+                Some(groups) => groups,
+                None => Preconditioner::BlockJacobi(effective.diagonal_inverses().ok_or(singular)?),
+            });
             self.effective = Some(effective);
         } else {
             let factor = nalgebra::Cholesky::new(self.system.dense(&terms)).ok_or(singular)?;
@@ -602,7 +699,7 @@ impl Operators<nalgebra::Dyn> for Structured {
         }
         let it = Self::pcg(
             a,
-            &self.effective_precond,
+            self.effective_precond.as_ref().expect("prepared with the operator"),
             b,
             &mut self.guess,
             &mut self.work,
@@ -628,9 +725,9 @@ impl Operators<nalgebra::Dyn> for Structured {
 }
 
 /// Above this many DOF the effective stiffness is solved by PCG; below it one
-/// product with its dense inverse is faster (measured crossover ≈ 500 DOF on
+/// product with its dense inverse is faster (measured crossover ≈ 150 DOF on
 /// the benchmark machine, docs/performance.md).
-pub const DENSE_MAX_DOFS: usize = 512;
+pub const DENSE_MAX_DOFS: usize = 160;
 
 /// Most coefficients kept per step and quantity; larger bases keep the
 /// terms of lowest total degree and the energy of the rest (so the SD can
