@@ -502,7 +502,10 @@ impl Preconditioner {
                         return None; // not block-diagonal in (x, θ)
                     }
                     if b[3 * dof] != 0.0 {
-                        let (a, c) = (root(&mut component, r), root(&mut component, mass.cols[i] as usize));
+                        let (a, c) = (
+                            root(&mut component, r),
+                            root(&mut component, mass.cols[i] as usize),
+                        );
                         component[a.max(c)] = a.min(c);
                     }
                 }
@@ -573,7 +576,8 @@ impl Structured {
         let mass_precond = match Preconditioner::mass_groups(&mass, 1.0) {
             Some(groups) => groups,
             None => Preconditioner::BlockJacobi(
-                mass.diagonal_inverses().ok_or(crate::integrate::IntegrateError::SingularMass)?,
+                mass.diagonal_inverses()
+                    .ok_or(crate::integrate::IntegrateError::SingularMass)?,
             ),
         };
         Ok(Self {
@@ -669,10 +673,13 @@ impl Operators<nalgebra::Dyn> for Structured {
             let effective = BlockCsr::new(&self.system, &terms);
             // A random mass dominates the effective stiffness (c0 = 6/(θdt)² ≈
             // 3e6 s⁻²): invert it exactly; otherwise the block diagonal.
-            self.effective_precond = Some(match Preconditioner::mass_groups(&self.mass, 1.0 / c0) {
-                Some(groups) => groups,
-                None => Preconditioner::BlockJacobi(effective.diagonal_inverses().ok_or(singular)?),
-            });
+            self.effective_precond =
+                Some(match Preconditioner::mass_groups(&self.mass, 1.0 / c0) {
+                    Some(groups) => groups,
+                    None => {
+                        Preconditioner::BlockJacobi(effective.diagonal_inverses().ok_or(singular)?)
+                    }
+                });
             self.effective = Some(effective);
         } else {
             let factor = nalgebra::Cholesky::new(self.system.dense(&terms)).ok_or(singular)?;
@@ -699,7 +706,9 @@ impl Operators<nalgebra::Dyn> for Structured {
         }
         let it = Self::pcg(
             a,
-            self.effective_precond.as_ref().expect("prepared with the operator"),
+            self.effective_precond
+                .as_ref()
+                .expect("prepared with the operator"),
             b,
             &mut self.guess,
             &mut self.work,

@@ -242,6 +242,13 @@ fn structured_and_dense_extended_systems_agree() {
     let run = |a| solve_with(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme, a).unwrap();
     let (dense, structured) = (run(Assembly::Dense), run(Assembly::Structured));
     assert_eq!(dense.recorded.len(), 35, "every term kept below 64");
+    // the random mass is inverted exactly in the preconditioner: ≈ 2 PCG
+    // iterations a step (block-Jacobi alone needs 5–6 here)
+    assert!(
+        structured.solver.solves > 0 && structured.solver.mean_iterations <= 3.0,
+        "{:?}",
+        structured.solver
+    );
     let (a, b) = (&dense.accel.recorded, &structured.accel.recorded);
     let peak = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let worst = a
