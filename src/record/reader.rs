@@ -106,8 +106,12 @@ impl Recording {
 
     /// Distinct topics, in channel-id order.
     pub fn topics(&self) -> Vec<String> {
-        let mut t: Vec<String> = self.channels.values().map(|c| c.topic.clone()).collect();
-        t.dedup();
+        let mut t: Vec<String> = Vec::new();
+        for c in self.channels.values() {
+            if !t.contains(&c.topic) {
+                t.push(c.topic.clone());
+            }
+        }
         t
     }
 

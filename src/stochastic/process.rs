@@ -58,12 +58,14 @@ impl NoiseGrid {
         }
     }
 
-    /// Interval (index into the field) and weight λ of height y.
+    /// Interval (index into the field) and weight λ of height y. The grid
+    /// covers every height a shoe reaches (with a step of margin), so the
+    /// clamp only guards against rounding at its ends.
     pub fn locate(&self, y: f64) -> (usize, f64) {
         let u = y / self.grid;
         let j = u.floor();
-        let idx = (j as i64 - self.first) as usize;
-        (idx.min(self.count - 2), u - j)
+        let idx = (j as i64 - self.first).clamp(0, self.count as i64 - 2) as usize;
+        (idx, u - j)
     }
 
     /// One realization of the field (mm): stream `realization` of the rail seed.
@@ -292,11 +294,12 @@ pub fn conditional_variance(
             load_now[f] = [0.0; 2];
         }
         std::mem::swap(&mut load_now, &mut load_next);
-        // Retire features with no load to come.
+        // Retire features with no load to come: their last load (at step
+        // `last`) still enters the step last → last + 1 through L0.
         let mut k = 0;
         while k < live.len() {
             let (f, z) = live[k];
-            if loads.last[f] <= n + 1 {
+            if loads.last[f] <= n {
                 for i in 0..6 {
                     for j in 0..6 {
                         p[i][j] += z[i] * z[j];
@@ -379,4 +382,77 @@ pub fn excitation_variance(
         }
     }
     Ok(total)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Scenario;
+    use crate::model::observation_accel;
+
+    fn model(overrides: &[&str]) -> Model {
+        let s = Scenario::default().with_overrides(overrides).unwrap();
+        s.validate().unwrap();
+        Model::build(&s, None).unwrap()
+    }
+
+    /// Feature tracking with folding into one covariance equals the sum of
+    /// the squared responses to every feature integrated on its own.
+    #[test]
+    fn feature_tracking_equals_brute_force_superposition() {
+        let m = model(&["stats.mode=process", "motion.duration=0.8"]);
+        let noise = NoiseGrid::of(&m);
+        let loads = chaos_loads(&m, &noise, 2);
+        let steps = loads.steps.len();
+        let h = m.observation_height();
+        let tracked = conditional_variance(&m.car, &loads, h, &m).unwrap();
+        let mut brute = vec![0.0; steps];
+        for f in 0..loads.last.len() {
+            let (mut fx, mut mt) = (vec![0.0; steps], vec![0.0; steps]);
+            for (n, active) in loads.steps.iter().enumerate() {
+                for &(g, q) in active {
+                    if g == f {
+                        fx[n] = q[0];
+                        mt[n] = q[1];
+                    }
+                }
+            }
+            let a = observation_accel(&m.car, &fx, &mt, h, m.scheme, m.scenario.solver.dt).unwrap();
+            for (b, x) in brute.iter_mut().zip(a) {
+                *b += x * x;
+            }
+        }
+        let peak = brute.iter().cloned().fold(0.0, f64::max);
+        assert!(peak > 0.0);
+        for (n, (t, b)) in tracked.iter().zip(&brute).enumerate() {
+            assert!((t - b).abs() <= 1e-9 * peak, "step {n}: {t} vs {b}");
+        }
+    }
+
+    /// The chaos keeps the force variance: per step, Σ c² over the features
+    /// equals the 1-D coefficients' Σ g_r² (ρ₁² + ρ₂² = 1), and for a linear
+    /// shoe law degree 1 is exact (all the variance is linear in the noise).
+    #[test]
+    fn chaos_of_a_linear_law_is_exact_at_degree_one() {
+        let m = model(&[
+            "stats.mode=process",
+            "shoe.model=linear",
+            "motion.duration=0.5",
+        ]);
+        let noise = NoiseGrid::of(&m);
+        let loads = chaos_loads(&m, &noise, 1);
+        assert!((loads.captured_variance / loads.total_variance - 1.0).abs() < 1e-10);
+        // and the mean load is the load of the deterministic profile
+        for (n, fx) in loads.mean_force_x.iter().enumerate() {
+            assert!((fx - m.excitation.force_x[n]).abs() < 1e-9 * (1.0 + fx.abs()));
+        }
+        let nonlinear = chaos_loads(
+            &model(&["stats.mode=process", "motion.duration=0.5"]),
+            &noise,
+            1,
+        );
+        let kept = nonlinear.captured_variance / nonlinear.total_variance;
+        // F ≈ A z|z| between joints: the linear term keeps 8/(3π) ≈ 85 % there
+        assert!(kept > 0.8 && kept < 0.99, "{kept}");
+    }
 }
