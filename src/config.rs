@@ -435,6 +435,15 @@ impl CarConfig {
     }
 }
 
+/// The name a scenario file uses for an enum value (`first_order`, `normal`, …):
+/// its serde serialization, so outputs never drift from the file format.
+pub fn value_name<T: Serialize>(value: &T) -> String {
+    match serde_json::to_value(value) {
+        Ok(Value::String(s)) => s,
+        other => panic!("value_name takes a unit enum, got {other:?}"),
+    }
+}
+
 impl Scenario {
     /// Parse a scenario from JSON text; `source_name` is used in messages.
     pub fn from_json(text: &str, source_name: &str) -> Result<Self, ConfigError> {

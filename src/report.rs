@@ -2,7 +2,7 @@
 //! (`schemas/report.schema.json`) and the summary table printed by the CLI.
 //! Field names are a public interface.
 
-use crate::config::Scenario;
+use crate::config::{Scenario, value_name};
 use crate::model::{Model, Response};
 use crate::stochastic::{Agreement, StochasticResult};
 use serde::Serialize;
@@ -180,14 +180,13 @@ impl Report {
                 .iter()
                 .map(|v| VariableSummary {
                     name: v.name().to_string(),
-                    distribution: format!("{:?}", s.random.by_index()[v.parameter].dist)
-                        .to_lowercase(),
+                    distribution: value_name(&s.random.by_index()[v.parameter].dist),
                     mean: v.mean,
                     sd: v.sd,
                 })
                 .collect(),
             basis: BasisSummary {
-                kind: format!("{:?}", result.basis.kind).to_lowercase(),
+                kind: value_name(&result.basis.kind),
                 order: result.basis.order,
                 terms: result.basis.len(),
                 indices: result.basis.indices.clone(),
@@ -242,10 +241,10 @@ impl Report {
             .collect();
         let _ = writeln!(
             out,
-            "elevib {} — {:?} mode, {} shoe, {} random variable(s): {}",
+            "elevib {} — {} mode, {} shoe, {} random variable(s): {}",
             self.elevib_version,
-            s.stats.mode,
-            format!("{:?}", s.shoe.model).to_lowercase(),
+            value_name(&s.stats.mode),
+            value_name(&s.shoe.model),
             vars.len(),
             if vars.is_empty() {
                 "none".to_string()

@@ -1,7 +1,7 @@
 //! `elevib campaign`: run a campaign (in parallel, sharded, resumable) and
 //! `elevib campaign merge`: join shard manifests.
 
-use super::{create_atomically, write_atomically};
+use super::write_atomically;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use elevib::campaign::{
@@ -13,7 +13,7 @@ use elevib::model::Model;
 use elevib::record::writer::{RecordOptions, write_run};
 use elevib::record::{AccelerationMsg, RESPONSE_ACCELERATION, reader, sha256_hex};
 use rayon::prelude::*;
-use std::io::{IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -312,10 +312,7 @@ fn merge(dirs: &[PathBuf]) -> Result<()> {
                 }
                 let dst = target.join(&r.file);
                 if dst != src && !dst.exists() {
-                    create_atomically(&dst, |mut w| {
-                        w.write_all(&bytes)?;
-                        Ok(w)
-                    })?;
+                    write_atomically(&dst, &bytes)?;
                 }
             }
             parts.push(m);

@@ -3,6 +3,7 @@
 //! the elevib version: nothing time- or host-dependent goes in.
 
 use super::*;
+use crate::config::value_name;
 use crate::model::Model;
 use crate::model::rail::joint_heights;
 use crate::report::Report;
@@ -103,8 +104,8 @@ pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions
         elevib_version: crate::VERSION.to_string(),
         scenario_sha256: sha256_hex(scenario_json.as_bytes()),
         scenario_json,
-        stats_mode: lower(&s.stats.mode),
-        shoe_model: lower(&s.shoe.model),
+        stats_mode: value_name(&s.stats.mode),
+        shoe_model: value_name(&s.shoe.model),
         k_lin_n_per_m: model.law.k_lin,
         z_fit_mm: model.law.z_fit * 1e3,
         rail_source: opts.rail_source.clone(),
@@ -116,12 +117,12 @@ pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions
             .iter()
             .map(|v| VariableMsg {
                 name: v.name().to_string(),
-                distribution: lower(&s.random.by_index()[v.parameter].dist),
+                distribution: value_name(&s.random.by_index()[v.parameter].dist),
                 mean: v.mean,
                 sd: v.sd,
             })
             .collect(),
-        basis_kind: lower(&result.basis.kind),
+        basis_kind: value_name(&result.basis.kind),
         basis_order: result.basis.order as u64,
         basis_terms: result.basis.len() as u64,
         basis_variables: result.basis.dims() as u64,
@@ -138,19 +139,6 @@ pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions
         steps: s.steps() as u64,
         record_every: opts.record_every.max(1) as u64,
     }
-}
-
-fn lower<T: std::fmt::Debug>(v: &T) -> String {
-    let name = format!("{v:?}");
-    // CamelCase variant → snake_case value, as in the scenario file
-    let mut out = String::new();
-    for (i, c) in name.chars().enumerate() {
-        if c.is_uppercase() && i > 0 {
-            out.push('_');
-        }
-        out.extend(c.to_lowercase());
-    }
-    out
 }
 
 /// The `/rail/profile` message of a model.
@@ -271,12 +259,16 @@ pub fn write_run<W: Write + Seek>(
     ch.write(&RUN_CONFIG, 0.0, &config)?;
     ch.write(&RAIL_PROFILE, 0.0, &rail_profile(model, &opts.rail_source))?;
     let e = &model.excitation;
-    let law = &model.law;
     let kept = result.pce.recorded.len();
-    use crate::config::ShoeModel::{Linear, Nonlinear};
+    // The excitation holds both laws' forces: the chosen one and the other.
+    let by_law = |chosen: f64, other: f64| match model.law.model {
+        crate::config::ShoeModel::Nonlinear => (chosen, other),
+        crate::config::ShoeModel::Linear => (other, chosen),
+    };
     for n in recorded_steps(e.t.len() - 1, opts.record_every) {
         let t = e.t[n];
-        let (du, dl) = (e.d_upper_mm[n] * 1e-3, e.d_lower_mm[n] * 1e-3);
+        let (upper_nonlinear, upper_linear) = by_law(e.f_upper[n], e.f_upper_other[n]);
+        let (lower_nonlinear, lower_linear) = by_law(e.f_lower[n], e.f_lower_other[n]);
         ch.write(
             &SHOE_FORCES,
             t,
@@ -288,10 +280,10 @@ pub fn write_run<W: Write + Seek>(
                 d_lower_mm: e.d_lower_mm[n],
                 f_upper_n: e.f_upper[n],
                 f_lower_n: e.f_lower[n],
-                f_upper_nonlinear_n: law.force_with(Nonlinear, du),
-                f_upper_linear_n: law.force_with(Linear, du),
-                f_lower_nonlinear_n: law.force_with(Nonlinear, dl),
-                f_lower_linear_n: law.force_with(Linear, dl),
+                f_upper_nonlinear_n: upper_nonlinear,
+                f_upper_linear_n: upper_linear,
+                f_lower_nonlinear_n: lower_nonlinear,
+                f_lower_linear_n: lower_linear,
                 fx_n: e.force_x[n],
                 m_theta_nm: e.moment[n],
             },

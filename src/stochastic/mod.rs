@@ -102,7 +102,7 @@ pub fn analyse(
             ),
             Some(grid) => {
                 let field = grid.sample(s.rail.seed, 1 + i as u64);
-                let (fx, mt) = process::noisy_load(model, grid, &field)?;
+                let (fx, mt) = process::noisy_load(model, grid, &field);
                 observation_accel(car, &fx, &mt, h, model.scheme, dt)
             }
         };

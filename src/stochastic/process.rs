@@ -87,11 +87,7 @@ impl NoiseGrid {
 }
 
 /// Generalized load of the deterministic profile plus one noise realization.
-pub fn noisy_load(
-    model: &Model,
-    noise: &NoiseGrid,
-    field: &[f64],
-) -> Result<(Vec<f64>, Vec<f64>), ModelError> {
+pub fn noisy_load(model: &Model, noise: &NoiseGrid, field: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let e = &model.excitation;
     let mut fx = Vec::with_capacity(e.t.len());
     let mut mt = Vec::with_capacity(e.t.len());
@@ -105,7 +101,7 @@ pub fn noisy_load(
         fx.push(a);
         mt.push(b);
     }
-    Ok((fx, mt))
+    (fx, mt)
 }
 
 /// The chaos of the generalized load: its mean and, per step, the load of
@@ -226,9 +222,9 @@ pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoad
 pub fn conditional_variance(
     car: &CarParameters,
     loads: &ChaosLoads,
-    h_obs: f64,
     model: &Model,
 ) -> Result<Vec<f64>, ModelError> {
+    let h_obs = model.observation_height();
     let mut it = Integrator::new(
         car.mass(),
         car.damping(),
@@ -363,7 +359,6 @@ pub fn excitation_variance(
         points_per_variable(vars.len(), model.scenario.pce.order),
     );
     let means = model.scenario.car.means();
-    let h = model.observation_height();
     let parts: Vec<Vec<f64>> = rule
         .par_iter()
         .map(|(xi, w)| {
@@ -371,7 +366,7 @@ pub fn excitation_variance(
             for (v, &x) in vars.iter().zip(xi) {
                 p[v.parameter] = v.value(x);
             }
-            let var = conditional_variance(&CarParameters::from_array(p), loads, h, model)?;
+            let var = conditional_variance(&CarParameters::from_array(p), loads, model)?;
             Ok(var.into_iter().map(|v| w * v).collect())
         })
         .collect::<Result<_, ModelError>>()?;
@@ -405,7 +400,7 @@ mod tests {
         let loads = chaos_loads(&m, &noise, 2);
         let steps = loads.steps.len();
         let h = m.observation_height();
-        let tracked = conditional_variance(&m.car, &loads, h, &m).unwrap();
+        let tracked = conditional_variance(&m.car, &loads, &m).unwrap();
         let mut brute = vec![0.0; steps];
         for f in 0..loads.last.len() {
             let (mut fx, mut mt) = (vec![0.0; steps], vec![0.0; steps]);

@@ -95,6 +95,31 @@ fn every_message_is_written_in_time_order_and_matches_its_schema() {
             .windows(2)
             .all(|w| w[0].log_time <= w[1].log_time)
     );
+    // both laws side by side, independent of which one the run uses
+    let shoe = elevib::model::shoe::HertzShoe::from_config(&Scenario::default().shoe);
+    let config: RunConfigMsg =
+        serde_json::from_slice(&rec.topic_messages(RUN_CONFIG.topic).next().unwrap().data).unwrap();
+    for m in rec.topic_messages(SHOE_FORCES.topic).step_by(97) {
+        let f: ShoeForcesMsg = serde_json::from_slice(&m.data).unwrap();
+        for (d, nl, lin, used) in [
+            (
+                f.d_upper_mm,
+                f.f_upper_nonlinear_n,
+                f.f_upper_linear_n,
+                f.f_upper_n,
+            ),
+            (
+                f.d_lower_mm,
+                f.f_lower_nonlinear_n,
+                f.f_lower_linear_n,
+                f.f_lower_n,
+            ),
+        ] {
+            assert!((nl - shoe.force(d * 1e-3)).abs() <= 1e-12 * (1.0 + nl.abs()));
+            assert!((lin - config.k_lin_n_per_m * d * 1e-3).abs() <= 1e-9 * (1.0 + lin.abs()));
+            assert_eq!(used, nl, "the run uses the nonlinear law");
+        }
+    }
     let stats = rec.statistics.as_ref().unwrap();
     assert_eq!(stats.message_count as usize, rec.messages.len());
     assert!(
