@@ -10,8 +10,8 @@ use crate::report::Report;
 
 #[derive(Debug, thiserror::Error)]
 pub enum AnalyseError {
-    #[error("{file}: {source}")]
-    NotMcap { file: String, source: ReadError },
+    #[error("{file}: {cause}")]
+    NotMcap { file: String, cause: ReadError },
     #[error("{file} is damaged: {problem}")]
     Damaged { file: String, problem: String },
     #[error(
@@ -62,9 +62,9 @@ pub struct Input {
 
 /// Read an input file: a run or an imported survey.
 pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, AnalyseError> {
-    let recording = reader::read(bytes).map_err(|source| AnalyseError::NotMcap {
+    let recording = reader::read(bytes).map_err(|cause| AnalyseError::NotMcap {
         file: file.to_string(),
-        source,
+        cause,
     })?;
     if let Some(p) = recording.errors().next() {
         let at = p.offset.map(|o| format!(" (byte {o})")).unwrap_or_default();

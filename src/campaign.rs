@@ -30,12 +30,11 @@ pub enum CampaignError {
     },
     #[error("{file}: sweep `{path}` has no values; give at least one or remove it")]
     EmptySweep { file: String, path: String },
-    #[error("{file}: run `{run}`: {source}")]
+    #[error("{file}: run `{run}`: {cause}")]
     Run {
         file: String,
         run: String,
-        #[source]
-        source: Box<ConfigError>,
+        cause: Box<ConfigError>,
     },
     #[error("{file}: two runs are both named `{name}`; give them distinct names or overrides")]
     DuplicateName { file: String, name: String },
@@ -45,6 +44,43 @@ pub enum CampaignError {
         "shard `{0}` is not of the form i/N with 0 ≤ i < N (e.g. --shard 0/4; Slurm: $SLURM_ARRAY_TASK_ID/N)"
     )]
     Shard(String),
+    #[error(
+        "{file}: run name `{name}` is not a safe file name: use letters, digits, `.`, `_` and `-` \
+         only, not starting with `.`, at most {MAX_NAME_LEN} characters"
+    )]
+    UnsafeName { file: String, name: String },
+    #[error(
+        "{file}: the campaign would have {runs} runs ({detail}); at most {MAX_RUNS} are accepted: \
+         split it into several campaigns or shorten the sweep"
+    )]
+    TooManyRuns {
+        file: String,
+        runs: String,
+        detail: String,
+    },
+}
+
+/// Most runs one campaign may expand to.
+pub const MAX_RUNS: usize = 100_000;
+/// Longest run name (the file name adds `.mcap`).
+pub const MAX_NAME_LEN: usize = 200;
+
+/// Whether `name` is safe as a file name inside the campaign folder:
+/// `[A-Za-z0-9._-]`, not starting with `.` (no `..`, no hidden files, no
+/// separators, no absolute paths), at most [`MAX_NAME_LEN`] characters.
+pub fn is_safe_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= MAX_NAME_LEN
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c))
+}
+
+/// Whether a manifest's `file` is a run file elevib could have written:
+/// a safe name plus `.mcap`.
+pub fn is_safe_run_file(file: &str) -> bool {
+    file.strip_suffix(".mcap").is_some_and(is_safe_name)
 }
 
 /// A named run of a campaign file, with its own overrides.
@@ -188,6 +224,21 @@ fn slug(overrides: &BTreeMap<String, Value>) -> String {
         .collect()
 }
 
+/// A name within [`MAX_NAME_LEN`]: a longer one keeps its start and gains
+/// 12 hex digits of its SHA-256, so distinct long names stay distinct; a
+/// leading `.` (a swept value such as `.5`) becomes `_`.
+fn bounded_name(name: String) -> String {
+    let name = match name.strip_prefix('.') {
+        Some(rest) => format!("_{rest}"),
+        None => name,
+    };
+    if name.len() <= MAX_NAME_LEN {
+        return name;
+    }
+    let hash = crate::record::sha256_hex(name.as_bytes());
+    format!("{}-{}", &name[..MAX_NAME_LEN - 13], &hash[..12])
+}
+
 impl CampaignFile {
     pub fn parse(text: &str, file: &str) -> Result<Self, CampaignError> {
         let value: Value = serde_json::from_str(text).map_err(|e| CampaignError::Syntax {
@@ -203,6 +254,47 @@ impl CampaignFile {
         })
     }
 
+    /// The number of runs, counted before anything is expanded.
+    pub fn run_count(&self) -> Option<usize> {
+        self.sweep
+            .values()
+            .try_fold(self.runs.len().max(1), |n, v| n.checked_mul(v.len()))
+    }
+
+    fn check_size(&self, file: &str) -> Result<(), CampaignError> {
+        let count = self.run_count();
+        if count.is_some_and(|n| n <= MAX_RUNS) {
+            return Ok(());
+        }
+        let mut factors: Vec<String> = self
+            .sweep
+            .iter()
+            .map(|(p, v)| format!("{} values of {}", v.len(), crate::text::clip(p)))
+            .collect();
+        if !self.runs.is_empty() {
+            factors.insert(
+                0,
+                crate::text::plural(self.runs.len(), "named run", "named runs"),
+            );
+        }
+        Err(CampaignError::TooManyRuns {
+            file: file.to_string(),
+            runs: count.map_or_else(
+                || {
+                    let log10: f64 = self
+                        .sweep
+                        .values()
+                        .map(|v| (v.len() as f64).log10())
+                        .sum::<f64>()
+                        + (self.runs.len().max(1) as f64).log10();
+                    format!("about 10^{}", log10.floor())
+                },
+                |n| n.to_string(),
+            ),
+            detail: factors.join(" × "),
+        })
+    }
+
     /// Every run, in a stable order, each with a validated scenario. Any
     /// problem is found here, before anything runs.
     pub fn expand(&self, base: &Scenario, file: &str) -> Result<Vec<PlannedRun>, CampaignError> {
@@ -210,7 +302,16 @@ impl CampaignFile {
             if values.is_empty() {
                 return Err(CampaignError::EmptySweep {
                     file: file.to_string(),
-                    path: path.clone(),
+                    path: crate::text::clip(path),
+                });
+            }
+        }
+        self.check_size(file)?;
+        for spec in &self.runs {
+            if !is_safe_name(&spec.name) {
+                return Err(CampaignError::UnsafeName {
+                    file: file.to_string(),
+                    name: crate::text::clip(&spec.name),
                 });
             }
         }
@@ -237,18 +338,18 @@ impl CampaignFile {
             for combo in &combos {
                 let mut overrides = spec.map(|s| s.set.clone()).unwrap_or_default();
                 overrides.extend(combo.clone());
-                let name = match (spec, combo.is_empty()) {
+                let name = bounded_name(match (spec, combo.is_empty()) {
                     (Some(s), true) => s.name.clone(),
                     (Some(s), false) => format!("{}_{}", s.name, slug(combo)),
                     (None, true) => "base".to_string(),
                     (None, false) => slug(combo),
-                };
+                });
                 let texts: Vec<String> =
                     overrides.iter().map(|(p, v)| override_text(p, v)).collect();
-                let run_err = |source| CampaignError::Run {
+                let run_err = |cause| CampaignError::Run {
                     file: file.to_string(),
                     run: name.clone(),
-                    source: Box::new(source),
+                    cause: Box::new(cause),
                 };
                 let scenario = base.with_overrides(&texts).map_err(run_err)?;
                 scenario.validate().map_err(run_err)?;

@@ -5,6 +5,7 @@
 //! validation pass after which nothing downstream re-checks its inputs.
 //! The dotted paths (`car.m`, `random.l1.cv`, …) are a public interface.
 
+use crate::text::{clip, num, plural, serde_message};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::fmt;
@@ -451,7 +452,7 @@ impl Scenario {
             source_name: source_name.to_string(),
             line: e.line(),
             column: e.column(),
-            message: strip_position(&e.to_string()),
+            message: serde_message(&strip_position(&e.to_string())),
         })?;
         Self::from_value(value, source_name)
     }
@@ -463,7 +464,7 @@ impl Scenario {
             ConfigError::Shape {
                 source_name: source_name.to_string(),
                 path,
-                message: e.into_inner().to_string(),
+                message: serde_message(&e.into_inner().to_string()),
             }
         })
     }
@@ -478,10 +479,10 @@ impl Scenario {
             let raw = raw.as_ref();
             let (path, text) = raw
                 .split_once('=')
-                .ok_or_else(|| ConfigError::OverrideSyntax(raw.to_string()))?;
+                .ok_or_else(|| ConfigError::OverrideSyntax(clip(raw)))?;
             let path = path.trim();
             if path.is_empty() {
-                return Err(ConfigError::OverrideSyntax(raw.to_string()));
+                return Err(ConfigError::OverrideSyntax(clip(raw)));
             }
             let slot = lookup_mut(&mut tree, path)?;
             *slot = parse_override_value(slot, text.trim());
@@ -517,8 +518,8 @@ impl Scenario {
                     &path,
                     param.cv,
                     &format!(
-                        "must be below {max:.4} for a {:?} parameter, or the parameter can become non-positive",
-                        param.dist
+                        "must be below {max:.4} for a {} parameter, or the parameter can become non-positive",
+                        value_name(&param.dist)
                     ),
                 ));
             }
@@ -551,7 +552,7 @@ impl Scenario {
                 rail.pulse.width,
                 &format!(
                     "must not exceed rail.length = {} (pulses would overlap)",
-                    rail.length
+                    num(rail.length)
                 ),
             ));
         }
@@ -578,7 +579,7 @@ impl Scenario {
                     &format!(
                         "a trapezoid to {} m/s needs at least {:.4} s (two ramps of {:.4} s); \
                          raise motion.duration or motion.acceleration, or lower motion.speed",
-                        motion.speed,
+                        num(motion.speed),
                         2.0 * ramp,
                         ramp
                     ),
@@ -611,7 +612,8 @@ impl Scenario {
                 "solver.dt",
                 solver.dt,
                 &format!(
-                    "gives {steps} steps over motion.duration; at most {MAX_STEPS} are accepted"
+                    "gives {} steps over motion.duration; at most {MAX_STEPS} are accepted",
+                    num(steps)
                 ),
             ));
         }
@@ -633,10 +635,14 @@ impl Scenario {
                 "pce.order",
                 self.pce.order as f64,
                 &format!(
-                    "gives {terms} basis terms with {} random variables and a {:?} basis; \
+                    "gives {terms} basis terms with {} and a {} basis; \
                      at most {MAX_BASIS_TERMS} are accepted (lower pce.order or use pce.basis=total)",
-                    self.random_variable_count(),
-                    self.pce.basis
+                    plural(
+                        self.random_variable_count(),
+                        "random variable",
+                        "random variables"
+                    ),
+                    value_name(&self.pce.basis)
                 ),
             ));
         }
@@ -654,7 +660,7 @@ impl Scenario {
                 "at most 10 000 000",
             ));
         }
-        Ok(())
+        crate::footprint::check(self)
     }
 
     /// How many car parameters are random (CV > 0).
@@ -688,7 +694,7 @@ fn lookup_mut<'a>(tree: &'a mut Value, path: &str) -> Result<&'a mut Value, Conf
     for key in path.split('.') {
         let Value::Object(map) = node else {
             return Err(ConfigError::UnknownKey {
-                path: path.to_string(),
+                path: clip(path),
                 hint: format!(" (`{walked}` is a value, not a section)"),
             });
         };
@@ -700,7 +706,7 @@ fn lookup_mut<'a>(tree: &'a mut Value, path: &str) -> Result<&'a mut Value, Conf
                 format!("{walked}.")
             };
             return Err(ConfigError::UnknownKey {
-                path: path.to_string(),
+                path: clip(path),
                 hint: format!("; known keys here: {prefix}{{{}}}", keys.join(", ")),
             });
         }
@@ -712,7 +718,7 @@ fn lookup_mut<'a>(tree: &'a mut Value, path: &str) -> Result<&'a mut Value, Conf
     }
     if node.is_object() {
         return Err(ConfigError::UnknownKey {
-            path: path.to_string(),
+            path: clip(path),
             hint: " is a section; set one of its fields".to_string(),
         });
     }
@@ -745,7 +751,7 @@ fn collect_leaves(node: &Value, prefix: String, out: &mut Vec<String>) {
 fn range(path: &str, value: f64, requirement: &str) -> ConfigError {
     ConfigError::Range {
         path: path.to_string(),
-        value: format!("{value}"),
+        value: num(value),
         requirement: requirement.to_string(),
     }
 }
@@ -900,14 +906,30 @@ mod tests {
             .with_overrides(&["car.m=heavy"])
             .unwrap_err()
             .to_string();
-        assert!(e.contains("car.m") && e.contains("f64"), "{e}");
+        assert!(
+            e.contains("car.m") && e.contains("expected a number") && !e.contains("f64"),
+            "{e}"
+        );
         let e = Scenario::from_json(r#"{"pce": {"order": "three"}}"#, "f.json")
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("pce.order") && e.contains("expected usize"),
+            e.contains("pce.order") && e.contains("expected a whole number ≥ 0"),
             "{e}"
         );
+        // a huge value is echoed as a line, not a page
+        let long = format!("car.m={}", "9".repeat(40_000) + "x");
+        let e = Scenario::default()
+            .with_overrides(&[long])
+            .unwrap_err()
+            .to_string();
+        assert!(e.len() < 300 && e.contains("40001 characters"), "{e}");
+        // tiny numbers print in exponent form
+        let s = Scenario::default()
+            .with_overrides(&["rail.length=1e-300"])
+            .unwrap();
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("1e-300") && e.len() < 200, "{e}");
     }
 
     #[test]

@@ -9,7 +9,9 @@
 //! - [`model`]: shoe, rail, motion, car, excitation;
 //! - [`integrate`]: Wilson-θ and Newmark for any linear second-order system;
 //! - [`stochastic`]: bases, Galerkin system, Monte Carlo, excitation variance;
-//! - [`report`]: the run summary and the machine-readable report.
+//! - [`report`]: the run summary and the machine-readable report;
+//! - [`output`]: atomic writes, stale temporaries, folder locks;
+//! - [`text`]: numbers and echoed input in messages.
 //!
 //! ```
 //! use elevib::{config::Scenario, model::Model, stochastic};
@@ -24,14 +26,18 @@
 pub mod analyse;
 pub mod campaign;
 pub mod config;
+pub mod footprint;
 pub mod integrate;
 pub mod model;
+pub mod output;
 pub mod plot;
 pub mod quadrature;
+pub mod random;
 pub mod record;
 pub mod report;
 pub mod stochastic;
 pub mod survey;
+pub mod text;
 
 /// The version written into every output.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

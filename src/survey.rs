@@ -5,6 +5,7 @@
 //! the file, the line and the column.
 
 use crate::model::rail::RailProfile;
+use crate::text::{clip, clip_quoted, num};
 
 /// Unit of the deviation column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -84,8 +85,9 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
     let find = |name: &str| {
         headers.iter().position(|h| h == name).ok_or_else(|| {
             file_err(format!(
-                "no column `{name}`; the header has {:?} (choose with --position-column / --deviation-column)",
-                headers.iter().collect::<Vec<_>>()
+                "no column `{}`; the header has {} (choose with --position-column / --deviation-column)",
+                clip(name),
+                clip(&format!("{:?}", headers.iter().collect::<Vec<_>>()))
             ))
         })
     };
@@ -102,7 +104,7 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
                 file: file.to_string(),
                 line,
                 column: String::new(),
-                message: format!("malformed row: {e}"),
+                message: format!("malformed row: {}", clip_quoted(&e.to_string())),
             }
         })?;
         let line = row.position().map_or(0, |p| p.line());
@@ -116,9 +118,9 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
             };
             let v: f64 = raw
                 .parse()
-                .map_err(|_| bad(format!("`{raw}` is not a number")))?;
+                .map_err(|_| bad(format!("`{}` is not a number", clip(raw))))?;
             if !v.is_finite() {
-                return Err(bad(format!("`{raw}` is not a finite number")));
+                return Err(bad(format!("`{}` is not a finite number", clip(raw))));
             }
             Ok(v)
         };
@@ -130,7 +132,7 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
                     file: file.to_string(),
                     line,
                     column: format.position_column.clone(),
-                    message: format!("duplicate position {y} m"),
+                    message: format!("duplicate position {} m", num(y)),
                 });
             }
             if y < prev {
@@ -139,7 +141,9 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
                     line,
                     column: format.position_column.clone(),
                     message: format!(
-                        "position {y} m is below the previous {prev} m; sort the survey by position"
+                        "position {} m is below the previous {} m; sort the survey by position",
+                        num(y),
+                        num(prev)
                     ),
                 });
             }

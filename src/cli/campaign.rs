@@ -1,7 +1,7 @@
 //! `elevib campaign`: run a campaign (in parallel, sharded, resumable) and
 //! `elevib campaign merge`: join shard manifests.
 
-use super::write_atomically;
+use super::{clear_stale_partials, write_atomically};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use elevib::campaign::{
@@ -104,7 +104,7 @@ fn execute(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun> 
     )?
     .into_inner();
     let path = dir.join(run.file_name());
-    write_atomically(&path, &bytes)?;
+    write_atomically(&path, true, &bytes)?;
     Ok(ManifestRun {
         name: run.name.clone(),
         overrides: run.overrides.clone(),
@@ -130,6 +130,74 @@ fn resumable(previous: Option<&Manifest>, run: &PlannedRun, dir: &Path) -> Optio
         .then(|| entry.clone())
 }
 
+/// Most runs at once: a few per hardware thread (more only adds memory).
+fn max_jobs() -> usize {
+    4 * std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// The manifest as runs finish: rewritten (atomically) at most every
+/// half second and once at the end, so a killed campaign resumes from it.
+struct LiveManifest<'a> {
+    path: &'a Path,
+    head: Manifest,
+    slots: Vec<Option<Result<ManifestRun, ManifestFailure>>>,
+    last_write: Option<Instant>,
+}
+
+impl LiveManifest<'_> {
+    fn manifest(&self) -> Manifest {
+        let mut m = self.head.clone();
+        for slot in self.slots.iter().flatten() {
+            match slot {
+                Ok(r) => m.runs.push(r.clone()),
+                Err(f) => m.failures.push(f.clone()),
+            }
+        }
+        m
+    }
+
+    fn record(
+        &mut self,
+        index: usize,
+        outcome: Result<ManifestRun, ManifestFailure>,
+    ) -> Result<()> {
+        self.slots[index] = Some(outcome);
+        if self
+            .last_write
+            .is_none_or(|t| t.elapsed().as_secs_f64() >= 0.5)
+        {
+            self.write()?;
+        }
+        Ok(())
+    }
+
+    fn write(&mut self) -> Result<()> {
+        write_atomically(
+            self.path,
+            true,
+            &serde_json::to_vec_pretty(&self.manifest())?,
+        )?;
+        self.last_write = Some(Instant::now());
+        Ok(())
+    }
+}
+
+/// One run, a panic included: a defect in one run is that run's failure,
+/// not the campaign's end.
+fn execute_guarded(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| execute(run, campaign, dir))) {
+        Ok(outcome) => outcome,
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default();
+            bail!("internal error (please report it): {what}")
+        }
+    }
+}
+
 fn run_campaign(args: &CampaignArgs) -> Result<()> {
     let path = args.file.as_ref().expect("clap requires it");
     let dir = args.dir.as_ref().expect("clap requires it");
@@ -137,8 +205,13 @@ fn run_campaign(args: &CampaignArgs) -> Result<()> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {name}"))?;
     let file = CampaignFile::parse(&text, &name)?;
     let shard: Option<Shard> = args.shard.as_deref().map(str::parse).transpose()?;
-    if args.jobs == Some(0) {
-        bail!("--jobs must be at least 1");
+    match args.jobs {
+        Some(0) => bail!("--jobs must be at least 1"),
+        Some(n) if n > max_jobs() => bail!(
+            "--jobs {n} is more than this machine can use: at most {} (4 per hardware thread)",
+            max_jobs()
+        ),
+        _ => {}
     }
     let base = load_base(&file, path)?;
     let runs = file.expand(&base, &name)?;
@@ -149,6 +222,14 @@ fn run_campaign(args: &CampaignArgs) -> Result<()> {
         file.name.clone()
     };
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let lock = elevib::output::FolderLock::acquire(dir)?;
+    if let Some(pid) = lock.took_over_from {
+        eprintln!(
+            "took over {}'s lock from elevib process {pid}, which is no longer running",
+            dir.display()
+        );
+    }
+    clear_stale_partials(dir);
     let manifest_path = dir.join(Manifest::file_name(shard));
     let previous: Option<Manifest> = std::fs::read(&manifest_path)
         .ok()
@@ -175,66 +256,78 @@ fn run_campaign(args: &CampaignArgs) -> Result<()> {
         .num_threads(args.jobs.unwrap_or(0))
         .build()
         .context("cannot start the worker threads")?;
-    let outcomes: Vec<(String, Result<(ManifestRun, bool)>)> = pool.install(|| {
+    let live = std::sync::Mutex::new(LiveManifest {
+        path: &manifest_path,
+        head: Manifest {
+            campaign: campaign.clone(),
+            elevib_version: elevib::VERSION.to_string(),
+            shard,
+            runs: Vec::new(),
+            failures: Vec::new(),
+            studies: file.studies.clone(),
+        },
+        slots: vec![None; selected.len()],
+        last_write: None,
+    });
+    let outcomes: Vec<Result<bool>> = pool.install(|| {
         selected
             .par_iter()
-            .map(|run| {
+            .enumerate()
+            .map(|(index, run)| {
                 let outcome = match resumable(previous.as_ref(), run, dir) {
                     Some(done) => Ok((done, true)),
-                    None => execute(run, &campaign, dir).map(|r| (r, false)),
+                    None => execute_guarded(run, &campaign, dir).map(|r| (r, false)),
                 };
                 bar.inc(1);
-                (run.name.clone(), outcome)
+                let (entry, resumed) = match outcome {
+                    Ok((r, resumed)) => (Ok(r), Some(resumed)),
+                    Err(e) => {
+                        bar.suspend(|| {
+                            eprintln!("run `{}` failed: {}", run.name, super::error_chain(&e))
+                        });
+                        let failure = ManifestFailure {
+                            name: run.name.clone(),
+                            error: super::error_chain(&e),
+                        };
+                        (Err(failure), None)
+                    }
+                };
+                let mut live = live.lock().unwrap_or_else(|p| p.into_inner());
+                live.record(index, entry)?;
+                Ok(resumed.unwrap_or(false))
             })
             .collect()
     });
     bar.finish_and_clear();
-    let mut manifest = Manifest {
-        campaign: campaign.clone(),
-        elevib_version: elevib::VERSION.to_string(),
-        shard,
-        runs: Vec::new(),
-        failures: Vec::new(),
-        studies: file.studies.clone(),
-    };
-    let (mut ran, mut skipped) = (0, 0);
-    for (run, outcome) in outcomes {
-        match outcome {
-            Ok((r, resumed)) => {
-                if resumed {
-                    skipped += 1;
-                } else {
-                    ran += 1;
-                }
-                manifest.runs.push(r);
-            }
-            Err(e) => {
-                eprintln!("run `{run}` failed: {e:#}");
-                manifest.failures.push(ManifestFailure {
-                    name: run,
-                    error: format!("{e:#}"),
-                });
-            }
-        }
-    }
-    write_atomically(&manifest_path, &serde_json::to_vec_pretty(&manifest)?)?;
+    let mut live = live.into_inner().unwrap_or_else(|p| p.into_inner());
+    live.write()?;
+    let manifest = live.manifest();
+    let skipped = outcomes
+        .into_iter()
+        .collect::<Result<Vec<bool>>>()?
+        .into_iter()
+        .filter(|&resumed| resumed)
+        .count();
+    let ran = manifest.runs.len() - skipped;
     if shard.is_none() {
         write_summary(&manifest, dir)?;
     }
     println!(
-        "campaign `{campaign}`{}: {ran} run, {skipped} already done, {} failed; manifest {}",
+        "campaign `{campaign}`{}: {} run, {skipped} already done, {} failed; manifest {}",
         shard.map(|s| format!(" shard {s}")).unwrap_or_default(),
+        ran,
         manifest.failures.len(),
         manifest_path.display()
     );
     if !manifest.failures.is_empty() {
         bail!(
-            "{} of {} runs failed (see above and {})",
+            "{} of {} failed (see above and {})",
             manifest.failures.len(),
-            selected.len(),
+            elevib::text::plural(selected.len(), "run", "runs"),
             manifest_path.display()
         );
     }
+    drop(lock);
     Ok(())
 }
 
@@ -272,17 +365,19 @@ fn write_summary(manifest: &Manifest, dir: &Path) -> Result<()> {
         ),
     ];
     for (name, svg) in &plots {
-        write_atomically(&dir.join(name), svg.as_bytes())?;
+        write_atomically(&dir.join(name), true, svg.as_bytes())?;
     }
     let names: Vec<&str> = plots.iter().map(|p| p.0).collect();
     write_atomically(
         &dir.join("summary.md"),
+        true,
         summary_markdown(manifest, &names).as_bytes(),
     )
 }
 
 fn merge(dirs: &[PathBuf]) -> Result<()> {
     let target = &dirs[0];
+    let _lock = elevib::output::FolderLock::acquire(target)?;
     let mut parts = Vec::new();
     for dir in dirs {
         let entries =
@@ -299,6 +394,16 @@ fn merge(dirs: &[PathBuf]) -> Result<()> {
             let m: Manifest = serde_json::from_slice(&std::fs::read(&path)?)
                 .with_context(|| format!("{} is not a campaign manifest", path.display()))?;
             for r in &m.runs {
+                if !elevib::campaign::is_safe_run_file(&r.file) {
+                    bail!(
+                        "{}: run `{}` names the file `{}`, which is not a run file name elevib writes \
+                         (letters, digits, `.`, `_`, `-`, ending in .mcap); the manifest was not made by \
+                         elevib or was edited",
+                        path.display(),
+                        elevib::text::clip(&r.name),
+                        elevib::text::clip(&r.file)
+                    );
+                }
                 let src = dir.join(&r.file);
                 let bytes = std::fs::read(&src).with_context(|| {
                     format!("{}: run file {} is missing", path.display(), src.display())
@@ -312,7 +417,7 @@ fn merge(dirs: &[PathBuf]) -> Result<()> {
                 }
                 let dst = target.join(&r.file);
                 if dst != src && !dst.exists() {
-                    write_atomically(&dst, &bytes)?;
+                    write_atomically(&dst, false, &bytes)?;
                 }
             }
             parts.push(m);
@@ -346,6 +451,7 @@ fn merge(dirs: &[PathBuf]) -> Result<()> {
     let merged = Manifest::merge(parts);
     write_atomically(
         &target.join("manifest.json"),
+        true,
         &serde_json::to_vec_pretty(&merged)?,
     )?;
     write_summary(&merged, target)?;

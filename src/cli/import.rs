@@ -73,9 +73,10 @@ pub fn run(args: ImportArgs) -> Result<()> {
         ("points".to_string(), profile.position_m.len().to_string()),
         ("range_m".to_string(), format!("{lo} {hi}")),
     ]);
-    create_atomically(&args.output, |w| {
+    create_atomically(&args.output, args.force, |w| {
         elevib::record::writer::write_survey(w, &profile, metadata)
-            .with_context(|| format!("cannot write {}", args.output.display()))
+            .with_context(|| format!("cannot write {}", args.output.display()))?;
+        Ok(())
     })?;
     println!(
         "imported {} points over [{lo}, {hi}] m (max |deviation| {:.4} mm) to {}",

@@ -47,10 +47,25 @@ struct Inspection {
 }
 
 pub fn run(args: InspectArgs) -> Result<()> {
-    let bytes = std::fs::read(&args.file)
-        .with_context(|| format!("cannot read {}", args.file.display()))?;
     let name = args.file.display().to_string();
-    let mut rec = reader::read(&bytes).with_context(|| name.clone())?;
+    let opened = std::fs::read(&args.file)
+        .with_context(|| format!("cannot read {name}"))
+        .and_then(|bytes| reader::read(&bytes).with_context(|| name.clone()));
+    let mut rec = match opened {
+        Ok(rec) => rec,
+        Err(e) => {
+            // scripts reading --json get JSON whatever happened
+            if args.json {
+                let error = serde_json::json!({
+                    "file": name,
+                    "ok": false,
+                    "error": super::error_chain(&e),
+                });
+                println!("{}", serde_json::to_string_pretty(&error)?);
+            }
+            return Err(e);
+        }
+    };
     reader::check_consistency(&mut rec, true);
     let channels = rec
         .channels

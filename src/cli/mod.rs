@@ -101,19 +101,20 @@ pub fn run_and_record(
     let (result, report) = elevib::report::run(model, &|done| bar.set_position(done as u64))?;
     bar.finish_and_clear();
     if let Some(path) = mcap {
-        create_atomically(path, |w| {
+        create_atomically(path, out.force, |w| {
             elevib::record::writer::write_run(w, model, &result, &report, &record)
-                .with_context(|| format!("cannot record the run to {}", path.display()))
+                .with_context(|| format!("cannot record the run to {}", path.display()))?;
+            Ok(())
         })?;
     }
     if let Some(path) = &out.report {
         let json = serde_json::to_vec_pretty(&report).context("cannot encode the report")?;
-        write_atomically(path, &json)?;
+        write_atomically(path, out.force, &json)?;
     }
     if let Some(dir) = &out.plot {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         for (name, svg) in elevib::plot::all(model, &report)? {
-            write_atomically(&dir.join(name), svg.as_bytes())?;
+            write_atomically(&dir.join(name), true, svg.as_bytes())?;
         }
     }
     Ok(report)
@@ -147,49 +148,63 @@ pub fn check_overwrite(path: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
-/// Create `path` through a temporary file in the same folder: `fill`
-/// writes into it, and it is renamed into place only when `fill` succeeds.
-pub fn create_atomically(
-    path: &Path,
-    fill: impl FnOnce(std::io::BufWriter<std::fs::File>) -> Result<std::io::BufWriter<std::fs::File>>,
-) -> Result<()> {
-    let dir = match path.parent() {
+/// Clear the temporaries killed elevib runs left in `dir`, saying so.
+pub fn clear_stale_partials(dir: &Path) {
+    for stale in elevib::output::remove_stale_partials(dir) {
+        eprintln!(
+            "removed {} (left by elevib process {}, which is no longer running)",
+            stale.path.display(),
+            stale.pid
+        );
+    }
+}
+
+/// The folder a file lands in.
+pub fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
-    };
-    let tmp = tempfile::Builder::new()
-        .prefix(".elevib-")
-        .suffix(".partial")
-        .tempfile_in(dir)
-        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
-    let (file, tmp_path) = tmp.into_parts();
-    // Temporary files are created 0600; a finished output is an ordinary file.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        file.set_permissions(std::fs::Permissions::from_mode(0o644))
-            .with_context(|| format!("cannot set the permissions of {}", path.display()))?;
     }
-    let writer = fill(std::io::BufWriter::new(file))?;
-    let file = writer
-        .into_inner()
-        .map_err(|e| e.into_error())
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    file.sync_all()
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    tmp_path
-        .persist(path)
-        .with_context(|| format!("cannot rename the temporary file to {}", path.display()))?;
+}
+
+/// Create `path` through a temporary file renamed when complete; without
+/// `force`, a file that appeared meanwhile is not replaced.
+pub fn create_atomically(
+    path: &Path,
+    force: bool,
+    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<()>,
+) -> Result<()> {
+    clear_stale_partials(folder_of(path));
+    elevib::output::create_atomically(path, elevib::output::Replace::from_force(force), fill)?;
     Ok(())
 }
 
 /// Write `bytes` to `path` through a temporary file renamed when complete.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    create_atomically(path, |mut w| {
-        w.write_all(bytes)
-            .with_context(|| format!("cannot write {}", path.display()))?;
-        Ok(w)
+pub fn write_atomically(path: &Path, force: bool, bytes: &[u8]) -> Result<()> {
+    create_atomically(path, force, |w| {
+        w.write_all(bytes)?;
+        Ok(())
     })
+}
+
+/// An error and its causes on one line, each said once: a cause whose text
+/// the line already holds is left out, and one that repeats the whole line
+/// replaces it.
+pub fn error_chain(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if text.contains(&line) {
+            line = text;
+        } else {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+    }
+    line
 }
 
 pub fn run(cli: Cli) -> Result<()> {

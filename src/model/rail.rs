@@ -5,7 +5,6 @@
 //! the same type, so a recorded run replays bit for bit from its samples.
 
 use crate::config::RailConfig;
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -172,12 +171,14 @@ pub fn grid_indices(grid: f64, lo: f64, hi: f64) -> std::ops::RangeInclusive<i64
     ((lo / grid).floor() as i64 - 1)..=((hi / grid).ceil() as i64 + 1)
 }
 
-/// The named generator of the rail noise: ChaCha8 seeded by `rail.seed`,
-/// one stream per realization.
+/// The generator of the rail noise: realization 0 is the run's own rail
+/// (`seed_from_u64(rail.seed)`), realization 1 + i process-mode Monte Carlo
+/// sample i's (a stream of its own purpose, see [`crate::random`]).
 pub fn noise_rng(seed: u64, realization: u64) -> ChaCha8Rng {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(realization);
-    rng
+    match realization {
+        0 => crate::random::run_rail_noise(seed),
+        r => crate::random::stream(crate::random::Purpose::SampleRailNoise, seed, r - 1),
+    }
 }
 
 /// Joint pulse (mm, unscaled) at height y: a raised cosine of width w at

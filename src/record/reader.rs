@@ -211,20 +211,164 @@ fn split_records(
     (out, None)
 }
 
+/// Largest uncompressed chunk accepted (elevib writes chunks of ~1 MiB).
+pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
+/// Decompress a chunk to exactly its declared size. Memory grows with the
+/// bytes actually produced, never with the declared size, so a damaged
+/// size field cannot make the reader allocate beyond the data.
 fn decompress(compression: &str, data: &[u8], size: u64) -> Result<Vec<u8>, String> {
-    match compression {
-        "" => Ok(data.to_vec()),
-        "zstd" => zstd::bulk::decompress(data, size as usize).map_err(|e| e.to_string()),
-        "lz4" => {
-            use std::io::Read;
-            let mut out = Vec::with_capacity(size as usize);
-            lz4::Decoder::new(data)
-                .and_then(|mut d| d.read_to_end(&mut out))
-                .map_err(|e| e.to_string())?;
-            Ok(out)
-        }
-        other => Err(format!("unsupported compression `{other}`")),
+    use std::io::Read;
+    if size > MAX_CHUNK_BYTES {
+        return Err(format!(
+            "it declares {size} uncompressed bytes; at most {MAX_CHUNK_BYTES} are accepted"
+        ));
     }
+    let mut out = Vec::new();
+    let produced = match compression {
+        "" => {
+            out.extend_from_slice(data);
+            Ok(out.len())
+        }
+        "zstd" => zstd::stream::read::Decoder::with_buffer(data)
+            .and_then(|d| d.take(size + 1).read_to_end(&mut out)),
+        "lz4" => lz4::Decoder::new(data).and_then(|d| d.take(size + 1).read_to_end(&mut out)),
+        other => {
+            return Err(format!(
+                "unsupported compression `{}`",
+                crate::text::clip(other)
+            ));
+        }
+    }
+    .map_err(|e| e.to_string())?;
+    if produced as u64 != size {
+        return Err(format!(
+            "it declares {size} uncompressed bytes but holds {}{produced}",
+            if produced as u64 > size {
+                "more than "
+            } else {
+                ""
+            }
+        ));
+    }
+    Ok(out)
+}
+
+/// A cursor over a record body that checks every length field against
+/// what remains before anything is sized by it.
+struct Fields<'a> {
+    body: &'a [u8],
+    pos: usize,
+}
+
+impl Fields<'_> {
+    fn skip(&mut self, n: u64, what: &str) -> Result<(), String> {
+        let left = (self.body.len() - self.pos) as u64;
+        if n > left {
+            return Err(format!(
+                "{what} declares {n} bytes but only {left} remain in the record"
+            ));
+        }
+        self.pos += n as usize;
+        Ok(())
+    }
+
+    fn uint(&mut self, width: usize, what: &str) -> Result<u64, String> {
+        let start = self.pos;
+        self.skip(width as u64, what)?;
+        let mut v = [0u8; 8];
+        v[..width].copy_from_slice(&self.body[start..self.pos]);
+        Ok(u64::from_le_bytes(v))
+    }
+
+    /// A u32-prefixed string or byte array.
+    fn prefixed(&mut self, what: &str) -> Result<(), String> {
+        let n = self.uint(4, what)?;
+        self.skip(n, what)
+    }
+
+    /// A u32-prefixed map (byte length, then entries): each string entry checked.
+    fn string_map(&mut self, what: &str) -> Result<(), String> {
+        let n = self.uint(4, what)?;
+        let start = self.pos;
+        self.skip(n, what)?;
+        self.pos = start;
+        let end = start + n as usize;
+        while self.pos < end {
+            self.prefixed(what)?;
+            self.prefixed(what)?;
+        }
+        Ok(())
+    }
+}
+
+/// Check the length fields of a record whose parse would allocate by them
+/// (strings and byte arrays): each must fit inside the record.
+fn check_lengths(op: u8, body: &[u8]) -> Result<(), String> {
+    let mut f = Fields { body, pos: 0 };
+    match op {
+        0x01 => {
+            f.prefixed("the profile")?;
+            f.prefixed("the library")?;
+        }
+        0x03 => {
+            f.uint(2, "the schema id")?;
+            f.prefixed("the schema name")?;
+            f.prefixed("the schema encoding")?;
+            f.prefixed("the schema data")?;
+        }
+        0x04 => {
+            f.uint(4, "the channel ids")?;
+            f.prefixed("the topic")?;
+            f.prefixed("the message encoding")?;
+            f.string_map("the channel metadata")?;
+        }
+        0x06 => {
+            f.uint(8, "the chunk start time")?;
+            f.uint(8, "the chunk end time")?;
+            f.uint(8, "the uncompressed size")?;
+            f.uint(4, "the uncompressed CRC")?;
+            f.prefixed("the compression")?;
+            let n = f.uint(8, "the compressed size")?;
+            f.skip(n, "the compressed data")?;
+        }
+        0x08 => {
+            f.skip(32, "the chunk index")?;
+            let n = f.uint(4, "the message index offsets")?;
+            f.skip(n, "the message index offsets")?;
+            f.uint(8, "the message index length")?;
+            f.prefixed("the compression")?;
+        }
+        0x09 => {
+            f.skip(16, "the attachment times")?;
+            f.prefixed("the attachment name")?;
+            f.prefixed("the media type")?;
+            let n = f.uint(8, "the attachment data")?;
+            f.skip(n, "the attachment data")?;
+            f.uint(4, "the attachment CRC")?;
+        }
+        0x0A => {
+            f.skip(40, "the attachment index")?;
+            f.prefixed("the attachment name")?;
+            f.prefixed("the media type")?;
+        }
+        0x0C => {
+            f.prefixed("the metadata name")?;
+            f.string_map("the metadata")?;
+        }
+        0x0D => {
+            f.skip(16, "the metadata index")?;
+            f.prefixed("the metadata name")?;
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// `mcap::parse_record` after the length fields are known to fit.
+fn parse_checked(op: u8, body: &[u8]) -> Result<Record<'_>, String> {
+    check_lengths(op, body)?;
+    mcap::parse_record(op, body).map_err(|e| e.to_string())
 }
 
 /// Read a whole file. Only a file that is not MCAP at all is an `Err`;
@@ -245,7 +389,7 @@ pub fn read(buf: &[u8]) -> Result<Recording, ReadError> {
         match r.op {
             0x0F => {
                 in_data = false;
-                match mcap::parse_record(r.op, r.body) {
+                match parse_checked(r.op, r.body) {
                     Ok(Record::DataEnd(end)) if end.data_section_crc != 0 => {
                         let crc = crc32fast::hash(&buf[..r.offset]);
                         if crc != end.data_section_crc {
@@ -296,7 +440,7 @@ pub fn read(buf: &[u8]) -> Result<Recording, ReadError> {
 }
 
 fn check_footer(buf: &[u8], r: &RawRecord<'_>, rec: &mut Recording) {
-    match mcap::parse_record(r.op, r.body) {
+    match parse_checked(r.op, r.body) {
         Ok(Record::Footer(f)) => {
             if f.summary_crc != 0 {
                 let start = if f.summary_start == 0 {
@@ -333,7 +477,7 @@ fn check_footer(buf: &[u8], r: &RawRecord<'_>, rec: &mut Recording) {
 fn read_chunk(r: &RawRecord<'_>, rec: &mut Recording) {
     let offset = r.offset as u64;
     rec.chunk_offsets.push(offset);
-    let (header, data) = match mcap::parse_record(r.op, r.body) {
+    let (header, data) = match parse_checked(r.op, r.body) {
         Ok(Record::Chunk { header, data }) => (header, data),
         Ok(_) => return,
         Err(e) => {
@@ -384,7 +528,7 @@ fn read_chunk(r: &RawRecord<'_>, rec: &mut Recording) {
 }
 
 fn read_record(op: u8, body: &[u8], offset: u64, in_data: bool, rec: &mut Recording) {
-    let parsed = match mcap::parse_record(op, body) {
+    let parsed = match parse_checked(op, body) {
         Ok(p) => p,
         Err(e) => {
             rec.problem(

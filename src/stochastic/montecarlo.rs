@@ -9,12 +9,14 @@
 use super::basis::RandomVariable;
 use crate::model::ModelError;
 use crate::model::car::CarParameters;
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 /// Samples per chunk: the unit of parallel work and of progress reports.
 pub const CHUNK: usize = 32;
+/// Chunks computed at once before they are merged (bounds the memory of a
+/// large Monte Carlo run to this many per-step accumulators).
+pub const CHUNKS_IN_FLIGHT: usize = 64;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MonteCarloError {
@@ -117,9 +119,11 @@ impl Accumulator {
 
 /// The generator of sample i's standard variables.
 pub fn sample_rng(seed: u64, sample: usize) -> ChaCha8Rng {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(sample as u64);
-    rng
+    crate::random::stream(
+        crate::random::Purpose::MonteCarloParameters,
+        seed,
+        sample as u64,
+    )
 }
 
 /// Draw sample i's car.
@@ -158,26 +162,31 @@ pub fn run(
 ) -> Result<McResult, MonteCarloError> {
     let chunks = samples.div_ceil(CHUNK);
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let partial: Vec<Accumulator> = (0..chunks)
-        .into_par_iter()
-        .map(|c| {
-            let mut acc = Accumulator::new(len);
-            for i in c * CHUNK..((c + 1) * CHUNK).min(samples) {
-                let car = sample_car(means, vars, seed, i)?;
-                let history = response(i, &car).map_err(|e| MonteCarloError::Model {
-                    sample: i,
-                    message: e.to_string(),
-                })?;
-                acc.push(&history);
-            }
-            let n = done.fetch_add(acc.n, std::sync::atomic::Ordering::Relaxed) + acc.n;
-            progress(n);
-            Ok(acc)
-        })
-        .collect::<Result<_, MonteCarloError>>()?;
     let mut total = Accumulator::new(len);
-    for p in &partial {
-        total.merge(p);
+    // Chunks run in parallel a batch at a time and merge in chunk order:
+    // memory stays at CHUNKS_IN_FLIGHT accumulators and the result is the
+    // same whatever the thread count.
+    for batch in (0..chunks).step_by(CHUNKS_IN_FLIGHT) {
+        let partial: Vec<Accumulator> = (batch..(batch + CHUNKS_IN_FLIGHT).min(chunks))
+            .into_par_iter()
+            .map(|c| {
+                let mut acc = Accumulator::new(len);
+                for i in c * CHUNK..((c + 1) * CHUNK).min(samples) {
+                    let car = sample_car(means, vars, seed, i)?;
+                    let history = response(i, &car).map_err(|e| MonteCarloError::Model {
+                        sample: i,
+                        message: e.to_string(),
+                    })?;
+                    acc.push(&history);
+                }
+                let n = done.fetch_add(acc.n, std::sync::atomic::Ordering::Relaxed) + acc.n;
+                progress(n);
+                Ok(acc)
+            })
+            .collect::<Result<_, MonteCarloError>>()?;
+        for p in &partial {
+            total.merge(p);
+        }
     }
     Ok(total.finish())
 }

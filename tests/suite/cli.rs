@@ -52,7 +52,7 @@ fn bad_configuration_is_reported_and_nothing_is_written() {
         (&["--set", "car.m=-1"], &["car.m", "> 0"]),
         (&["--set", "car.mass=1"], &["unknown key `car.mass`"]),
         (&["--config", "bad.json"], &["bad.json", "line 2", "column"]),
-        (&["--set", "car.m=heavy"], &["car.m", "expected f64"]),
+        (&["--set", "car.m=heavy"], &["car.m", "expected a number"]),
         (&["--set", "random.l1.cv=-0.1"], &["random.l1.cv"]),
         (
             &["--set", "random.l1.dist=cauchy"],

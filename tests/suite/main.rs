@@ -2,6 +2,7 @@
 
 mod campaign;
 mod cli;
+mod hardening;
 mod record;
 mod replay;
 mod schemas;

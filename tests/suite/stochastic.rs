@@ -193,12 +193,24 @@ fn same_seed_gives_identical_numbers_at_one_and_two_threads() {
 }
 
 #[test]
-fn realization_mode_has_no_excitation_sd_and_zero_cv_is_deterministic() {
+fn a_rail_without_noise_has_no_excitation_sd_and_zero_cv_is_deterministic() {
     let r = run(&["random.l1.cv=0", "random.l2.cv=0"]);
     assert_eq!(r.basis.len(), 1);
     assert!(r.sd.iter().all(|&s| s == 0.0));
-    let r = run(&[]);
-    assert!(r.sd_exc.iter().all(|&s| s == 0.0));
+    // Process mode on a noiseless rail: the excitation chaos and covariance
+    // recursion run and must find no excitation SD, and the rest of the
+    // answer is realization mode's on the same rail.
+    let quiet = run(&["stats.mode=process", "rail.noise_sd_mm=0"]);
+    let plain = run(&["rail.noise_sd_mm=0"]);
+    let peak = plain.sd.iter().cloned().fold(0.0, f64::max);
+    assert!(peak > 0.0);
+    let exc = quiet.sd_exc.iter().cloned().fold(0.0, f64::max);
+    assert!(exc <= 1e-12 * peak, "sd_exc {exc} on a noiseless rail");
+    // the process-mode mean load is a Gauss–Hermite sum of F(d) whose
+    // weights add to 1 only to rounding: agreement to 1e-9 of the peak
+    for (a, b) in quiet.sd.iter().zip(&plain.sd) {
+        assert!((a - b).abs() <= 1e-9 * peak, "{a} vs {b}");
+    }
 }
 
 #[test]

@@ -1,0 +1,419 @@
+//! Where results land: files written through a temporary file renamed when
+//! complete, temporaries that name their owner so a later run can clear
+//! the ones a killed run left, and folder locks for campaigns.
+//!
+//! A temporary is `.elevib-<host>-<pid>-<random>.partial` in the target's
+//! folder: a live writer's file is never taken (its pid is alive on this
+//! host), and a file on a shared folder written from another host is left
+//! to that host. The paths of this process's temporaries and locks are kept
+//! in a registry so a Ctrl-C handler can remove them ([`remove_own_files`]).
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Environment variable (tests only): when set to a path, each finished
+/// temporary file is held before its rename: the path is created (holding
+/// the temporary's name) and the write waits until it is removed, 60 s at
+/// most — the moment a kill test kills.
+pub const HOLD_BEFORE_RENAME: &str = "ELEVIB_TEST_HOLD_BEFORE_RENAME";
+
+const PREFIX: &str = ".elevib-";
+const SUFFIX: &str = ".partial";
+const LOCK_NAME: &str = ".elevib.lock";
+
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("{path} exists; pass --force to overwrite it, or choose another name")]
+    Exists { path: String },
+    #[error(
+        "{path} appeared while this run was computing (another elevib run writing the same file?); \
+         this run's result was not written: pass --force to overwrite, or choose another name"
+    )]
+    AppearedMeanwhile { path: String },
+    #[error("cannot {action} {path}: {cause}")]
+    Io {
+        action: &'static str,
+        path: String,
+        cause: std::io::Error,
+    },
+    #[error(
+        "{dir} is in use by another elevib process (pid {pid} on {host}); wait for it to finish, \
+         or remove {lock} if that process is gone"
+    )]
+    Locked {
+        dir: String,
+        pid: u32,
+        host: String,
+        lock: String,
+    },
+    #[error(transparent)]
+    Fill(BoxError),
+}
+
+/// Whether a final rename may replace an existing file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Replace {
+    Never,
+    Allowed,
+}
+
+impl Replace {
+    pub fn from_force(force: bool) -> Self {
+        if force {
+            Replace::Allowed
+        } else {
+            Replace::Never
+        }
+    }
+}
+
+static OWN_FILES: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn register(path: &Path) {
+    if let Ok(mut files) = OWN_FILES.lock() {
+        files.push(path.to_path_buf());
+    }
+}
+
+fn unregister(path: &Path) {
+    if let Ok(mut files) = OWN_FILES.lock() {
+        files.retain(|p| p != path);
+    }
+}
+
+/// Remove this process's temporaries and locks (for a SIGINT/SIGTERM
+/// handler: the process is about to exit).
+pub fn remove_own_files() {
+    if let Ok(files) = OWN_FILES.lock() {
+        for f in files.iter() {
+            let _ = std::fs::remove_file(f);
+        }
+    }
+}
+
+/// This machine's name, reduced to characters safe in a file name.
+pub fn host_name() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: the buffer is valid for its length; gethostname NUL-terminates
+    // or truncates within it.
+    let ok = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0;
+    let raw = if ok {
+        let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+        String::from_utf8_lossy(&buf[..end]).into_owned()
+    } else {
+        String::new()
+    };
+    let safe: String = raw
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .take(64)
+        .collect();
+    if safe.is_empty() { "host".into() } else { safe }
+}
+
+/// Whether process `pid` is alive on this machine.
+pub fn process_alive(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    if pid <= 0 {
+        return false;
+    }
+    // SAFETY: signal 0 only checks that the process exists.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// Host and pid of the process that owns temporary `name`, if it is one of ours.
+fn partial_owner(name: &str) -> Option<(String, u32)> {
+    let middle = name.strip_prefix(PREFIX)?.strip_suffix(SUFFIX)?;
+    let mut parts = middle.rsplitn(3, '-');
+    let _random = parts.next()?;
+    let pid = parts.next()?.parse().ok()?;
+    let host = parts.next()?.to_string();
+    Some((host, pid))
+}
+
+/// A temporary file removed because its writer is gone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StaleFile {
+    pub path: PathBuf,
+    pub pid: u32,
+}
+
+/// Remove the temporaries in `dir` that killed elevib processes of this
+/// host left behind; returns what was removed. A missing folder has none.
+pub fn remove_stale_partials(dir: &Path) -> Vec<StaleFile> {
+    let host = host_name();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut removed = Vec::new();
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some((owner_host, pid)) = partial_owner(&name) else {
+            continue;
+        };
+        if owner_host != host || process_alive(pid) {
+            continue;
+        }
+        let path = entry.path();
+        if std::fs::remove_file(&path).is_ok() {
+            removed.push(StaleFile { path, pid });
+        }
+    }
+    removed.sort_by(|a, b| a.path.cmp(&b.path));
+    removed
+}
+
+fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+fn io_error(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> OutputError {
+    let path = path.display().to_string();
+    move |cause| OutputError::Io {
+        action,
+        path,
+        cause,
+    }
+}
+
+/// Removes a registered temporary (or lock) when dropped without being kept.
+struct Owned(PathBuf);
+
+impl Drop for Owned {
+    fn drop(&mut self) {
+        unregister(&self.0);
+    }
+}
+
+/// Create `path` through a temporary file in the same folder: `fill`
+/// writes into it, and it is renamed into place only when `fill` succeeds
+/// and everything is on disk. With `Replace::Never` the rename refuses to
+/// replace a file that appeared meanwhile.
+pub fn create_atomically<E: Into<BoxError>>(
+    path: &Path,
+    replace: Replace,
+    fill: impl FnOnce(&mut BufWriter<File>) -> Result<(), E>,
+) -> Result<(), OutputError> {
+    if replace == Replace::Never && path.exists() {
+        return Err(OutputError::Exists {
+            path: path.display().to_string(),
+        });
+    }
+    let dir = folder_of(path);
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!("{PREFIX}{}-{}-", host_name(), std::process::id()))
+        .suffix(SUFFIX)
+        .rand_bytes(8)
+        .tempfile_in(dir)
+        .map_err(io_error("create a temporary file in", dir))?;
+    let (file, tmp_path) = tmp.into_parts();
+    register(&tmp_path);
+    let _owned = Owned(tmp_path.to_path_buf());
+    // Temporary files are created 0600; a finished output is an ordinary file.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        file.set_permissions(std::fs::Permissions::from_mode(0o644))
+            .map_err(io_error("set the permissions of", path))?;
+    }
+    let mut writer = BufWriter::new(file);
+    fill(&mut writer).map_err(|e| OutputError::Fill(e.into()))?;
+    let file = writer
+        .into_inner()
+        .map_err(|e| io_error("write", path)(e.into_error()))?;
+    file.sync_all().map_err(io_error("write", path))?;
+    hold_for_kill_tests(&tmp_path);
+    match replace {
+        Replace::Allowed => tmp_path
+            .persist(path)
+            .map_err(|e| io_error("rename the finished file to", path)(e.error))?,
+        Replace::Never => tmp_path.persist_noclobber(path).map_err(|e| {
+            if path.exists() {
+                OutputError::AppearedMeanwhile {
+                    path: path.display().to_string(),
+                }
+            } else {
+                io_error("rename the finished file to", path)(e.error)
+            }
+        })?,
+    }
+    Ok(())
+}
+
+/// Write `bytes` to `path` through a temporary file renamed when complete.
+pub fn write_atomically(path: &Path, replace: Replace, bytes: &[u8]) -> Result<(), OutputError> {
+    create_atomically(path, replace, |w| w.write_all(bytes))
+}
+
+fn hold_for_kill_tests(tmp: &Path) {
+    let Some(flag) = std::env::var_os(HOLD_BEFORE_RENAME) else {
+        return;
+    };
+    let flag = PathBuf::from(flag);
+    if std::fs::write(&flag, tmp.display().to_string()).is_err() {
+        return;
+    }
+    // held until the test removes the flag (or kills this process)
+    for _ in 0..6000 {
+        if !flag.exists() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
+/// A folder held by one process: `.elevib.lock` with the owner's pid and
+/// host, removed when dropped. A lock left by a dead process of this host
+/// is taken over.
+#[derive(Debug)]
+pub struct FolderLock {
+    path: PathBuf,
+    /// The pid of a dead owner whose lock was taken over.
+    pub took_over_from: Option<u32>,
+}
+
+impl FolderLock {
+    pub fn acquire(dir: &Path) -> Result<Self, OutputError> {
+        let path = dir.join(LOCK_NAME);
+        let mine = format!("{} {}\n", std::process::id(), host_name());
+        let mut took_over_from = None;
+        for _ in 0..3 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    register(&path);
+                    f.write_all(mine.as_bytes())
+                        .map_err(io_error("write", &path))?;
+                    return Ok(FolderLock {
+                        path,
+                        took_over_from,
+                    });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let text = std::fs::read_to_string(&path).unwrap_or_default();
+                    let mut words = text.split_whitespace();
+                    let pid: u32 = words.next().and_then(|p| p.parse().ok()).unwrap_or(0);
+                    let host = words.next().unwrap_or("").to_string();
+                    if host == host_name() && !process_alive(pid) {
+                        let _ = std::fs::remove_file(&path);
+                        took_over_from = Some(pid);
+                        continue;
+                    }
+                    return Err(OutputError::Locked {
+                        dir: dir.display().to_string(),
+                        pid,
+                        host,
+                        lock: path.display().to_string(),
+                    });
+                }
+                Err(e) => return Err(io_error("create", &path)(e)),
+            }
+        }
+        Err(io_error("create", &path)(std::io::Error::other(
+            "the lock file keeps reappearing",
+        )))
+    }
+}
+
+impl Drop for FolderLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+        unregister(&self.path);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn partial_names_carry_their_owner() {
+        let name = format!("{PREFIX}my_host-1234-AbC123xy{SUFFIX}");
+        assert_eq!(partial_owner(&name), Some(("my_host".into(), 1234)));
+        assert_eq!(partial_owner(".elevib-sBxDjg.partial"), None);
+        assert_eq!(partial_owner("run.mcap"), None);
+    }
+
+    #[test]
+    fn stale_partials_of_dead_processes_go_live_ones_stay() {
+        let dir = tempfile::tempdir().unwrap();
+        let host = host_name();
+        // pid 0x7FFF_FFF0 is above any pid_max, so never alive
+        let dead = dir
+            .path()
+            .join(format!("{PREFIX}{host}-2147483632-aaaaaaaa{SUFFIX}"));
+        let live = dir.path().join(format!(
+            "{PREFIX}{host}-{}-bbbbbbbb{SUFFIX}",
+            std::process::id()
+        ));
+        let other_host = dir
+            .path()
+            .join(format!("{PREFIX}elsewhere-2147483632-cccccccc{SUFFIX}"));
+        for f in [&dead, &live, &other_host] {
+            std::fs::write(f, b"x").unwrap();
+        }
+        let removed = remove_stale_partials(dir.path());
+        assert_eq!(removed.len(), 1);
+        assert_eq!(removed[0].path, dead);
+        assert!(!dead.exists() && live.exists() && other_host.exists());
+    }
+
+    #[test]
+    fn no_clobber_unless_allowed() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.txt");
+        write_atomically(&p, Replace::Never, b"one").unwrap();
+        let e = write_atomically(&p, Replace::Never, b"two").unwrap_err();
+        assert!(matches!(e, OutputError::Exists { .. }), "{e}");
+        assert_eq!(std::fs::read(&p).unwrap(), b"one");
+        write_atomically(&p, Replace::Allowed, b"two").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"two");
+        // a failing fill leaves nothing behind
+        let q = dir.path().join("never.txt");
+        let e = create_atomically(&q, Replace::Never, |_| Err("no".to_string())).unwrap_err();
+        assert_eq!(e.to_string(), "no");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().collect();
+        assert_eq!(names.len(), 1, "only out.txt remains");
+    }
+
+    #[test]
+    fn a_folder_lock_refuses_a_second_owner_and_takes_over_a_dead_ones() {
+        let dir = tempfile::tempdir().unwrap();
+        let lock = FolderLock::acquire(dir.path()).unwrap();
+        assert!(lock.took_over_from.is_none());
+        // a second acquire by a live process (this one, as another owner) is refused
+        std::fs::write(
+            dir.path().join(LOCK_NAME),
+            format!("1 {}\n", host_name()), // pid 1 is always alive
+        )
+        .unwrap();
+        let e = FolderLock::acquire(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("in use by another elevib process (pid 1"), "{e}");
+        std::fs::write(
+            dir.path().join(LOCK_NAME),
+            format!("2147483632 {}\n", host_name()),
+        )
+        .unwrap();
+        let again = FolderLock::acquire(dir.path()).unwrap();
+        assert_eq!(again.took_over_from, Some(2147483632));
+        drop(again);
+        assert!(!dir.path().join(LOCK_NAME).exists());
+        drop(lock);
+    }
+}

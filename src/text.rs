@@ -1,0 +1,122 @@
+//! How elevib words things in messages: numbers a person can read, input
+//! echoed back without flooding the terminal, and plurals.
+//!
+//! Every message that repeats a user's value goes through here, so a
+//! 40 KB `--set` value or a `1e-300` comes back as a line, not a page.
+
+/// Longest piece of a user's input repeated in a message (characters).
+pub const ECHO_LIMIT: usize = 80;
+
+/// A number as a person writes it: shortest round-trip digits, switching to
+/// exponent form when plain form would be long (`1e-300`, not 300 zeros).
+pub fn num(value: f64) -> String {
+    let magnitude = value.abs();
+    if value == 0.0 || !value.is_finite() || (1e-4..1e9).contains(&magnitude) {
+        format!("{value}")
+    } else {
+        format!("{value:e}")
+    }
+}
+
+/// `text`, cut to [`ECHO_LIMIT`] characters with a note of how long it was.
+pub fn clip(text: &str) -> String {
+    let count = text.chars().count();
+    if count <= ECHO_LIMIT {
+        return text.to_string();
+    }
+    let head: String = text.chars().take(ECHO_LIMIT - 20).collect();
+    format!("{head}… ({count} characters)")
+}
+
+/// Every quoted or back-quoted span of `message` clipped (parsers quote the
+/// offending input whole).
+pub fn clip_quoted(message: &str) -> String {
+    let mut out = String::with_capacity(message.len().min(1024));
+    let mut rest = message;
+    while let Some(open) = rest.find(['"', '`']) {
+        let quote = rest[open..].chars().next().expect("found above");
+        out.push_str(&rest[..=open]);
+        let after = &rest[open + 1..];
+        match after.find(quote) {
+            Some(close) => {
+                out.push_str(&clip(&after[..close]));
+                out.push(quote);
+                rest = &after[close + 1..];
+            }
+            None => {
+                out.push_str(&clip(after));
+                return out;
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// `"1 run"`, `"8 runs"`.
+pub fn plural(count: usize, singular: &str, plural: &str) -> String {
+    if count == 1 {
+        format!("{count} {singular}")
+    } else {
+        format!("{count} {plural}")
+    }
+}
+
+/// A serde message in words: Rust type names replaced by what they mean
+/// to a person writing a scenario, and echoed input clipped.
+pub fn serde_message(message: &str) -> String {
+    let mut m = message.to_string();
+    for (rust, words) in [
+        ("expected f64", "expected a number"),
+        ("expected f32", "expected a number"),
+        ("expected usize", "expected a whole number ≥ 0"),
+        ("expected u64", "expected a whole number ≥ 0"),
+        ("expected u32", "expected a whole number ≥ 0"),
+        ("expected u8", "expected a whole number ≥ 0"),
+        ("expected i64", "expected a whole number"),
+        ("expected a boolean", "expected true or false"),
+        ("floating point `", "the number `"),
+        ("integer `", "the number `"),
+    ] {
+        m = m.replace(rust, words);
+    }
+    clip_quoted(&m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_stay_short() {
+        assert_eq!(num(1e-300), "1e-300");
+        assert_eq!(num(0.05), "0.05");
+        assert_eq!(num(8.0), "8");
+        assert_eq!(num(1e300), "1e300");
+        assert_eq!(num(-2.5e-7), "-2.5e-7");
+        assert_eq!(num(f64::NAN), "NaN");
+    }
+
+    #[test]
+    fn long_input_is_clipped_with_its_length() {
+        let long = "x".repeat(40_000);
+        let c = clip(&long);
+        assert!(c.chars().count() < ECHO_LIMIT + 10, "{c}");
+        assert!(c.ends_with("(40000 characters)"), "{c}");
+        assert_eq!(clip("short"), "short");
+        let m = clip_quoted(&format!("invalid type: string \"{long}\", expected f64"));
+        assert!(m.len() < 200 && m.ends_with(", expected f64"), "{m}");
+        // an unclosed quote is clipped too
+        assert!(clip_quoted(&format!("bad `{long}")).len() < 200);
+    }
+
+    #[test]
+    fn serde_words() {
+        assert_eq!(
+            serde_message("invalid type: string \"abc\", expected f64"),
+            "invalid type: string \"abc\", expected a number"
+        );
+        assert_eq!(plural(1, "run", "runs"), "1 run");
+        assert_eq!(plural(8, "run", "runs"), "8 runs");
+    }
+}
