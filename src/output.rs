@@ -50,6 +50,8 @@ pub enum OutputError {
         host: String,
         lock: String,
     },
+    #[error("{path} is not a regular file; elevib writes its outputs only as regular files")]
+    NotAFile { path: String },
     #[error(transparent)]
     Fill(BoxError),
 }
@@ -185,7 +187,32 @@ fn io_error(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) ->
     move |cause| OutputError::Io {
         action,
         path,
-        cause,
+        cause: plain(cause),
+    }
+}
+
+/// An output may replace only a regular file (a rename onto `/dev/null`
+/// or a folder would destroy it), and none at all without `Replace::Allowed`.
+pub fn check_target(path: &Path, replace: Replace) -> Result<(), OutputError> {
+    match std::fs::symlink_metadata(path) {
+        Err(_) => Ok(()),
+        Ok(meta) if !meta.file_type().is_file() => Err(OutputError::NotAFile {
+            path: path.display().to_string(),
+        }),
+        Ok(_) if replace == Replace::Never => Err(OutputError::Exists {
+            path: path.display().to_string(),
+        }),
+        Ok(_) => Ok(()),
+    }
+}
+
+/// An I/O error without the path tempfile adds to it (a temporary's name
+/// means nothing to the user; the message names the real file).
+fn plain(e: std::io::Error) -> std::io::Error {
+    let text = e.to_string();
+    match text.rfind(" at path \"") {
+        Some(cut) => std::io::Error::new(e.kind(), text[..cut].to_string()),
+        None => e,
     }
 }
 
@@ -207,11 +234,7 @@ pub fn create_atomically<E: Into<BoxError>>(
     replace: Replace,
     fill: impl FnOnce(&mut BufWriter<File>) -> Result<(), E>,
 ) -> Result<(), OutputError> {
-    if replace == Replace::Never && path.exists() {
-        return Err(OutputError::Exists {
-            path: path.display().to_string(),
-        });
-    }
+    check_target(path, replace)?;
     let dir = folder_of(path);
     let tmp = tempfile::Builder::new()
         .prefix(&format!("{PREFIX}{}-{}-", host_name(), std::process::id()))
@@ -341,6 +364,7 @@ impl Drop for FolderLock {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::os::unix::fs::FileTypeExt;
 
     #[test]
     fn partial_names_carry_their_owner() {
@@ -390,6 +414,22 @@ mod tests {
         assert_eq!(e.to_string(), "no");
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().collect();
         assert_eq!(names.len(), 1, "only out.txt remains");
+        // never onto a device or a folder, even when allowed to replace
+        for target in [Path::new("/dev/null"), dir.path()] {
+            let e = write_atomically(target, Replace::Allowed, b"x").unwrap_err();
+            assert!(matches!(e, OutputError::NotAFile { .. }), "{e}");
+        }
+        assert!(
+            std::fs::metadata("/dev/null")
+                .unwrap()
+                .file_type()
+                .is_char_device()
+        );
+        // an error names the real file, never the temporary
+        let e = write_atomically(&dir.path().join("no/such/dir/f"), Replace::Never, b"x")
+            .unwrap_err()
+            .to_string();
+        assert!(!e.contains(".partial"), "{e}");
     }
 
     #[test]

@@ -194,11 +194,7 @@ fn mutation() -> impl Strategy<Value = Mutation> {
             prop_oneof![Just(u32::MAX), Just(1u32 << 31), any::<u32>()]
         )
             .prop_map(|(at, value)| Mutation::Huge32 { at, value }),
-        (at, 0usize..4096, at).prop_map(|(from, len, to)| Mutation::Splice {
-            from,
-            len,
-            to
-        }),
+        (at, 0usize..4096, at).prop_map(|(from, len, to)| Mutation::Splice { from, len, to }),
     ]
 }
 

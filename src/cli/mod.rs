@@ -138,11 +138,16 @@ impl OutputArgs {
 }
 
 /// Refuse to replace an existing file unless asked to.
+/// Checked before any work: the output may be written (its folder exists,
+/// it is not a device or folder, and it exists only if it may be replaced).
 pub fn check_overwrite(path: &Path, force: bool) -> Result<()> {
-    if path.exists() && !force {
+    elevib::output::check_target(path, elevib::output::Replace::from_force(force))?;
+    let folder = folder_of(path);
+    if !folder.is_dir() {
         anyhow::bail!(
-            "{} exists; pass --force to overwrite it, or -o to choose another name",
-            path.display()
+            "cannot write {}: the folder {} does not exist",
+            path.display(),
+            folder.display()
         );
     }
     Ok(())

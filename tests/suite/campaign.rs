@@ -117,18 +117,28 @@ fn a_killed_campaign_leaves_no_partial_file_under_a_final_name() {
     let d = dir.path();
     std::fs::write(
         d.join("c.json"),
-        r#"{"runs": [{"name": "long", "set": {"montecarlo.samples": 400000}}]}"#,
+        r#"{"runs": [{"name": "long", "set": {"montecarlo.samples": 400}}]}"#,
     )
     .unwrap();
+    // The write-hold hook stops the run with its whole file in the
+    // temporary, just before the rename: the kill lands inside the write.
+    let flag = d.join("flag");
     let mut child = Command::new(env!("CARGO_BIN_EXE_elevib"))
         .args(["campaign", "c.json", "-o", "out", "-q"])
         .current_dir(d)
+        .env(elevib::output::HOLD_BEFORE_RENAME, &flag)
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let start = std::time::Instant::now();
+    while !std::fs::read_to_string(&flag).is_ok_and(|t| t.ends_with(".partial")) {
+        assert!(child.try_wait().unwrap().is_none(), "finished unheld");
+        assert!(start.elapsed().as_secs() < 60);
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let partial = std::fs::read_to_string(&flag).unwrap();
     assert!(
-        child.try_wait().unwrap().is_none(),
-        "the run finished before it could be killed"
+        std::fs::metadata(&partial).unwrap().len() > 100_000,
+        "the run is written"
     );
     // SIGKILL: no cleanup code runs
     child.kill().unwrap();
