@@ -1,6 +1,6 @@
 //! elevib's benchmarks: `cargo bench` (everything) or `cargo bench -- NAME…`
 //! to run the groups whose names contain NAME: `pce`, `montecarlo`,
-//! `process`, `simulate`, `scaling`, `steps`. Prints a Markdown table per
+//! `expansion`, `process`, `simulate`, `scaling`, `steps`. Prints a Markdown table per
 //! group; docs/performance.md records the figures.
 //!
 //! A plain timing harness (min and median of repeated runs) rather than a
@@ -11,6 +11,7 @@ use elevib::config::{BasisKind, Scenario};
 use elevib::model::{Model, observation_accel};
 use elevib::record::writer::{RecordOptions, write_run};
 use elevib::stochastic::basis::random_variables;
+use elevib::stochastic::expansion::{collocate, expand, solve_order};
 use elevib::stochastic::galerkin::{extended_system, solve};
 use elevib::stochastic::{self, process};
 use std::hint::black_box;
@@ -88,9 +89,11 @@ fn pce() {
     let s = Scenario::default();
     let model = Model::build(&s, None).unwrap();
     let vars = random_variables(&s);
-    let (a, b) = time(20, || extended_system(s.car.means(), &vars, &s.pce));
+    let (a, b) = time(20, || {
+        extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0))
+    });
     println!("| assemble the extended system | {} | {} |", ms(a), ms(b));
-    let system = extended_system(s.car.means(), &vars, &s.pce);
+    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
     let e = &model.excitation;
     let (a, b) = time(20, || {
         solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap()
@@ -99,6 +102,60 @@ fn pce() {
     let (a, b) = time(20, || Model::build(&s, None).unwrap());
     println!(
         "| model: rail, shoe law, excitation | {} | {} |",
+        ms(a),
+        ms(b)
+    );
+}
+
+/// The expansion as a run makes it: one order alone, with its truncation
+/// estimate (one more order), `auto`, and collocation.
+fn expansion() {
+    println!("\n## The expansion of the default scenario (6 251 steps)\n");
+    println!("| case | min (ms) | median (ms) |\n|---|---|---|");
+    let s = Scenario::default();
+    let model = Model::build(&s, None).unwrap();
+    let vars = random_variables(&s);
+    let e = &model.excitation;
+    let order = |p| solve_order(&model, &vars, &e.force_x, &e.moment, p).unwrap();
+    let (a, b) = time(20, || order(3));
+    println!("| Galerkin order 3 alone | {} | {} |", ms(a), ms(b));
+    for (label, sets) in [
+        (
+            "Galerkin order 3 with its estimate (orders 3 and 4)",
+            vec![],
+        ),
+        (
+            "pce.order=auto (orders 2, 3, 4)",
+            vec!["pce.order=auto".to_string()],
+        ),
+        (
+            "collocation order 3 (16 runs) with its estimate (25 more)",
+            vec!["pce.method=collocation".to_string()],
+        ),
+    ] {
+        let s = scenario(&sets);
+        let model = Model::build(&s, None).unwrap();
+        let (a, b) = time(20, || {
+            expand(
+                &model,
+                &vars,
+                &model.excitation.force_x,
+                &model.excitation.moment,
+            )
+            .unwrap()
+        });
+        println!("| {label} | {} | {} |", ms(a), ms(b));
+    }
+    let basis = elevib::stochastic::basis::Basis::new(
+        vars.iter().map(|v| v.family).collect(),
+        3,
+        BasisKind::Tensor,
+    );
+    let (a, b) = time(20, || {
+        collocate(&model, &vars, &basis, &e.force_x, &e.moment).unwrap()
+    });
+    println!(
+        "| collocation order 3 alone (16 runs) | {} | {} |",
         ms(a),
         ms(b)
     );
@@ -147,7 +204,7 @@ fn process_mode() {
     let loads = process::chaos_loads(&model, &noise, 3);
     let vars = random_variables(&s);
     let (a, b) = time(5, || {
-        process::excitation_variance(&model, &vars, &loads).unwrap()
+        process::excitation_variance(&model, &vars, &loads, 3).unwrap()
     });
     println!(
         "| E_ξ[Var(a|ξ)], {} parameter nodes, {} features | {} | {} |",
@@ -237,7 +294,7 @@ fn scaling() {
                 let model = Model::build(&s, None).unwrap();
                 let vars = random_variables(&s);
                 let start = Instant::now();
-                let system = extended_system(s.car.means(), &vars, &s.pce);
+                let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
                 let assemble = start.elapsed();
                 let e = &model.excitation;
                 let reps = if terms <= 64 { 3 } else { 1 };
@@ -296,7 +353,7 @@ fn steps() {
         ]);
         let model = Model::build(&s, None).unwrap();
         let vars = random_variables(&s);
-        let system = extended_system(s.car.means(), &vars, &s.pce);
+        let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
         let e = &model.excitation;
         let (a, _) = time(5, || {
             solve(&system, &e.force_x, &e.moment, -1.2, dt, model.scheme).unwrap()
@@ -316,8 +373,9 @@ fn main() {
         .skip(1)
         .filter(|a| !a.starts_with("--"))
         .collect();
-    let groups: [(&str, fn()); 6] = [
+    let groups: [(&str, fn()); 7] = [
         ("pce", pce),
+        ("expansion", expansion),
         ("montecarlo", montecarlo),
         ("process", process_mode),
         ("simulate", simulate),

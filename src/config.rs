@@ -187,6 +187,11 @@ pub struct RandomConfig {
     pub c: RandomParam,
     pub l1: RandomParam,
     pub l2: RandomParam,
+    /// The shoe rubber's elastic modulus (`shoe.E`).
+    #[serde(rename = "shoe_E")]
+    pub shoe_e: RandomParam,
+    /// The shoe spring's stiffness (`shoe.k`).
+    pub shoe_k: RandomParam,
 }
 
 impl Default for RandomConfig {
@@ -198,6 +203,8 @@ impl Default for RandomConfig {
             c: RandomParam::default(),
             l1: RandomParam::normal(0.05),
             l2: RandomParam::normal(0.05),
+            shoe_e: RandomParam::default(),
+            shoe_k: RandomParam::default(),
         }
     }
 }
@@ -342,21 +349,85 @@ impl Default for SolverConfig {
     }
 }
 
+/// The expansion's order: fixed, or the lowest whose truncation estimate
+/// meets `pce.tolerance` (docs/model.md, "How good is the expansion").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PceOrder {
+    Fixed(usize),
+    Auto,
+}
+
+impl Serialize for PceOrder {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            PceOrder::Fixed(p) => s.serialize_u64(*p as u64),
+            PceOrder::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for PceOrder {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let bad = || serde::de::Error::custom("expected a whole number ≥ 0 or \"auto\"");
+        match Value::deserialize(d)? {
+            Value::Number(n) => n
+                .as_u64()
+                .and_then(|p| usize::try_from(p).ok())
+                .map(PceOrder::Fixed)
+                .ok_or_else(bad),
+            // `--set pce.order=4` after `auto` arrives as text
+            Value::String(t) if t == "auto" => Ok(PceOrder::Auto),
+            Value::String(t) => t.trim().parse().map(PceOrder::Fixed).map_err(|_| bad()),
+            _ => Err(bad()),
+        }
+    }
+}
+
+impl PceOrder {
+    /// The order a fixed expansion uses, or `max` for `auto` (sizes are
+    /// bounded by the largest order that may be tried).
+    pub fn at_most(self, max: usize) -> usize {
+        match self {
+            PceOrder::Fixed(p) => p,
+            PceOrder::Auto => max,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PceMethod {
+    /// Galerkin projection to one extended deterministic system.
+    #[default]
+    Galerkin,
+    /// Pseudo-spectral projection of deterministic runs at Gauss nodes.
+    Collocation,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PceConfig {
-    /// Polynomial order per variable (tensor) or in total (total degree).
-    pub order: usize,
+    /// Polynomial order per variable (tensor) or in total (total degree),
+    /// or `auto`.
+    pub order: PceOrder,
     pub basis: BasisKind,
     pub matrices: MatrixExpansion,
+    pub method: PceMethod,
+    /// `auto`: the highest order tried.
+    pub max_order: usize,
+    /// Largest acceptable truncation estimate (relative to the peak SD).
+    pub tolerance: f64,
 }
 
 impl Default for PceConfig {
     fn default() -> Self {
         Self {
-            order: 3,
+            order: PceOrder::Fixed(3),
             basis: BasisKind::Tensor,
             matrices: MatrixExpansion::Exact,
+            method: PceMethod::Galerkin,
+            max_order: 8,
+            tolerance: 0.01,
         }
     }
 }
@@ -418,21 +489,60 @@ pub const MAX_ORDER: usize = 10;
 /// Largest number of time steps accepted.
 pub const MAX_STEPS: usize = 20_000_000;
 
-/// The six parameters that may be random, in the order used everywhere
-/// (random-variable numbering, multi-index positions).
-pub const PARAMETER_NAMES: [&str; 6] = ["m", "J", "k", "c", "l1", "l2"];
+/// How many parameters may be random.
+pub const PARAMETERS: usize = 8;
+
+/// The parameters that may be random, in the order used everywhere
+/// (random-variable numbering, multi-index positions): the car's six, then
+/// the shoe's two, which enter the excitation instead of M, C, K.
+pub const PARAMETER_NAMES: [&str; PARAMETERS] =
+    ["m", "J", "k", "c", "l1", "l2", "shoe_E", "shoe_k"];
+
+/// Position of the first shoe parameter in `PARAMETER_NAMES`.
+pub const FIRST_SHOE_PARAMETER: usize = 6;
 
 impl RandomConfig {
     /// The parameters' randomness in `PARAMETER_NAMES` order.
-    pub fn by_index(&self) -> [&RandomParam; 6] {
-        [&self.m, &self.j, &self.k, &self.c, &self.l1, &self.l2]
+    pub fn by_index(&self) -> [&RandomParam; PARAMETERS] {
+        [
+            &self.m,
+            &self.j,
+            &self.k,
+            &self.c,
+            &self.l1,
+            &self.l2,
+            &self.shoe_e,
+            &self.shoe_k,
+        ]
+    }
+
+    /// Whether a shoe parameter is random (the excitation depends on ξ).
+    pub fn shoe_is_random(&self) -> bool {
+        self.shoe_e.cv > 0.0 || self.shoe_k.cv > 0.0
     }
 }
 
 impl CarConfig {
-    /// Mean parameter values in `PARAMETER_NAMES` order.
+    /// Mean car parameter values (the first six of `PARAMETER_NAMES`).
     pub fn means(&self) -> [f64; 6] {
         [self.m, self.j, self.k, self.c, self.l1, self.l2]
+    }
+}
+
+impl Scenario {
+    /// Mean values of every parameter, in `PARAMETER_NAMES` order.
+    pub fn parameter_means(&self) -> [f64; PARAMETERS] {
+        let c = self.car.means();
+        [
+            c[0],
+            c[1],
+            c[2],
+            c[3],
+            c[4],
+            c[5],
+            self.shoe.modulus,
+            self.shoe.k,
+        ]
     }
 }
 
@@ -531,6 +641,7 @@ impl Scenario {
         positive("shoe.d", shoe.d)?;
         positive("shoe.E", shoe.modulus)?;
         positive("shoe.k", shoe.k)?;
+
         if !(0.0..0.5).contains(&shoe.mu) {
             return Err(range(
                 "shoe.mu",
@@ -618,22 +729,48 @@ impl Scenario {
             ));
         }
 
-        if self.pce.order > MAX_ORDER {
+        if self.pce.max_order > MAX_ORDER || self.pce.max_order < 1 {
+            return Err(range(
+                "pce.max_order",
+                self.pce.max_order as f64,
+                &format!("must be between 1 and {MAX_ORDER}"),
+            ));
+        }
+        if !(self.pce.tolerance > 0.0 && self.pce.tolerance < 1.0) {
+            return Err(range(
+                "pce.tolerance",
+                self.pce.tolerance,
+                "must be above 0 and below 1 (a fraction of the peak SD, e.g. 0.01)",
+            ));
+        }
+        // auto starts at 2 and stops below any order it cannot solve
+        let order = self.pce.order.at_most(2.min(self.pce.max_order));
+        if order > MAX_ORDER {
             return Err(range(
                 "pce.order",
-                self.pce.order as f64,
+                order as f64,
                 &format!("at most {MAX_ORDER}"),
             ));
         }
+        if self.random.shoe_is_random() && self.stats.mode == StatsMode::Process {
+            return Err(ConfigError::Range {
+                path: "stats.mode".into(),
+                value: "process".into(),
+                requirement: "process mode takes the shoe law as deterministic; with random shoe \
+                              parameters (random.shoe_E, random.shoe_k) use stats.mode=realization"
+                    .into(),
+            });
+        }
+        crate::stochastic::checks::definite_at(self, self.pce.order.at_most(2))?;
         let terms = crate::stochastic::basis::basis_size(
             self.random_variable_count(),
-            self.pce.order,
+            order,
             self.pce.basis,
         );
         if terms > MAX_BASIS_TERMS {
             return Err(range(
                 "pce.order",
-                self.pce.order as f64,
+                order as f64,
                 &format!(
                     "gives {terms} basis terms with {} and a {} basis; \
                      at most {MAX_BASIS_TERMS} are accepted (lower pce.order or use pce.basis=total)",
@@ -645,6 +782,30 @@ impl Scenario {
                     value_name(&self.pce.basis)
                 ),
             ));
+        }
+        if self.pce.method == PceMethod::Collocation {
+            let nodes = crate::stochastic::expansion::collocation_nodes(
+                self.random_variable_count(),
+                order,
+            );
+            let limit = crate::stochastic::expansion::MAX_COLLOCATION_NODES;
+            if nodes > limit {
+                return Err(range(
+                    "pce.order",
+                    order as f64,
+                    &format!(
+                        "collocation with {} needs {} deterministic runs ({} points per variable); \
+                         at most {limit} are accepted: lower pce.order, or use pce.method=galerkin",
+                        plural(
+                            self.random_variable_count(),
+                            "random variable",
+                            "random variables"
+                        ),
+                        num(nodes as f64),
+                        order + 1
+                    ),
+                ));
+            }
         }
         if !(1..=8).contains(&self.stats.noise_chaos_degree) {
             return Err(range(

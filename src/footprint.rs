@@ -37,7 +37,7 @@ impl Footprint {
         let steps = s.motion.duration / s.solver.dt;
         let basis_terms = crate::stochastic::basis::basis_size(
             s.random_variable_count(),
-            s.pce.order,
+            s.pce.order.at_most(s.pce.max_order),
             s.pce.basis,
         );
         let kept = basis_terms.min(crate::stochastic::galerkin::MAX_RECORDED_TERMS) as f64;

@@ -30,6 +30,10 @@ pub struct Report {
     /// Process mode: share of the shoe-force variance kept by the noise chaos.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub noise_chaos_capture: Option<f64>,
+    /// The order kept, the method and the truncation estimate.
+    pub expansion: crate::stochastic::expansion::ExpansionInfo,
+    /// How the expansion's linear systems were solved.
+    pub solver: crate::stochastic::galerkin::SolverReport,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -227,6 +231,12 @@ impl Report {
                 agreement: result.agreement().expect("MC ran"),
             }),
             noise_chaos_capture: result.noise_chaos_capture,
+            expansion: result.expansion.clone(),
+            solver: result
+                .pce
+                .solver_report
+                .clone()
+                .expect("every expansion path reports its solver"),
         }
     }
 
@@ -282,6 +292,37 @@ impl Report {
             "peak |a| at mean parameters {:.5} m/s², RMS {:.5} m/s²; peak |mean| {:.5}, peak SD {:.5} m/s²",
             p.max_abs_at_mean_parameters, p.rms_at_mean_parameters, p.max_abs_mean, p.max_sd
         );
+        let e = &self.expansion;
+        let tried: Vec<String> = e
+            .orders_tried
+            .iter()
+            .map(|o| format!("{} → {:.3} %", o.order, 100.0 * o.change))
+            .collect();
+        let _ = writeln!(
+            out,
+            "expansion: {} order {}{}, truncation estimate {:.3} % of the peak SD (at t = {:.2} s, {}){}",
+            value_name(&e.method),
+            e.order,
+            if e.order_requested == crate::config::PceOrder::Auto {
+                " (auto)"
+            } else {
+                ""
+            },
+            100.0 * e.truncation_estimate,
+            e.truncation_estimate_t,
+            match e.estimator {
+                "one_more_order" => "against one more order",
+                _ => "the highest-degree terms' share",
+            },
+            if tried.len() > 1 {
+                format!("; orders tried {}", tried.join(", "))
+            } else {
+                String::new()
+            }
+        );
+        if let Some(w) = &e.warning {
+            let _ = writeln!(out, "warning: {w}");
+        }
         if let Some(c) = self.noise_chaos_capture {
             let _ = writeln!(
                 out,

@@ -54,6 +54,13 @@ pub struct SolverStats {
     pub solves: usize,
     pub mean_iterations: f64,
     pub max_iterations: usize,
+    /// Largest relative residual ‖b − Ax‖/‖b‖ a solve stopped at.
+    pub worst_residual: f64,
+    /// Times a preferred preconditioner could not be built and a simpler
+    /// one was used instead.
+    pub fallbacks: usize,
+    /// The preconditioner of the iterative solves (empty for a direct solver).
+    pub preconditioner: &'static str,
 }
 
 /// The matrices of `M ü + C u̇ + K u = R` as operators: what a scheme needs
@@ -78,6 +85,11 @@ where
     fn solve_mass(&self, b: &mut OVector<f64, D>);
     /// Iterative solver statistics, for systems solved iteratively.
     fn statistics(&self) -> Option<SolverStats> {
+        None
+    }
+    /// The first solve that failed (an iterative solver that did not
+    /// converge), if any: a run must stop there, not return numbers.
+    fn failure(&self) -> Option<String> {
         None
     }
 }

@@ -141,6 +141,30 @@ impl Model {
         })
     }
 
+    /// The run's shoe law with another rubber modulus (Pa) and spring
+    /// stiffness (N/m): one realization of random shoe parameters.
+    pub fn law_with(&self, modulus: f64, k: f64) -> ShoeLaw {
+        let mut shoe = self.scenario.shoe.clone();
+        shoe.modulus = modulus;
+        shoe.k = k;
+        ShoeLaw::new(&shoe, self.law.z_fit)
+    }
+
+    /// The generalized load `[force_x, moment]` of the run's deviations
+    /// under another shoe law.
+    pub fn load_with(&self, law: &ShoeLaw) -> [Vec<f64>; 2] {
+        let e = &self.excitation;
+        let (mut fx, mut mt) = (Vec::with_capacity(e.t.len()), Vec::with_capacity(e.t.len()));
+        for (du, dl) in e.d_upper_mm.iter().zip(&e.d_lower_mm) {
+            let [a, b] = self
+                .stations
+                .generalized(law.force(du * 1e-3), law.force(dl * 1e-3));
+            fx.push(a);
+            mt.push(b);
+        }
+        [fx, mt]
+    }
+
     /// Height of the observation point above the centroid (m).
     pub fn observation_height(&self) -> f64 {
         self.scenario.car.observation_height

@@ -195,6 +195,56 @@ pub struct SummaryMsg {
     pub mean_relative: f64,
     pub sd_relative: f64,
     pub noise_chaos_capture: f64,
+    pub expansion: ExpansionMsg,
+    pub solver: crate::stochastic::galerkin::SolverReport,
+}
+
+/// The expansion's order, method and truncation estimate on the MCAP
+/// (the report's `expansion` with `warning` "" instead of null: a run file
+/// holds no nulls).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExpansionMsg {
+    pub method: String,
+    pub order: usize,
+    /// A number, or "auto".
+    pub order_requested: serde_json::Value,
+    pub tolerance: f64,
+    pub truncation_estimate: f64,
+    pub truncation_estimate_t: f64,
+    pub estimator: String,
+    pub orders_tried: Vec<OrderTriedMsg>,
+    pub quadrature_points: usize,
+    pub warning: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OrderTriedMsg {
+    pub order: usize,
+    pub change: f64,
+}
+
+impl From<&crate::stochastic::expansion::ExpansionInfo> for ExpansionMsg {
+    fn from(e: &crate::stochastic::expansion::ExpansionInfo) -> Self {
+        ExpansionMsg {
+            method: crate::config::value_name(&e.method),
+            order: e.order,
+            order_requested: serde_json::to_value(e.order_requested).unwrap_or_default(),
+            tolerance: e.tolerance,
+            truncation_estimate: e.truncation_estimate,
+            truncation_estimate_t: e.truncation_estimate_t,
+            estimator: e.estimator.to_string(),
+            orders_tried: e
+                .orders_tried
+                .iter()
+                .map(|o| OrderTriedMsg {
+                    order: o.order,
+                    change: o.change,
+                })
+                .collect(),
+            quadrature_points: e.quadrature_points,
+            warning: e.warning.clone().unwrap_or_default(),
+        }
+    }
 }
 
 /// Simulated time (s) as MCAP log time (ns).

@@ -193,6 +193,8 @@ pub fn summary(report: &Report) -> SummaryMsg {
         mean_relative: a.map_or(0.0, |a| a.mean_relative),
         sd_relative: a.map_or(0.0, |a| a.sd_relative),
         noise_chaos_capture: report.noise_chaos_capture.unwrap_or(1.0),
+        expansion: (&report.expansion).into(),
+        solver: report.solver.clone(),
     }
 }
 

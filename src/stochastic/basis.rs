@@ -117,7 +117,7 @@ impl RandomVariable {
 
 /// The random variables of a scenario, in `PARAMETER_NAMES` order.
 pub fn random_variables(scenario: &Scenario) -> Vec<RandomVariable> {
-    let means = scenario.car.means();
+    let means = scenario.parameter_means();
     scenario
         .random
         .by_index()

@@ -386,6 +386,12 @@ impl BlockCsr {
         out
     }
 
+    /// Whether any row has a block off the diagonal (terms are coupled).
+    pub fn couples_terms(&self) -> bool {
+        (0..self.row_start.len() - 1)
+            .any(|r| (self.row_start[r]..self.row_start[r + 1]).any(|i| self.cols[i] as usize != r))
+    }
+
     pub fn nonzero_blocks(&self) -> usize {
         self.cols.len()
     }
@@ -561,8 +567,12 @@ pub struct Structured {
     /// Relative residual at which PCG stops: 1e-11 keeps the accelerations
     /// (u_θ amplified by 6/(θ³dt²) ≈ 2e6) to ~1e-8 of their size.
     pub tolerance: f64,
+    /// Iterations a PCG solve may take (default 10 per DOF): one that needs
+    /// more is a failure, never a silent answer.
+    pub max_iterations: Option<usize>,
     pub stats: SolverStats,
     total_iterations: usize,
+    failure: Option<String>,
 }
 
 impl Structured {
@@ -573,11 +583,16 @@ impl Structured {
     ) -> Result<Self, crate::integrate::IntegrateError> {
         let n = system.dofs();
         let mass = BlockCsr::new(&system, &system.mass);
-        let mass_precond = match Preconditioner::mass_groups(&mass, 1.0) {
-            Some(groups) => groups,
-            None => Preconditioner::BlockJacobi(
-                mass.diagonal_inverses()
-                    .ok_or(crate::integrate::IntegrateError::SingularMass)?,
+        let coupled = mass.couples_terms();
+        let (mass_precond, mass_fallback) = match Preconditioner::mass_groups(&mass, 1.0) {
+            Some(groups) => (groups, 0),
+            None => (
+                Preconditioner::BlockJacobi(
+                    mass.diagonal_inverses()
+                        .ok_or(crate::integrate::IntegrateError::SingularMass)?,
+                ),
+                // a coupled mass whose exact inverse could not be built
+                usize::from(coupled),
             ),
         };
         Ok(Self {
@@ -593,13 +608,20 @@ impl Structured {
             guess: DVector::zeros(n),
             work: std::array::from_fn(|_| DVector::zeros(n)),
             tolerance: 1e-11,
-            stats: SolverStats::default(),
+            max_iterations: None,
+            stats: SolverStats {
+                fallbacks: mass_fallback,
+                ..SolverStats::default()
+            },
             total_iterations: 0,
+            failure: None,
             system,
         })
     }
 
-    /// Solve `A x = b` by PCG from `x`; returns the iterations taken.
+    /// Solve `A x = b` by PCG from `x` with at most `limit` iterations;
+    /// returns the iterations taken, the relative residual reached and
+    /// whether it met `tolerance`.
     fn pcg(
         a: &BlockCsr,
         precond: &Preconditioner,
@@ -607,34 +629,77 @@ impl Structured {
         x: &mut DVector<f64>,
         work: &mut [DVector<f64>; 4],
         tolerance: f64,
-    ) -> usize {
+        limit: usize,
+    ) -> PcgOutcome {
         let [r, z, p, ap] = work;
         let precondition = |r: &DVector<f64>, z: &mut DVector<f64>| precond.apply(r, z);
         r.copy_from(b);
         a.apply(-1.0, x, r);
         let b_norm = b.norm().max(f64::MIN_POSITIVE);
-        if r.norm() <= tolerance * b_norm {
-            return 0;
+        let mut residual = r.norm() / b_norm;
+        if residual <= tolerance {
+            return PcgOutcome {
+                iterations: 0,
+                residual,
+                converged: true,
+            };
         }
         precondition(r, z);
         p.copy_from(z);
         let mut rz = r.dot(z);
-        let limit = 10 * b.len().max(10);
         for it in 1..=limit {
             ap.fill(0.0);
             a.apply(1.0, p, ap);
             let step = rz / p.dot(ap);
             x.axpy(step, p, 1.0);
             r.axpy(-step, ap, 1.0);
-            if r.norm() <= tolerance * b_norm {
-                return it;
+            residual = r.norm() / b_norm;
+            if residual <= tolerance {
+                return PcgOutcome {
+                    iterations: it,
+                    residual,
+                    converged: true,
+                };
             }
             precondition(r, z);
             let rz_next = r.dot(z);
             p.axpy(1.0, z, rz_next / rz);
             rz = rz_next;
         }
-        limit
+        PcgOutcome {
+            iterations: limit,
+            residual,
+            converged: false,
+        }
+    }
+
+    /// The iteration limit of one PCG solve.
+    fn limit(&self, n: usize) -> usize {
+        self.max_iterations.unwrap_or(10 * n.max(10))
+    }
+}
+
+/// How one PCG solve ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PcgOutcome {
+    iterations: usize,
+    residual: f64,
+    converged: bool,
+}
+
+impl Structured {
+    /// The preconditioner used for the effective stiffness, by name.
+    pub fn preconditioner(&self) -> &'static str {
+        match &self.effective_precond {
+            Some(Preconditioner::MassGroups { .. }) => "mass_inverse",
+            Some(Preconditioner::BlockJacobi(_)) => "block_jacobi",
+            None => "none",
+        }
+    }
+
+    /// Whether the effective stiffness is solved by PCG (else by its inverse).
+    pub fn is_iterative(&self) -> bool {
+        self.iterative
     }
 }
 
@@ -677,10 +742,14 @@ impl Operators<nalgebra::Dyn> for Structured {
                 Some(match Preconditioner::mass_groups(&self.mass, 1.0 / c0) {
                     Some(groups) => groups,
                     None => {
+                        if self.mass.couples_terms() {
+                            self.stats.fallbacks += 1;
+                        }
                         Preconditioner::BlockJacobi(effective.diagonal_inverses().ok_or(singular)?)
                     }
                 });
             self.effective = Some(effective);
+            self.stats.preconditioner = self.preconditioner();
         } else {
             let factor = nalgebra::Cholesky::new(self.system.dense(&terms)).ok_or(singular)?;
             self.inverse = Some(factor.inverse());
@@ -698,13 +767,14 @@ impl Operators<nalgebra::Dyn> for Structured {
             .effective
             .as_ref()
             .expect("prepared by Integrator::with_system");
+        let limit = self.limit(b.len());
         let [older, last] = &mut self.previous;
         // guess = 2·last − older (just `last` for the first solves)
         self.guess.copy_from(last);
         if self.stats.solves >= 2 {
             self.guess.axpy(-1.0, older, 2.0);
         }
-        let it = Self::pcg(
+        let outcome = Self::pcg(
             a,
             self.effective_precond
                 .as_ref()
@@ -713,11 +783,21 @@ impl Operators<nalgebra::Dyn> for Structured {
             &mut self.guess,
             &mut self.work,
             self.tolerance,
+            limit,
         );
+        let it = outcome.iterations;
         self.total_iterations += it;
         self.stats.solves += 1;
         self.stats.max_iterations = self.stats.max_iterations.max(it);
         self.stats.mean_iterations = self.total_iterations as f64 / self.stats.solves as f64;
+        self.stats.worst_residual = self.stats.worst_residual.max(outcome.residual);
+        if !outcome.converged && self.failure.is_none() {
+            self.failure = Some(format!(
+                "the conjugate-gradient solve of the effective stiffness did not converge: \
+                 {it} iterations left a relative residual of {:.3e} (tolerance {:.1e})",
+                outcome.residual, self.tolerance
+            ));
+        }
         b.copy_from(&self.guess);
         std::mem::swap(older, last);
         last.copy_from(&self.guess);
@@ -725,8 +805,22 @@ impl Operators<nalgebra::Dyn> for Structured {
     fn solve_mass(&self, b: &mut DVector<f64>) {
         let mut x = DVector::zeros(b.len());
         let mut work = std::array::from_fn(|_| DVector::zeros(b.len()));
-        Self::pcg(&self.mass, &self.mass_precond, b, &mut x, &mut work, 1e-14);
+        // the initial acceleration only; 1e-14 may be out of reach in
+        // rounding, so this solve takes what the iterations reach
+        let limit = self.limit(b.len());
+        Self::pcg(
+            &self.mass,
+            &self.mass_precond,
+            b,
+            &mut x,
+            &mut work,
+            1e-14,
+            limit,
+        );
         b.copy_from(&x);
+    }
+    fn failure(&self) -> Option<String> {
+        self.failure.clone()
     }
     fn statistics(&self) -> Option<SolverStats> {
         Some(self.stats)
@@ -752,6 +846,34 @@ pub fn recorded_terms(basis: &Basis) -> Vec<usize> {
     order
 }
 
+/// Which basis terms are kept on the recording and which are of the
+/// highest degree.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TermMasks {
+    pub keep: Vec<bool>,
+    pub top: Vec<bool>,
+}
+
+impl TermMasks {
+    pub fn new(basis: &Basis, recorded: &[usize]) -> Self {
+        let mut keep = vec![false; basis.len()];
+        for &a in recorded {
+            keep[a] = true;
+        }
+        let top = basis
+            .indices
+            .iter()
+            .map(|alpha| match basis.kind {
+                crate::config::BasisKind::Tensor => {
+                    alpha.iter().copied().max().unwrap_or(0) == basis.order
+                }
+                crate::config::BasisKind::Total => alpha.iter().sum::<usize>() == basis.order,
+            })
+            .collect();
+        Self { keep, top }
+    }
+}
+
 /// Statistics and kept coefficients of one response quantity, every step.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct CoefficientHistory {
@@ -759,6 +881,10 @@ pub struct CoefficientHistory {
     pub recorded: Vec<f64>,
     /// Σ a_α² over the non-mean terms not kept (0 when all are kept).
     pub rest_energy: Vec<f64>,
+    /// Σ a_α² over the terms of the highest degree (max_i α_i = p for a
+    /// tensor basis, |α| = p for total degree): the truncation indicator
+    /// of bases too large to solve at one more order.
+    pub top_energy: Vec<f64>,
     /// a_0.
     pub mean: Vec<f64>,
     /// √(Σ_{α≠0} a_α²).
@@ -766,34 +892,38 @@ pub struct CoefficientHistory {
 }
 
 impl CoefficientHistory {
-    fn with_capacity(steps: usize, kept: usize) -> Self {
+    pub(crate) fn with_capacity(steps: usize, kept: usize) -> Self {
         Self {
             recorded: Vec::with_capacity(steps * kept),
             rest_energy: Vec::with_capacity(steps),
+            top_energy: Vec::with_capacity(steps),
             mean: Vec::with_capacity(steps),
             sd: Vec::with_capacity(steps),
         }
     }
 
     /// Add one step: `coefficient(α)` for every α.
-    fn push(
+    pub(crate) fn push(
         &mut self,
-        terms: usize,
-        keep: &[bool],
+        masks: &TermMasks,
         recorded: &[usize],
         coefficient: impl Fn(usize) -> f64,
     ) {
-        let (mut energy, mut rest) = (0.0, 0.0);
-        for (a, &kept) in keep.iter().enumerate().take(terms).skip(1) {
+        let (mut energy, mut rest, mut top) = (0.0, 0.0, 0.0);
+        for (a, (&kept, &highest)) in masks.keep.iter().zip(&masks.top).enumerate().skip(1) {
             let c = coefficient(a);
             energy += c * c;
             if !kept {
                 rest += c * c;
             }
+            if highest {
+                top += c * c;
+            }
         }
         self.mean.push(coefficient(0));
         self.sd.push(energy.sqrt());
         self.rest_energy.push(rest);
+        self.top_energy.push(top);
         self.recorded
             .extend(recorded.iter().map(|&a| coefficient(a)));
     }
@@ -822,12 +952,51 @@ pub struct PceResponse {
     pub mean_thetadd: Vec<f64>,
     /// How the effective stiffness was solved (zero solves: a direct solve).
     pub solver: SolverStats,
+    /// The same for the report, filled by whoever chose the solver.
+    pub solver_report: Option<SolverReport>,
 }
 
 impl PceResponse {
     pub fn steps(&self) -> usize {
         self.accel.mean.len()
     }
+}
+
+/// A generalized load acting on one basis term's block: the α = 0 block
+/// for a load that does not depend on ξ, others for its projection
+/// `F_α(t) = ⟨F(t, ·) ψ_α⟩` when it does (random shoe parameters).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlockLoad {
+    pub block: usize,
+    pub force_x: Vec<f64>,
+    pub moment: Vec<f64>,
+}
+
+/// Why an extended system could not be integrated.
+#[derive(Debug, thiserror::Error)]
+pub enum SolveError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("at t = {t} s: {message}")]
+    Solver { t: f64, message: String },
+    #[error(
+        "the {quantity} is not a finite number at t = {t} s (the extended system diverged); \
+         lower pce.order or the CVs, or reduce solver.dt"
+    )]
+    NonFinite { quantity: &'static str, t: f64 },
+}
+
+/// How the effective stiffness was solved, for the report.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SolverReport {
+    /// `dense` (Cholesky inverse), `pcg` or `collocation` (2×2 solves per node).
+    pub path: String,
+    pub iterations_mean: f64,
+    pub iterations_max: usize,
+    pub worst_residual: f64,
+    /// `mass_inverse`, `block_jacobi` or `none`.
+    pub preconditioner: String,
+    pub fallbacks: usize,
 }
 
 /// Integrate the extended system under the deterministic generalized load
@@ -839,8 +1008,13 @@ pub fn solve(
     h_obs: f64,
     dt: f64,
     scheme: Scheme,
-) -> Result<PceResponse, ModelError> {
-    solve_with(system, force_x, moment, h_obs, dt, scheme, Assembly::Auto)
+) -> Result<PceResponse, SolveError> {
+    let load = BlockLoad {
+        block: 0,
+        force_x: force_x.to_vec(),
+        moment: moment.to_vec(),
+    };
+    solve_with(system, &[load], h_obs, dt, scheme, Assembly::Auto)
 }
 
 /// How the extended system is stored and solved.
@@ -855,16 +1029,16 @@ pub enum Assembly {
     Structured,
 }
 
-/// `solve` with a chosen assembly.
+/// Integrate under `loads` with a chosen assembly.
 pub fn solve_with(
     system: &ExtendedSystem,
-    force_x: &[f64],
-    moment: &[f64],
+    loads: &[BlockLoad],
     h_obs: f64,
     dt: f64,
     scheme: Scheme,
     assembly: Assembly,
-) -> Result<PceResponse, ModelError> {
+) -> Result<PceResponse, SolveError> {
+    let map = |e: crate::integrate::IntegrateError| SolveError::Model(e.into());
     if assembly == Assembly::Dense {
         let it = Integrator::new(
             system.dense(&system.mass),
@@ -872,44 +1046,32 @@ pub fn solve_with(
             system.dense(&system.stiffness),
             dt,
             scheme,
-        )?;
-        integrate_extended(
-            it,
-            system.basis.len(),
-            recorded_terms(&system.basis),
-            force_x,
-            moment,
-            h_obs,
         )
-    } else {
-        let iterative = assembly == Assembly::Structured;
-        let it = Integrator::with_system(Structured::new(system.clone(), iterative)?, dt, scheme)?;
-        integrate_extended(
-            it,
-            system.basis.len(),
-            recorded_terms(&system.basis),
-            force_x,
-            moment,
-            h_obs,
-        )
+        .map_err(map)?;
+        return solve_on(it, &system.basis, loads, h_obs, dt);
     }
+    let structured =
+        Structured::new(system.clone(), assembly == Assembly::Structured).map_err(map)?;
+    let it = Integrator::with_system(structured, dt, scheme).map_err(map)?;
+    solve_on(it, &system.basis, loads, h_obs, dt)
 }
 
-fn integrate_extended<S: Operators<nalgebra::Dyn>>(
+/// Integrate an extended system held by any operator (dense or structured,
+/// with any solver settings) under `loads`, stopping at the first failed
+/// solve or non-finite state.
+pub fn solve_on<S: Operators<nalgebra::Dyn>>(
     mut it: Integrator<nalgebra::Dyn, S>,
-    p: usize,
-    recorded: Vec<usize>,
-    force_x: &[f64],
-    moment: &[f64],
+    basis: &Basis,
+    loads: &[BlockLoad],
     h_obs: f64,
-) -> Result<PceResponse, ModelError> {
+    dt: f64,
+) -> Result<PceResponse, SolveError> {
+    let p = basis.len();
+    let recorded = recorded_terms(basis);
     let n = 2 * p;
-    let steps = force_x.len();
+    let steps = loads.first().map_or(0, |l| l.force_x.len());
     let kept = recorded.len();
-    let mut keep = vec![false; p];
-    for &a in &recorded {
-        keep[a] = true;
-    }
+    let masks = TermMasks::new(basis, &recorded);
     let mut out = PceResponse {
         terms: p,
         accel: CoefficientHistory::with_capacity(steps, kept),
@@ -919,31 +1081,63 @@ fn integrate_extended<S: Operators<nalgebra::Dyn>>(
         mean_thetadd: Vec::with_capacity(steps),
         recorded,
         solver: SolverStats::default(),
+        solver_report: None,
     };
     let mut record = |s: &crate::integrate::State<nalgebra::Dyn>| {
         let rec = &out.recorded;
         out.accel
-            .push(p, &keep, rec, |a| s.a[2 * a] - h_obs * s.a[2 * a + 1]);
-        out.x.push(p, &keep, rec, |a| s.u[2 * a]);
-        out.theta.push(p, &keep, rec, |a| s.u[2 * a + 1]);
+            .push(&masks, rec, |a| s.a[2 * a] - h_obs * s.a[2 * a + 1]);
+        out.x.push(&masks, rec, |a| s.u[2 * a]);
+        out.theta.push(&masks, rec, |a| s.u[2 * a + 1]);
         out.mean_xdd.push(s.a[0]);
         out.mean_thetadd.push(s.a[1]);
     };
+    let fill = |r: &mut DVector<f64>, k: usize| {
+        for l in loads {
+            r[2 * l.block] = l.force_x[k];
+            r[2 * l.block + 1] = l.moment[k];
+        }
+    };
     let mut r_now = DVector::zeros(n);
-    r_now[0] = force_x[0];
-    r_now[1] = moment[0];
+    fill(&mut r_now, 0);
     let mut r_next = r_now.clone();
     let mut state = it.rest(&r_now);
     record(&state);
     for k in 1..steps {
-        r_next[0] = force_x[k];
-        r_next[1] = moment[k];
+        fill(&mut r_next, k);
         it.step(&mut state, &r_now, &r_next);
+        if let Some(message) = it.system().failure() {
+            return Err(SolveError::Solver {
+                t: k as f64 * dt,
+                message,
+            });
+        }
         record(&state);
         std::mem::swap(&mut r_now, &mut r_next);
     }
+    out.check_finite(dt)?;
     out.solver = it.system().statistics().unwrap_or_default();
     Ok(out)
+}
+
+impl PceResponse {
+    /// Error at the first step where a statistic is not finite.
+    pub fn check_finite(&self, dt: f64) -> Result<(), SolveError> {
+        for (quantity, values) in [
+            ("mean acceleration", &self.accel.mean),
+            ("SD of the acceleration", &self.accel.sd),
+            ("mean displacement", &self.x.mean),
+            ("mean rotation", &self.theta.mean),
+        ] {
+            if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+                return Err(SolveError::NonFinite {
+                    quantity,
+                    t: k as f64 * dt,
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Build the extended system a scenario asks for.
@@ -951,12 +1145,9 @@ pub fn extended_system(
     means: [f64; 6],
     vars: &[RandomVariable],
     pce: &PceConfig,
+    order: usize,
 ) -> ExtendedSystem {
     let car = CarExpansion::new(means, vars, pce.matrices);
-    let basis = Basis::new(
-        vars.iter().map(|v| v.family).collect(),
-        pce.order,
-        pce.basis,
-    );
+    let basis = Basis::new(vars.iter().map(|v| v.family).collect(), order, pce.basis);
     ExtendedSystem::new(&car, vars, basis)
 }

@@ -3,6 +3,8 @@
 //! Monte Carlo, and the excitation variance.
 
 pub mod basis;
+pub mod checks;
+pub mod expansion;
 pub mod galerkin;
 pub mod montecarlo;
 pub mod process;
@@ -10,7 +12,8 @@ pub mod process;
 use crate::config::StatsMode;
 use crate::model::{Model, ModelError, observation_accel};
 use basis::{Basis, RandomVariable, random_variables};
-use galerkin::{PceResponse, extended_system, solve};
+use expansion::{Expansion, ExpansionInfo};
+use galerkin::PceResponse;
 use montecarlo::{McResult, MonteCarloError};
 use process::{ChaosLoads, NoiseGrid};
 
@@ -20,6 +23,8 @@ pub enum StochasticError {
     Model(#[from] ModelError),
     #[error(transparent)]
     MonteCarlo(#[from] MonteCarloError),
+    #[error(transparent)]
+    Solve(#[from] galerkin::SolveError),
 }
 
 /// Mean and SD of the observation acceleration, and how they were found.
@@ -43,6 +48,8 @@ pub struct StochasticResult {
     pub montecarlo: Option<McResult>,
     /// Process mode: share of the shoe-force variance the noise chaos keeps.
     pub noise_chaos_capture: Option<f64>,
+    /// Order kept, method, truncation estimate.
+    pub expansion: ExpansionInfo,
 }
 
 /// Run the stochastic analysis of a model. `progress(samples_done)` reports
@@ -53,7 +60,6 @@ pub fn analyse(
 ) -> Result<StochasticResult, StochasticError> {
     let s = &model.scenario;
     let vars = random_variables(s);
-    let system = extended_system(s.car.means(), &vars, &s.pce);
     let dt = s.solver.dt;
     let h = model.observation_height();
     let (chaos, noise): (Option<ChaosLoads>, Option<NoiseGrid>) = match s.stats.mode {
@@ -74,11 +80,15 @@ pub fn analyse(
         Some(c) => (&c.mean_force_x, &c.mean_moment),
         None => (&model.excitation.force_x, &model.excitation.moment),
     };
-    let pce = solve(&system, fx, mt, h, dt, model.scheme)?;
+    let Expansion {
+        basis,
+        response: pce,
+        info: expansion,
+    } = expansion::expand(model, &vars, fx, mt)?;
     let mean = pce.accel.mean.clone();
     let sd_param = pce.accel.sd.clone();
     let sd_exc = match &chaos {
-        Some(c) => process::excitation_variance(model, &vars, c)?
+        Some(c) => process::excitation_variance(model, &vars, c, expansion.order)?
             .into_iter()
             .map(|v| v.max(0.0).sqrt())
             .collect(),
@@ -91,26 +101,34 @@ pub fn analyse(
         .collect();
     let montecarlo = if s.montecarlo.samples > 0 {
         let len = mean.len();
-        let response = |i: usize, car: &crate::model::car::CarParameters| match &noise {
-            None => observation_accel(
-                car,
-                &model.excitation.force_x,
-                &model.excitation.moment,
-                h,
-                model.scheme,
-                dt,
-            ),
-            Some(grid) => {
-                let field = grid.sample(s.rail.seed, 1 + i as u64);
-                let (fx, mt) = process::noisy_load(model, grid, &field);
-                observation_accel(car, &fx, &mt, h, model.scheme, dt)
+        let response = |i: usize, p: &[f64; crate::config::PARAMETERS]| {
+            let car = crate::model::car::CarParameters::from_array(std::array::from_fn(|k| p[k]));
+            match &noise {
+                None if s.random.shoe_is_random() => {
+                    let first = crate::config::FIRST_SHOE_PARAMETER;
+                    let [fx, mt] = model.load_with(&model.law_with(p[first], p[first + 1]));
+                    observation_accel(&car, &fx, &mt, h, model.scheme, dt)
+                }
+                None => observation_accel(
+                    &car,
+                    &model.excitation.force_x,
+                    &model.excitation.moment,
+                    h,
+                    model.scheme,
+                    dt,
+                ),
+                Some(grid) => {
+                    let field = grid.sample(s.rail.seed, 1 + i as u64);
+                    let (fx, mt) = process::noisy_load(model, grid, &field);
+                    observation_accel(&car, &fx, &mt, h, model.scheme, dt)
+                }
             }
         };
         Some(montecarlo::run(
             s.montecarlo.samples,
             len,
             s.montecarlo.seed,
-            s.car.means(),
+            s.parameter_means(),
             &vars,
             response,
             progress,
@@ -120,7 +138,7 @@ pub fn analyse(
     };
     Ok(StochasticResult {
         variables: vars,
-        basis: system.basis.clone(),
+        basis,
         mean_xdd: pce.mean_xdd.clone(),
         mean_thetadd: pce.mean_thetadd.clone(),
         pce,
@@ -129,6 +147,7 @@ pub fn analyse(
         sd_param,
         sd_exc,
         montecarlo,
+        expansion,
         noise_chaos_capture: chaos.map(|c| {
             if c.total_variance > 0.0 {
                 c.captured_variance / c.total_variance

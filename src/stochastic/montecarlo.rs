@@ -7,8 +7,8 @@
 //! order: the result is bit-identical for any thread count.
 
 use super::basis::RandomVariable;
+use crate::config::PARAMETERS;
 use crate::model::ModelError;
-use crate::model::car::CarParameters;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
@@ -126,13 +126,13 @@ pub fn sample_rng(seed: u64, sample: usize) -> ChaCha8Rng {
     )
 }
 
-/// Draw sample i's car.
-pub fn sample_car(
-    means: [f64; 6],
+/// Draw sample i's parameters (means where they are not random).
+pub fn sample_parameters(
+    means: [f64; PARAMETERS],
     vars: &[RandomVariable],
     seed: u64,
     sample: usize,
-) -> Result<CarParameters, MonteCarloError> {
+) -> Result<[f64; PARAMETERS], MonteCarloError> {
     let mut rng = sample_rng(seed, sample);
     let mut p = means;
     for v in vars {
@@ -146,7 +146,7 @@ pub fn sample_car(
         }
         p[v.parameter] = value;
     }
-    Ok(CarParameters::from_array(p))
+    Ok(p)
 }
 
 /// Run `samples` samples: `response(i, car)` returns sample i's time history
@@ -155,9 +155,9 @@ pub fn run(
     samples: usize,
     len: usize,
     seed: u64,
-    means: [f64; 6],
+    means: [f64; PARAMETERS],
     vars: &[RandomVariable],
-    response: impl Fn(usize, &CarParameters) -> Result<Vec<f64>, ModelError> + Sync,
+    response: impl Fn(usize, &[f64; PARAMETERS]) -> Result<Vec<f64>, ModelError> + Sync,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<McResult, MonteCarloError> {
     let chunks = samples.div_ceil(CHUNK);
@@ -172,8 +172,8 @@ pub fn run(
             .map(|c| {
                 let mut acc = Accumulator::new(len);
                 for i in c * CHUNK..((c + 1) * CHUNK).min(samples) {
-                    let car = sample_car(means, vars, seed, i)?;
-                    let history = response(i, &car).map_err(|e| MonteCarloError::Model {
+                    let p = sample_parameters(means, vars, seed, i)?;
+                    let history = response(i, &p).map_err(|e| MonteCarloError::Model {
                         sample: i,
                         message: e.to_string(),
                     })?;

@@ -353,11 +353,9 @@ pub fn excitation_variance(
     model: &Model,
     vars: &[RandomVariable],
     loads: &ChaosLoads,
+    order: usize,
 ) -> Result<Vec<f64>, ModelError> {
-    let rule = parameter_rule(
-        vars,
-        points_per_variable(vars.len(), model.scenario.pce.order),
-    );
+    let rule = parameter_rule(vars, points_per_variable(vars.len(), order));
     let means = model.scenario.car.means();
     let parts: Vec<Vec<f64>> = rule
         .par_iter()

@@ -247,11 +247,26 @@ fn structured_and_dense_extended_systems_agree() {
     s.validate().unwrap();
     let model = Model::build(&s, None).unwrap();
     let vars = random_variables(&s);
-    let system = extended_system(s.car.means(), &vars, &s.pce);
+    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
     assert_eq!(system.basis.len(), 35);
     // the Kronecker patterns reproduce the dense Galerkin matrices exactly
     let e = &model.excitation;
-    let run = |a| solve_with(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme, a).unwrap();
+    let load = elevib::stochastic::galerkin::BlockLoad {
+        block: 0,
+        force_x: e.force_x.clone(),
+        moment: e.moment.clone(),
+    };
+    let run = |a| {
+        solve_with(
+            &system,
+            std::slice::from_ref(&load),
+            -1.2,
+            1e-3,
+            model.scheme,
+            a,
+        )
+        .unwrap()
+    };
     let (dense, structured) = (run(Assembly::Dense), run(Assembly::Structured));
     assert_eq!(dense.recorded.len(), 35, "every term kept below 64");
     // the random mass is inverted exactly in the preconditioner: ≈ 2 PCG
@@ -287,7 +302,7 @@ fn sparse_galerkin_patterns_match_brute_force_quadrature() {
         ])
         .unwrap();
     let vars = random_variables(&s);
-    let system = extended_system(s.car.means(), &vars, &s.pce);
+    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
     let k = system.dense(&system.stiffness);
     // brute force: E[ψ_α K(ξ) ψ_β] by a 6-point rule per variable
     let rules: Vec<_> = vars.iter().map(|v| v.family.gauss(6)).collect();

@@ -1,0 +1,434 @@
+//! The expansion of a run: its order (fixed, or the lowest that meets
+//! `pce.tolerance`), its method (Galerkin projection or collocation), the
+//! projection of a load that depends on ξ (random shoe parameters), and the
+//! truncation estimate every run reports (docs/model.md, "How good is the
+//! expansion").
+//!
+//! The estimate compares the SD at order p with the SD at order p + 1:
+//! `e_p = max_t |SD_{p+1}(t) − SD_p(t)| / max_t SD_{p+1}(t)`. Where one more
+//! order cannot be solved (too many terms, beyond the largest order, or a
+//! mass no longer definite there) the indicator is the SD carried by the
+//! highest-degree terms, `max_t √(Σ_top a_α²) / max_t SD_p`.
+
+use super::basis::{Basis, RandomVariable, basis_size};
+use super::galerkin::{
+    Assembly, BlockLoad, CoefficientHistory, PceResponse, SolveError, SolverReport, TermMasks,
+    extended_system, recorded_terms, solve_with,
+};
+use super::process::parameter_rule;
+use crate::config::{
+    FIRST_SHOE_PARAMETER, MAX_BASIS_TERMS, MAX_ORDER, PARAMETERS, PceMethod, PceOrder,
+};
+use crate::model::car::CarParameters;
+use crate::model::{Model, for_each_step};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Above this many terms at order p + 1 the estimate uses the indicator
+/// (a second solve would cost more than the run itself).
+pub const ONE_MORE_ORDER_MAX_TERMS: usize = 2000;
+/// Most deterministic runs a collocation (tensor Gauss rule) may take.
+pub const MAX_COLLOCATION_NODES: usize = 4096;
+
+/// One order tried and the change of the SD to the next order.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OrderTried {
+    pub order: usize,
+    pub change: f64,
+}
+
+/// What the report says of the expansion.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExpansionInfo {
+    pub method: PceMethod,
+    pub order: usize,
+    /// The order asked for: a number or `"auto"`.
+    pub order_requested: PceOrder,
+    pub tolerance: f64,
+    /// e_p (or the indicator), a fraction of the peak SD.
+    pub truncation_estimate: f64,
+    /// Where the estimate peaks (s).
+    pub truncation_estimate_t: f64,
+    /// `one_more_order` or `highest_degree_share`.
+    pub estimator: &'static str,
+    pub orders_tried: Vec<OrderTried>,
+    /// Gauss points that project the shoe-dependent load (Galerkin) or
+    /// deterministic runs (collocation); 0 when not used.
+    pub quadrature_points: usize,
+    pub warning: Option<String>,
+}
+
+/// The expansion a run keeps.
+#[derive(Debug, Clone)]
+pub struct Expansion {
+    pub basis: Basis,
+    pub response: PceResponse,
+    pub info: ExpansionInfo,
+}
+
+fn method_ok(model: &Model, vars: &[RandomVariable], order: usize) -> bool {
+    let s = &model.scenario;
+    let terms = basis_size(vars.len(), order, s.pce.basis);
+    order <= MAX_ORDER
+        && terms <= MAX_BASIS_TERMS
+        && super::checks::definite_at(s, order).is_ok()
+        && (s.pce.method == PceMethod::Galerkin
+            || collocation_nodes(vars.len(), order) <= MAX_COLLOCATION_NODES)
+}
+
+/// Deterministic runs of a tensor collocation at `order` (saturating).
+pub fn collocation_nodes(variables: usize, order: usize) -> usize {
+    (0..variables).fold(1usize, |n, _| n.saturating_mul(order + 1))
+}
+
+/// The expansion at one order, by the scenario's method.
+pub fn solve_order(
+    model: &Model,
+    vars: &[RandomVariable],
+    force_x: &[f64],
+    moment: &[f64],
+    order: usize,
+) -> Result<(Basis, PceResponse, usize), SolveError> {
+    let s = &model.scenario;
+    match s.pce.method {
+        PceMethod::Galerkin => {
+            let system = extended_system(s.car.means(), vars, &s.pce, order);
+            let (loads, points) = if s.random.shoe_is_random() {
+                project_shoe_load(model, vars, &system.basis)
+            } else {
+                (
+                    vec![BlockLoad {
+                        block: 0,
+                        force_x: force_x.to_vec(),
+                        moment: moment.to_vec(),
+                    }],
+                    0,
+                )
+            };
+            let h = model.observation_height();
+            let mut r = solve_with(
+                &system,
+                &loads,
+                h,
+                s.solver.dt,
+                model.scheme,
+                Assembly::Auto,
+            )?;
+            r.solver_report = Some(SolverReport {
+                path: if r.solver.solves > 0 { "pcg" } else { "dense" }.into(),
+                iterations_mean: r.solver.mean_iterations,
+                iterations_max: r.solver.max_iterations,
+                worst_residual: r.solver.worst_residual,
+                preconditioner: if r.solver.solves > 0 {
+                    r.solver.preconditioner
+                } else {
+                    "none"
+                }
+                .into(),
+                fallbacks: r.solver.fallbacks,
+            });
+            Ok((system.basis, r, points))
+        }
+        PceMethod::Collocation => {
+            let basis = Basis::new(vars.iter().map(|v| v.family).collect(), order, s.pce.basis);
+            let (r, nodes) = collocate(model, vars, &basis, force_x, moment)?;
+            Ok((basis, r, nodes))
+        }
+    }
+}
+
+/// Every parameter's value at the standard variables `xi` (means elsewhere).
+pub fn parameters_at(model: &Model, vars: &[RandomVariable], xi: &[f64]) -> [f64; PARAMETERS] {
+    let mut p = model.scenario.parameter_means();
+    for (v, &x) in vars.iter().zip(xi) {
+        p[v.parameter] = v.value(x);
+    }
+    p
+}
+
+/// `F_α(t) = ⟨F(t, ·) ψ_α⟩` for the α that vary only in the shoe
+/// variables, by the tensor Gauss rule of order + 1 points per shoe
+/// variable (exact for the polynomial part; with these points Galerkin and
+/// collocation take the load identically). Returns the loads and the
+/// number of points.
+pub fn project_shoe_load(
+    model: &Model,
+    vars: &[RandomVariable],
+    basis: &Basis,
+) -> (Vec<BlockLoad>, usize) {
+    let shoe: Vec<usize> = (0..vars.len())
+        .filter(|&i| vars[i].parameter >= FIRST_SHOE_PARAMETER)
+        .collect();
+    let shoe_vars: Vec<RandomVariable> = shoe.iter().map(|&i| vars[i].clone()).collect();
+    let rule = parameter_rule(&shoe_vars, basis.order + 1);
+    let blocks: Vec<usize> = (0..basis.len())
+        .filter(|&a| {
+            basis.indices[a]
+                .iter()
+                .enumerate()
+                .all(|(i, &ai)| ai == 0 || shoe.contains(&i))
+        })
+        .collect();
+    let steps = model.excitation.force_x.len();
+    let mut loads: Vec<BlockLoad> = blocks
+        .iter()
+        .map(|&block| BlockLoad {
+            block,
+            force_x: vec![0.0; steps],
+            moment: vec![0.0; steps],
+        })
+        .collect();
+    let node_loads: Vec<[Vec<f64>; 2]> = rule
+        .par_iter()
+        .map(|(xi_shoe, _)| {
+            let mut xi: Vec<f64> = vars.iter().map(|v| v.family.mean()).collect();
+            for (k, &i) in shoe.iter().enumerate() {
+                xi[i] = xi_shoe[k];
+            }
+            let p = parameters_at(model, vars, &xi);
+            let law = model.law_with(p[FIRST_SHOE_PARAMETER], p[FIRST_SHOE_PARAMETER + 1]);
+            model.load_with(&law)
+        })
+        .collect();
+    for ((xi_shoe, w), [fx, mt]) in rule.iter().zip(&node_loads) {
+        let mut xi: Vec<f64> = vars.iter().map(|v| v.family.mean()).collect();
+        for (k, &i) in shoe.iter().enumerate() {
+            xi[i] = xi_shoe[k];
+        }
+        let psi = basis.evaluate(&xi);
+        for load in &mut loads {
+            let c = w * psi[load.block];
+            for (out, f) in load.force_x.iter_mut().zip(fx) {
+                *out += c * f;
+            }
+            for (out, m) in load.moment.iter_mut().zip(mt) {
+                *out += c * m;
+            }
+        }
+    }
+    (loads, rule.len())
+}
+
+/// `w_q ψ_α(ξ_q)` for every α: what a node's value adds to each coefficient.
+pub fn projection_weights(basis: &Basis, node: &(Vec<f64>, f64)) -> Vec<f64> {
+    let (xi, w) = node;
+    basis.evaluate(xi).into_iter().map(|psi| w * psi).collect()
+}
+
+/// The collocation rule of a basis: order + 1 Gauss points per variable.
+pub fn collocation_rule(vars: &[RandomVariable], basis: &Basis) -> Vec<(Vec<f64>, f64)> {
+    parameter_rule(vars, basis.order + 1)
+}
+
+/// Nodes computed at once before they are accumulated (bounds memory; the
+/// accumulation runs in node order, so results do not depend on threads).
+const NODES_IN_FLIGHT: usize = 64;
+
+/// Pseudo-spectral projection: deterministic runs at the tensor Gauss
+/// nodes (order + 1 per variable), coefficients
+/// `a_α(t) = Σ_q w_q a(t, ξ_q) ψ_α(ξ_q)`.
+pub fn collocate(
+    model: &Model,
+    vars: &[RandomVariable],
+    basis: &Basis,
+    force_x: &[f64],
+    moment: &[f64],
+) -> Result<(PceResponse, usize), SolveError> {
+    let s = &model.scenario;
+    let rule = collocation_rule(vars, basis);
+    let steps = force_x.len();
+    let terms = basis.len();
+    let h = model.observation_height();
+    // coefficient arrays [quantity][step * terms + α]: accel, x, θ, ẍ, θ̈
+    let mut coeff = vec![vec![0.0; steps * terms]; 5];
+    for batch in rule.chunks(NODES_IN_FLIGHT) {
+        let runs: Vec<Vec<[f64; 5]>> = batch
+            .par_iter()
+            .map(|(xi, _)| {
+                let p = parameters_at(model, vars, xi);
+                let car = CarParameters::from_array(std::array::from_fn(|i| p[i]));
+                let own;
+                let (fx, mt): (&[f64], &[f64]) = if s.random.shoe_is_random() {
+                    own = model.load_with(
+                        &model.law_with(p[FIRST_SHOE_PARAMETER], p[FIRST_SHOE_PARAMETER + 1]),
+                    );
+                    (&own[0], &own[1])
+                } else {
+                    (force_x, moment)
+                };
+                let mut out = Vec::with_capacity(steps);
+                for_each_step(&car, fx, mt, model.scheme, s.solver.dt, |st| {
+                    out.push([st.a[0] - h * st.a[1], st.u[0], st.u[1], st.a[0], st.a[1]])
+                })?;
+                Ok(out)
+            })
+            .collect::<Result<_, crate::model::ModelError>>()?;
+        for (node, run) in batch.iter().zip(&runs) {
+            let weights = projection_weights(basis, node);
+            for (n, values) in run.iter().enumerate() {
+                for (q, &y) in values.iter().enumerate() {
+                    let row = &mut coeff[q][n * terms..(n + 1) * terms];
+                    for (c, &wp) in row.iter_mut().zip(&weights) {
+                        *c += wp * y;
+                    }
+                }
+            }
+        }
+    }
+    let recorded = recorded_terms(basis);
+    let masks = TermMasks::new(basis, &recorded);
+    let history = |q: usize| {
+        let mut h = CoefficientHistory::with_capacity(steps, recorded.len());
+        for n in 0..steps {
+            let row = &coeff[q][n * terms..(n + 1) * terms];
+            h.push(&masks, &recorded, |a| row[a]);
+        }
+        h
+    };
+    let out = PceResponse {
+        terms,
+        accel: history(0),
+        x: history(1),
+        theta: history(2),
+        mean_xdd: (0..steps).map(|n| coeff[3][n * terms]).collect(),
+        mean_thetadd: (0..steps).map(|n| coeff[4][n * terms]).collect(),
+        recorded,
+        solver: Default::default(),
+        solver_report: Some(SolverReport {
+            path: "collocation".into(),
+            iterations_mean: 0.0,
+            iterations_max: 0,
+            worst_residual: 0.0,
+            preconditioner: "none".into(),
+            fallbacks: 0,
+        }),
+    };
+    out.check_finite(s.solver.dt)?;
+    Ok((out, rule.len()))
+}
+
+/// `max_t |SD_b − SD_a| / max_t SD_b` and where it peaks.
+pub fn sd_change(a: &[f64], b: &[f64], dt: f64) -> (f64, f64) {
+    let peak = b.iter().fold(0.0f64, |m, v| m.max(*v));
+    let (k, worst) = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .enumerate()
+        .fold(
+            (0, 0.0f64),
+            |(km, m), (k, d)| if d > m { (k, d) } else { (km, m) },
+        );
+    if peak > 0.0 {
+        (worst / peak, k as f64 * dt)
+    } else {
+        (0.0, 0.0)
+    }
+}
+
+/// The indicator of a basis too large to solve at one more order:
+/// `max_t top(t) / (2·SD(t)) / max_t SD`, the change of the SD if a next
+/// shell of terms carried as much variance as the highest-degree shell
+/// (`top`) does now (ΔSD ≈ ΔVar / 2SD). While the coefficients decay with
+/// degree it exceeds the true change; measured 1–4× e_p (docs/model.md).
+pub fn highest_degree_share(h: &CoefficientHistory, dt: f64) -> (f64, f64) {
+    let peak = h.sd.iter().fold(0.0f64, |m, v| m.max(*v));
+    let (k, worst) = h
+        .top_energy
+        .iter()
+        .zip(&h.sd)
+        .map(|(e, sd)| if *sd > 0.0 { e / (2.0 * sd) } else { 0.0 })
+        .enumerate()
+        .fold(
+            (0, 0.0f64),
+            |(km, m), (k, d)| if d > m { (k, d) } else { (km, m) },
+        );
+    if peak > 0.0 {
+        (worst / peak, k as f64 * dt)
+    } else {
+        (0.0, 0.0)
+    }
+}
+
+/// Whether order p + 1 can be solved as cheaply as the estimate should be.
+fn one_more_order_affordable(model: &Model, vars: &[RandomVariable], order: usize) -> bool {
+    method_ok(model, vars, order + 1)
+        && basis_size(vars.len(), order + 1, model.scenario.pce.basis) <= ONE_MORE_ORDER_MAX_TERMS
+}
+
+/// The expansion a scenario asks for, with its truncation estimate.
+/// `progress(orders_done)` is called after each order solved.
+pub fn expand(
+    model: &Model,
+    vars: &[RandomVariable],
+    force_x: &[f64],
+    moment: &[f64],
+) -> Result<Expansion, SolveError> {
+    let s = &model.scenario;
+    let dt = s.solver.dt;
+    let tol = s.pce.tolerance;
+    let (start, last) = match s.pce.order {
+        PceOrder::Fixed(p) => (p, p),
+        PceOrder::Auto => (2.min(s.pce.max_order), s.pce.max_order),
+    };
+    let mut tried = Vec::new();
+    let (mut basis, mut response, mut points) = solve_order(model, vars, force_x, moment, start)?;
+    let mut order = start;
+    let (estimate, at, estimator) = loop {
+        if vars.is_empty() {
+            break (0.0, 0.0, "one_more_order");
+        }
+        // auto solves the next order whenever it can (it may keep it);
+        // a fixed order solves it only when that is cheap
+        let next_ok = match s.pce.order {
+            PceOrder::Auto => method_ok(model, vars, order + 1),
+            PceOrder::Fixed(_) => one_more_order_affordable(model, vars, order),
+        };
+        if !next_ok {
+            let (e, t) = highest_degree_share(&response.accel, dt);
+            tried.push(OrderTried { order, change: e });
+            break (e, t, "highest_degree_share");
+        }
+        let (b, r, pts) = solve_order(model, vars, force_x, moment, order + 1)?;
+        let (e, t) = sd_change(&response.accel.sd, &r.accel.sd, dt);
+        tried.push(OrderTried { order, change: e });
+        if e <= tol || order >= last {
+            break (e, t, "one_more_order");
+        }
+        (basis, response, points) = (b, r, pts);
+        order += 1;
+    };
+    let warning = (estimate > tol).then(|| {
+        let advice = if s.pce.order == PceOrder::Auto {
+            format!(
+                "pce.order = auto stopped at order {order} (pce.max_order = {}) without meeting \
+                 pce.tolerance = {}; raise pce.max_order or the tolerance",
+                s.pce.max_order,
+                crate::text::num(tol)
+            )
+        } else {
+            format!("use pce.order ≥ {} or pce.order=auto", order + 1)
+        };
+        format!(
+            "the SD may be off by about {:.1} % after t = {:.2} s; {advice}",
+            100.0 * estimate,
+            at
+        )
+    });
+    Ok(Expansion {
+        basis,
+        response,
+        info: ExpansionInfo {
+            method: s.pce.method,
+            order,
+            order_requested: s.pce.order,
+            tolerance: tol,
+            truncation_estimate: estimate,
+            truncation_estimate_t: at,
+            estimator,
+            orders_tried: tried,
+            quadrature_points: points,
+            warning,
+        },
+    })
+}
