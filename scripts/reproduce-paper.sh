@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates docs/paper/: the paper's studies (MODEL.md §9) as one campaign,
+# Regenerates docs/paper/: the paper's studies (the paper's Figs. 11–14 and Table 1) as one campaign,
 # its summary (findings next to the paper's) and plots.
 set -euo pipefail
 cd "$(dirname "$0")/.."

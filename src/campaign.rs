@@ -4,7 +4,7 @@
 //!
 //! This module owns the campaign file, the expansion into runs with stable
 //! names, shard selection, the manifest and the `summary.md` comparison —
-//! including the paper's findings (MODEL.md §9). Running is the caller's.
+//! including the paper's findings (Figs. 11–14, Table 1). Running is the caller's.
 
 use crate::config::{ConfigError, Scenario};
 use crate::report::Report;
@@ -511,7 +511,7 @@ fn find<'a>(m: &'a Manifest, name: &str) -> Option<&'a KeyFigures> {
         .map(|r| &r.key_figures)
 }
 
-/// The paper's findings (MODEL.md §9) checked against the runs the studies name.
+/// The paper's findings (Figs. 11–14, Table 1) checked against the runs the studies name.
 pub fn findings(m: &Manifest) -> Vec<Finding> {
     let mut out = Vec::new();
     for s in &m.studies {
@@ -570,7 +570,7 @@ pub fn findings(m: &Manifest) -> Vec<Finding> {
                     ),
                     agrees: sd_ratio > 3.0 && cv_ratio > 1.5 && mean_change < 0.2,
                     caveat: if (sd_ratio / 8.1 - 1.0).abs() > 0.25 || (cv_ratio / 3.0 - 1.0).abs() > 0.25 {
-                        "qualitative only: the ratios depend on the paper's unpublished rail profile (MODEL.md §9)".to_string()
+                        "qualitative only: the ratios depend on the paper's unpublished rail profile".to_string()
                     } else {
                         String::new()
                     },

@@ -43,7 +43,7 @@ pub enum ConfigError {
     },
 }
 
-/// Probability distribution of a random car parameter (MODEL.md §5).
+/// Probability distribution of a random car parameter (docs/model.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Distribution {
@@ -350,7 +350,7 @@ impl Default for SolverConfig {
 }
 
 /// The expansion's order: fixed, or the lowest whose truncation estimate
-/// meets `pce.tolerance` (docs/model.md, "How good is the expansion").
+/// meets `pce.tolerance` (docs/model.md §10).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PceOrder {
     Fixed(usize),

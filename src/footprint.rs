@@ -1,7 +1,7 @@
 //! What a scenario will cost before it runs — rail points, time steps,
 //! basis terms, process-mode features, memory — and the limits validation
 //! holds it to, so that no value a user can type makes elevib allocate
-//! without bound or index past its arrays (README, "Limits and safety").
+//! without bound or index past its arrays (docs/model.md §11).
 
 use crate::config::{ConfigError, MotionProfileKind, Scenario, StatsMode};
 use crate::text::num;

@@ -3,7 +3,7 @@
 //! A 2-DOF car (lateral x, rotation θ) on rolling guide shoes with the Hertz
 //! force law, driven by rail irregularity, with random car parameters handled
 //! by polynomial chaos (Galerkin projection, Wilson-θ integration) and checked
-//! against Monte Carlo. The numerical contract is MODEL.md; the modules:
+//! against Monte Carlo. Its numerics are in docs/model.md; the modules:
 //!
 //! - [`config`]: the scenario (defaults = the paper's case), overrides, validation;
 //! - [`model`]: shoe, rail, motion, car, excitation;

@@ -170,7 +170,7 @@ fn wilson_stays_bounded_at_ten_periods_per_step() {
     let omega = 2.0 * std::f64::consts::PI; // T = 1 s
     let mut it = sdof(omega, 0.0, 10.0, WILSON);
     // Unconditional stability: spectral radius below 1 at dt/T = 10, close
-    // to the high-frequency limit 0.778 of θ = 1.4 (METHODS.md).
+    // to the high-frequency limit 0.778 of θ = 1.4 (docs/model.md §6).
     let (t, _, _) = it.transition();
     let rho = spectral_radius(&t);
     assert!(rho < 0.8 && rho > 0.75, "spectral radius {rho}");

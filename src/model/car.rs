@@ -68,7 +68,7 @@ mod tests {
 
     #[test]
     fn default_natural_frequencies() {
-        // MODEL.md / issue: ≈ 0.87 Hz and 1.07 Hz. By hand: M^{-1/2}KM^{-1/2} =
+        // Expected ≈ 0.87 Hz and 1.07 Hz. By hand: M^{-1/2}KM^{-1/2} =
         // [[30, −2.4495], [−2.4495, 45.2]], eigenvalues 29.617 and 45.583.
         let car = CarParameters::from_array(CarConfig::default().means());
         let f = car.natural_frequencies_hz();

@@ -1,4 +1,4 @@
-//! From motion and rail to the generalized force on the car (MODEL.md §4).
+//! From motion and rail to the generalized force on the car (docs/model.md §4).
 //!
 //! The stations sit at the mean geometry (`S + l̄1`, `S − l̄2`), so the
 //! excitation is deterministic in the random car parameters.

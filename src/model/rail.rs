@@ -1,7 +1,7 @@
 //! Guide-rail irregularity d(y) (mm) against hoistway height y (m).
 //!
 //! A profile is a set of samples, linearly interpolated; generated profiles
-//! (joint pulses + seeded white noise, MODEL.md §3) and measured surveys are
+//! (joint pulses + seeded white noise, docs/model.md §3) and measured surveys are
 //! the same type, so a recorded run replays bit for bit from its samples.
 
 use crate::config::RailConfig;
@@ -66,7 +66,7 @@ impl RailProfile {
         })
     }
 
-    /// The generated profile of MODEL.md §3 sampled on the `rail.grid` grid
+    /// The generated profile of docs/model.md §3 sampled on the `rail.grid` grid
     /// covering `[lo, hi]` with one grid step of margin each side.
     /// `realization` selects the noise stream: 0 is the run's own rail,
     /// others are independent draws (process-mode Monte Carlo).

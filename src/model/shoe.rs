@@ -115,14 +115,14 @@ mod tests {
 
     #[test]
     fn rubber_coefficient_matches_the_model_contract() {
-        // MODEL.md §2: A ≈ 1.912e8 N/m².
+        // docs/model.md §2: A = 1.9119e8 N/m².
         let s = paper_shoe();
         assert!((s.a / 1.912e8 - 1.0).abs() < 5e-4, "A = {}", s.a);
     }
 
     #[test]
     fn force_at_one_millimetre() {
-        // MODEL.md §2: F(1 mm) ≈ 147.19 N; issue: 147.188 ± 0.001.
+        // docs/model.md §2: F(1 mm) = 147.188 N (± 0.001).
         let f = paper_shoe().force(1e-3);
         assert!((f - 147.188).abs() < 1e-3, "F(1 mm) = {f}");
     }
@@ -169,7 +169,7 @@ mod tests {
 
     #[test]
     fn linear_fit_over_one_millimetre() {
-        // MODEL.md §2: k_lin ≈ 115 696 N/m for z_fit = 1 mm (±1).
+        // docs/model.md §2: k_lin ≈ 115 696 N/m for z_fit = 1 mm (±1).
         let k = paper_shoe().linear_fit(1e-3);
         assert!((k - 115_696.0).abs() < 1.0, "k_lin = {k}");
         // Independent check by a 20 000-panel midpoint sum of the same integral.

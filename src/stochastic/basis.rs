@@ -1,5 +1,5 @@
 //! Orthonormal polynomial families, their Gauss rules, multi-index sets and
-//! the random variables of a scenario (MODEL.md §5).
+//! the random variables of a scenario (docs/model.md §5).
 //!
 //! Polynomials are evaluated through the three-term recurrence of their
 //! orthonormal form, `x p_k = b_{k+1} p_{k+1} + a_k p_k + b_k p_{k−1}`, with

@@ -1,8 +1,7 @@
 //! The expansion of a run: its order (fixed, or the lowest that meets
 //! `pce.tolerance`), its method (Galerkin projection or collocation), the
 //! projection of a load that depends on ξ (random shoe parameters), and the
-//! truncation estimate every run reports (docs/model.md, "How good is the
-//! expansion").
+//! truncation estimate every run reports (docs/model.md §10).
 //!
 //! The estimate compares the SD at order p with the SD at order p + 1:
 //! `e_p = max_t |SD_{p+1}(t) − SD_p(t)| / max_t SD_{p+1}(t)`. Where one more
@@ -330,7 +329,7 @@ pub fn sd_change(a: &[f64], b: &[f64], dt: f64) -> (f64, f64) {
 /// `max_t top(t) / (2·SD(t)) / max_t SD`, the change of the SD if a next
 /// shell of terms carried as much variance as the highest-degree shell
 /// (`top`) does now (ΔSD ≈ ΔVar / 2SD). While the coefficients decay with
-/// degree it exceeds the true change; measured 1–4× e_p (docs/model.md).
+/// degree it exceeds the true change; measured 1–4× e_p (docs/model.md §10).
 pub fn highest_degree_share(h: &CoefficientHistory, dt: f64) -> (f64, f64) {
     let peak = h.sd.iter().fold(0.0f64, |m, v| m.max(*v));
     let (k, worst) = h

@@ -1,5 +1,5 @@
 //! Galerkin projection of the random car onto the polynomial-chaos basis
-//! (paper Eqs. 19–20, 28; MODEL.md §5) and the solve of the extended system.
+//! (paper Eqs. 19–20, 28; docs/model.md §5) and the solve of the extended system.
 //!
 //! M(ξ), C(ξ), K(ξ) are written as sums of separable terms, a constant 2×2
 //! block times a monomial Π η_i^{e_i} of the centred standard variables

@@ -159,7 +159,7 @@ pub fn analyse(
 }
 
 /// Largest deviations of the expansion from Monte Carlo, relative to the
-/// largest |MC mean| and largest MC SD (the MODEL.md §8 measures).
+/// largest |MC mean| and largest MC SD (the docs/model.md §8 measures).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Agreement {
     pub max_mean_deviation: f64,

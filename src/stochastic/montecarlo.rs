@@ -1,4 +1,4 @@
-//! Monte Carlo over the random car parameters (MODEL.md §8), the ground
+//! Monte Carlo over the random car parameters (docs/model.md §8), the ground
 //! truth the expansion is checked against.
 //!
 //! Sample i draws its ξ from ChaCha8 seeded with `montecarlo.seed`, stream i,

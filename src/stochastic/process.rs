@@ -1,4 +1,4 @@
-//! The response SD under the random rail excitation (MODEL.md §7, process mode).
+//! The response SD under the random rail excitation (docs/model.md §7, process mode).
 //!
 //! The rail noise is a Gaussian field: independent N(0, σ²) values n_j on the
 //! `rail.grid` grid, linearly interpolated and added to the deterministic

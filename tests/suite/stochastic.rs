@@ -146,7 +146,7 @@ fn first_order_assembles_the_papers_k1_k2_c1_c2() {
     assert_eq!(x.mass.len(), 1, "m, J deterministic");
 }
 
-/// MODEL.md §8: default scenario, order 3 tensor, exact matrices, 10 000
+/// docs/model.md §8: default scenario, order 3 tensor, exact matrices, 10 000
 /// samples: mean within 0.5 % of max|mean_MC|, SD within 2 % of max SD_MC.
 #[test]
 fn default_scenario_against_ten_thousand_monte_carlo_samples() {
@@ -159,7 +159,7 @@ fn default_scenario_against_ten_thousand_monte_carlo_samples() {
     assert!(peak_sd > 0.01, "{peak_sd}");
 }
 
-/// MODEL.md §7: process mode against joint Monte Carlo over (ξ, noise):
+/// docs/model.md §7: process mode against joint Monte Carlo over (ξ, noise):
 /// total SD within 4 % of its maximum, mean within 0.5 %.
 #[test]
 fn process_mode_against_joint_monte_carlo() {
