@@ -308,21 +308,7 @@ pub fn collocate(
 
 /// `max_t |SD_b − SD_a| / max_t SD_b` and where it peaks.
 pub fn sd_change(a: &[f64], b: &[f64], dt: f64) -> (f64, f64) {
-    let peak = b.iter().fold(0.0f64, |m, v| m.max(*v));
-    let (k, worst) = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .enumerate()
-        .fold(
-            (0, 0.0f64),
-            |(km, m), (k, d)| if d > m { (k, d) } else { (km, m) },
-        );
-    if peak > 0.0 {
-        (worst / peak, k as f64 * dt)
-    } else {
-        (0.0, 0.0)
-    }
+    relative_peak(a.iter().zip(b).map(|(x, y)| (x - y).abs()), b, dt)
 }
 
 /// The indicator of a basis too large to solve at one more order:
@@ -331,17 +317,21 @@ pub fn sd_change(a: &[f64], b: &[f64], dt: f64) -> (f64, f64) {
 /// (`top`) does now (ΔSD ≈ ΔVar / 2SD). While the coefficients decay with
 /// degree it exceeds the true change; measured 1–4× e_p (docs/model.md §10).
 pub fn highest_degree_share(h: &CoefficientHistory, dt: f64) -> (f64, f64) {
-    let peak = h.sd.iter().fold(0.0f64, |m, v| m.max(*v));
-    let (k, worst) = h
+    let change = h
         .top_energy
         .iter()
         .zip(&h.sd)
-        .map(|(e, sd)| if *sd > 0.0 { e / (2.0 * sd) } else { 0.0 })
-        .enumerate()
-        .fold(
-            (0, 0.0f64),
-            |(km, m), (k, d)| if d > m { (k, d) } else { (km, m) },
-        );
+        .map(|(e, sd)| if *sd > 0.0 { e / (2.0 * sd) } else { 0.0 });
+    relative_peak(change, &h.sd, dt)
+}
+
+/// The largest of `values` relative to the largest SD, and its time.
+fn relative_peak(values: impl Iterator<Item = f64>, sd: &[f64], dt: f64) -> (f64, f64) {
+    let peak = sd.iter().fold(0.0f64, |m, v| m.max(*v));
+    let (k, worst) = values.enumerate().fold(
+        (0, 0.0f64),
+        |(km, m), (k, d)| if d > m { (k, d) } else { (km, m) },
+    );
     if peak > 0.0 {
         (worst / peak, k as f64 * dt)
     } else {
@@ -356,7 +346,6 @@ fn one_more_order_affordable(model: &Model, vars: &[RandomVariable], order: usiz
 }
 
 /// The expansion a scenario asks for, with its truncation estimate.
-/// `progress(orders_done)` is called after each order solved.
 pub fn expand(
     model: &Model,
     vars: &[RandomVariable],
