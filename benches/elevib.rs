@@ -90,10 +90,10 @@ fn pce() {
     let model = Model::build(&s, None).unwrap();
     let vars = random_variables(&s);
     let (a, b) = time(20, || {
-        extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0))
+        extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order())
     });
     println!("| assemble the extended system | {} | {} |", ms(a), ms(b));
-    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
+    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
     let e = &model.excitation;
     let (a, b) = time(20, || {
         solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap()
@@ -294,7 +294,7 @@ fn scaling() {
                 let model = Model::build(&s, None).unwrap();
                 let vars = random_variables(&s);
                 let start = Instant::now();
-                let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
+                let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
                 let assemble = start.elapsed();
                 let e = &model.excitation;
                 let reps = if terms <= 64 { 3 } else { 1 };
@@ -353,7 +353,7 @@ fn steps() {
         ]);
         let model = Model::build(&s, None).unwrap();
         let vars = random_variables(&s);
-        let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
+        let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
         let e = &model.excitation;
         let (a, _) = time(5, || {
             solve(&system, &e.force_x, &e.moment, -1.2, dt, model.scheme).unwrap()

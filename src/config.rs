@@ -419,6 +419,18 @@ pub struct PceConfig {
     pub tolerance: f64,
 }
 
+impl PceConfig {
+    /// The first order a run solves: the fixed one, or where `auto` starts
+    /// (2, or `max_order` if lower). Validation checks this order; `auto`
+    /// stops below any higher one it cannot solve.
+    pub fn first_order(&self) -> usize {
+        match self.order {
+            PceOrder::Fixed(p) => p,
+            PceOrder::Auto => 2.min(self.max_order),
+        }
+    }
+}
+
 impl Default for PceConfig {
     fn default() -> Self {
         Self {
@@ -743,8 +755,7 @@ impl Scenario {
                 "must be above 0 and below 1 (a fraction of the peak SD, e.g. 0.01)",
             ));
         }
-        // auto starts at 2 and stops below any order it cannot solve
-        let order = self.pce.order.at_most(2.min(self.pce.max_order));
+        let order = self.pce.first_order();
         if order > MAX_ORDER {
             return Err(range(
                 "pce.order",
@@ -761,7 +772,7 @@ impl Scenario {
                     .into(),
             });
         }
-        crate::stochastic::checks::definite_at(self, self.pce.order.at_most(2))?;
+        crate::stochastic::checks::definite_at(self, order)?;
         let terms = crate::stochastic::basis::basis_size(
             self.random_variable_count(),
             order,

@@ -177,24 +177,27 @@ pub fn project_shoe_load(
             moment: vec![0.0; steps],
         })
         .collect();
-    let node_loads: Vec<[Vec<f64>; 2]> = rule
-        .par_iter()
+    // every node in all variables: the car's at their means
+    let nodes: Vec<Vec<f64>> = rule
+        .iter()
         .map(|(xi_shoe, _)| {
             let mut xi: Vec<f64> = vars.iter().map(|v| v.family.mean()).collect();
             for (k, &i) in shoe.iter().enumerate() {
                 xi[i] = xi_shoe[k];
             }
-            let p = parameters_at(model, vars, &xi);
+            xi
+        })
+        .collect();
+    let node_loads: Vec<[Vec<f64>; 2]> = nodes
+        .par_iter()
+        .map(|xi| {
+            let p = parameters_at(model, vars, xi);
             let law = model.law_with(p[FIRST_SHOE_PARAMETER], p[FIRST_SHOE_PARAMETER + 1]);
             model.load_with(&law)
         })
         .collect();
-    for ((xi_shoe, w), [fx, mt]) in rule.iter().zip(&node_loads) {
-        let mut xi: Vec<f64> = vars.iter().map(|v| v.family.mean()).collect();
-        for (k, &i) in shoe.iter().enumerate() {
-            xi[i] = xi_shoe[k];
-        }
-        let psi = basis.evaluate(&xi);
+    for ((xi, (_, w)), [fx, mt]) in nodes.iter().zip(&rule).zip(&node_loads) {
+        let psi = basis.evaluate(xi);
         for load in &mut loads {
             let c = w * psi[load.block];
             for (out, f) in load.force_x.iter_mut().zip(fx) {
@@ -355,10 +358,8 @@ pub fn expand(
     let s = &model.scenario;
     let dt = s.solver.dt;
     let tol = s.pce.tolerance;
-    let (start, last) = match s.pce.order {
-        PceOrder::Fixed(p) => (p, p),
-        PceOrder::Auto => (2.min(s.pce.max_order), s.pce.max_order),
-    };
+    let start = s.pce.first_order();
+    let last = s.pce.order.at_most(s.pce.max_order);
     let mut tried = Vec::new();
     let (mut basis, mut response, mut points) = solve_order(model, vars, force_x, moment, start)?;
     let mut order = start;

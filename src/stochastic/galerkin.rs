@@ -696,11 +696,6 @@ impl Structured {
             None => "none",
         }
     }
-
-    /// Whether the effective stiffness is solved by PCG (else by its inverse).
-    pub fn is_iterative(&self) -> bool {
-        self.iterative
-    }
 }
 
 impl Operators<nalgebra::Dyn> for Structured {

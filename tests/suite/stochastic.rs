@@ -247,7 +247,7 @@ fn structured_and_dense_extended_systems_agree() {
     s.validate().unwrap();
     let model = Model::build(&s, None).unwrap();
     let vars = random_variables(&s);
-    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
+    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
     assert_eq!(system.basis.len(), 35);
     // the Kronecker patterns reproduce the dense Galerkin matrices exactly
     let e = &model.excitation;
@@ -302,7 +302,7 @@ fn sparse_galerkin_patterns_match_brute_force_quadrature() {
         ])
         .unwrap();
     let vars = random_variables(&s);
-    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.order.at_most(0));
+    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
     let k = system.dense(&system.stiffness);
     // brute force: E[ψ_α K(ξ) ψ_β] by a 6-point rule per variable
     let rules: Vec<_> = vars.iter().map(|v| v.family.gauss(6)).collect();
