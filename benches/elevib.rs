@@ -1,6 +1,6 @@
 //! elevib's benchmarks: `cargo bench` (everything) or `cargo bench -- NAME…`
 //! to run the groups whose names contain NAME: `pce`, `montecarlo`,
-//! `expansion`, `process`, `simulate`, `scaling`, `steps`. Prints a Markdown table per
+//! `expansion`, `process`, `simulate`, `scaling`, `steps`, `ride`. Prints a Markdown table per
 //! group; docs/performance.md records the figures.
 //!
 //! A plain timing harness (min and median of repeated runs) rather than a
@@ -368,12 +368,46 @@ fn steps() {
     }
 }
 
+fn ride() {
+    println!("\n## Ride figures of the default scenario (10⁴ samples, 6 251 steps)\n");
+    println!("| case | min (ms) | median (ms) |\n|---|---|---|");
+    use elevib::stochastic::ride::{RideContext, Surrogate};
+    let s = Scenario::default();
+    let model = Model::build(&s, None).unwrap();
+    let at_mean = model.deterministic_response().unwrap().accel;
+    let result = stochastic::analyse(&model, &|_| {}).unwrap();
+    let ctx = RideContext::of(&s);
+    let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
+    let points: Vec<Vec<f64>> = (0..s.ride.samples)
+        .map(|i| surrogate.draw(elevib::random::Purpose::RideParameters, s.ride.seed, i))
+        .collect();
+    let (a, b) = time(7, || surrogate.figures(&points));
+    println!(
+        "| distribution: 10⁴ surrogate samples, weighted + unweighted | {} | {} |",
+        ms(a),
+        ms(b)
+    );
+    let (a, b) = time(7, || {
+        surrogate.band(&points[..elevib::stochastic::ride::BAND_SAMPLES])
+    });
+    println!("| P5–P95 band from 1 000 samples | {} | {} |", ms(a), ms(b));
+    let (a, b) = time(7, || {
+        stochastic::judge(&model, &at_mean, &result, &|_| {}).unwrap()
+    });
+    println!(
+        "| whole verdict (distribution, band, Sobol, pick-freeze) | {} | {} |",
+        ms(a),
+        ms(b)
+    );
+}
+
 fn main() {
     let filters: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| !a.starts_with("--"))
         .collect();
-    let groups: [(&str, fn()); 7] = [
+    let groups: [(&str, fn()); 8] = [
+        ("ride", ride),
         ("pce", pce),
         ("expansion", expansion),
         ("montecarlo", montecarlo),

@@ -35,6 +35,7 @@ pub mod quadrature;
 pub mod random;
 pub mod record;
 pub mod report;
+pub mod signal;
 pub mod stochastic;
 pub mod survey;
 pub mod text;

@@ -18,6 +18,14 @@ pub enum Purpose {
     MonteCarloParameters,
     /// Process-mode Monte Carlo sample i's rail noise (seed: `rail.seed`).
     SampleRailNoise,
+    /// Ride-figure sample i's standard variables (seed: `ride.seed`).
+    RideParameters,
+    /// Process-mode ride sample i's rail noise (seed: `ride.seed`).
+    RideRailNoise,
+    /// The pick-freeze matrices of the ride figures' Sobol indices.
+    RideSensitivity,
+    /// Their bootstrap resamples.
+    RideBootstrap,
 }
 
 impl Purpose {
@@ -25,6 +33,10 @@ impl Purpose {
         match self {
             Purpose::MonteCarloParameters => b"elevib/montecarlo/parameters",
             Purpose::SampleRailNoise => b"elevib/process/rail-noise",
+            Purpose::RideParameters => b"elevib/ride/parameters",
+            Purpose::RideRailNoise => b"elevib/ride/rail-noise",
+            Purpose::RideSensitivity => b"elevib/ride/sensitivity",
+            Purpose::RideBootstrap => b"elevib/ride/bootstrap",
         }
     }
 }

@@ -4,7 +4,9 @@
 
 use crate::config::{Scenario, value_name};
 use crate::model::{Model, Response};
-use crate::stochastic::{Agreement, StochasticResult};
+use crate::stochastic::ride::RideQuality;
+use crate::stochastic::sensitivity::Sensitivity;
+use crate::stochastic::{Agreement, StochasticResult, Verdict};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -34,6 +36,10 @@ pub struct Report {
     pub expansion: crate::stochastic::expansion::ExpansionInfo,
     /// How the expansion's linear systems were solved.
     pub solver: crate::stochastic::galerkin::SolverReport,
+    /// Ride-quality figures at the mean parameters and their distribution.
+    pub ride: RideQuality,
+    /// Sobol indices per step, averaged over the ride window, of the ride figures.
+    pub sensitivity: Sensitivity,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -91,6 +97,10 @@ pub struct ResponseSection {
     pub sd_x: Vec<f64>,
     pub mean_theta: Vec<f64>,
     pub sd_theta: Vec<f64>,
+    /// Nearest-rank P5 and P95 of the acceleration per step (m/s²), from
+    /// `ride.band_samples` samples.
+    pub p5: Vec<f64>,
+    pub p95: Vec<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
@@ -130,7 +140,8 @@ pub fn run(
 ) -> Result<(StochasticResult, Report), crate::stochastic::StochasticError> {
     let deterministic = model.deterministic_response()?;
     let result = crate::stochastic::analyse(model, progress)?;
-    let report = Report::new(model, &deterministic, &result);
+    let verdict = crate::stochastic::judge(model, &deterministic.accel, &result, progress)?;
+    let report = Report::new(model, &deterministic, &result, verdict);
     Ok((result, report))
 }
 
@@ -157,7 +168,12 @@ fn rms(v: &[f64]) -> f64 {
 }
 
 impl Report {
-    pub fn new(model: &Model, deterministic: &Response, result: &StochasticResult) -> Self {
+    pub fn new(
+        model: &Model,
+        deterministic: &Response,
+        result: &StochasticResult,
+        verdict: Verdict,
+    ) -> Self {
         let t = model.excitation.t.clone();
         let instants = instant_indices(t.len() - 1)
             .into_iter()
@@ -219,6 +235,8 @@ impl Report {
                 sd_x: result.pce.x.sd.clone(),
                 mean_theta: result.pce.theta.mean.clone(),
                 sd_theta: result.pce.theta.sd.clone(),
+                p5: verdict.p5,
+                p95: verdict.p95,
             },
             instants,
             montecarlo: result.montecarlo.as_ref().map(|mc| MonteCarloSection {
@@ -237,6 +255,112 @@ impl Report {
                 .solver_report
                 .clone()
                 .expect("every expansion path reports its solver"),
+            ride: verdict.ride,
+            sensitivity: verdict.sensitivity,
+        }
+    }
+
+    /// The ride lines of the summary: figures in m/s² and mg, the
+    /// exceedance and the variable behind the scatter.
+    fn ride_block(&self, out: &mut String) {
+        use crate::config::{MILLI_G, RideWeighting};
+        use crate::stochastic::ride::{RideDistribution, RideSource};
+        let r = &self.ride;
+        let mg = |v: f64| v / MILLI_G;
+        let both = |v: f64| format!("{v:.4} m/s² ({:.2} mg)", mg(v));
+        let weighted = r.weighting == RideWeighting::Wd;
+        let label = if weighted {
+            "Wd-weighted"
+        } else {
+            "unweighted"
+        };
+        let _ = writeln!(
+            out,
+            "ride ({label}, window [{}, {}] s, limit {} mg on the max pk-pk):",
+            crate::text::num(r.window[0]),
+            crate::text::num(r.window[1]),
+            crate::text::num(r.limit_mg)
+        );
+        let at = &r.at_mean_parameters;
+        let (max, a95) = if weighted {
+            (at.max_pkpk, at.a95_pkpk)
+        } else {
+            (at.max_pkpk_unweighted, at.a95_pkpk_unweighted)
+        };
+        let _ = writeln!(
+            out,
+            "  at the mean parameters: max pk-pk {}, A95 pk-pk {}",
+            both(max),
+            both(a95)
+        );
+        let spread_line = |d: &RideDistribution| {
+            let (max, a95) = if weighted {
+                (&d.max_pkpk, &d.a95_pkpk)
+            } else {
+                (&d.max_pkpk_unweighted, &d.a95_pkpk_unweighted)
+            };
+            let f = |s: &crate::signal::Spread| {
+                format!(
+                    "{:.4} [{:.4}, {:.4}] m/s² = {:.2} [{:.2}, {:.2}] mg",
+                    s.p50,
+                    s.p5,
+                    s.p95,
+                    mg(s.p50),
+                    mg(s.p5),
+                    mg(s.p95)
+                )
+            };
+            let (one, many) = match d.source {
+                RideSource::Surrogate => ("sample of the expansion", "samples of the expansion"),
+                RideSource::JointSampling => (
+                    "joint sample of parameters and rail noise",
+                    "joint samples of parameters and rail noise",
+                ),
+                RideSource::Montecarlo => ("Monte Carlo sample", "Monte Carlo samples"),
+            };
+            format!(
+                "  over {}: max pk-pk P50 [P5, P95] {}; A95 {}",
+                crate::text::plural(d.samples, one, many),
+                f(max),
+                f(a95)
+            )
+        };
+        let exceed_line = |e: &crate::stochastic::ride::Exceedance| {
+            format!(
+                "    P(max pk-pk > {} mg) = {:.2} % [{:.2}, {:.2}] % (95 % Wilson interval)",
+                crate::text::num(r.limit_mg),
+                100.0 * e.probability,
+                100.0 * e.ci95[0],
+                100.0 * e.ci95[1]
+            )
+        };
+        let _ = writeln!(out, "{}", spread_line(&r.distribution));
+        let _ = writeln!(out, "{}", exceed_line(&r.exceedance));
+        if let Some(mc) = &r.montecarlo {
+            let _ = writeln!(out, "{}", spread_line(&mc.distribution));
+            let _ = writeln!(out, "{}", exceed_line(&mc.exceedance));
+        }
+        let sens = &self.sensitivity;
+        if !sens.variables.is_empty() {
+            let d = &sens.dominant;
+            let figure = &sens.ride.max_pkpk;
+            let at = sens.variables.iter().position(|v| *v == d.name);
+            let _ = writeln!(
+                out,
+                "  scatter driven by {}: {:.1} % of the acceleration variance in the window{}",
+                d.name,
+                100.0 * d.share,
+                match at {
+                    Some(i) => format!(
+                        "; max pk-pk Sobol index {:.2} (total {:.2})",
+                        figure.first_order[i], figure.total[i]
+                    ),
+                    None => String::new(),
+                }
+            );
+        }
+        for w in &r.warnings {
+            let _ = writeln!(out, "  warning: {w}");
         }
     }
 
@@ -330,6 +454,7 @@ impl Report {
                 100.0 * c
             );
         }
+        self.ride_block(&mut out);
         if let Some(mc) = &self.montecarlo {
             let a = &mc.agreement;
             let _ = writeln!(

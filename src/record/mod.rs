@@ -56,15 +56,28 @@ pub const RESPONSE_SUMMARY: Topic = Topic {
     schema: include_str!("../../schemas/response-summary.schema.json"),
 };
 
+pub const SENSITIVITY_SOBOL: Topic = Topic {
+    topic: "/sensitivity/sobol",
+    schema_name: "elevib.SensitivitySobol",
+    schema: include_str!("../../schemas/sensitivity-sobol.schema.json"),
+};
+pub const RIDE_QUALITY: Topic = Topic {
+    topic: "/ride/quality",
+    schema_name: "elevib.RideQuality",
+    schema: include_str!("../../schemas/ride-quality.schema.json"),
+};
+
 /// Every channel elevib writes, in the order they are registered.
-pub const TOPICS: [Topic; 7] = [
+pub const TOPICS: [Topic; 9] = [
     RUN_CONFIG,
     RAIL_PROFILE,
     SHOE_FORCES,
     PCE_COEFFICIENTS,
     RESPONSE_ACCELERATION,
     MONTECARLO_ACCELERATION,
+    SENSITIVITY_SOBOL,
     RESPONSE_SUMMARY,
+    RIDE_QUALITY,
 ];
 
 /// Name of the metadata record and of the scenario attachment.
@@ -165,6 +178,24 @@ pub struct AccelerationMsg {
     pub at_mean_parameters: f64,
     pub mean_xdd: f64,
     pub mean_thetadd: f64,
+    /// Nearest-rank P5 and P95 over the random parameters (absent from
+    /// files written before the ride figures).
+    #[serde(default)]
+    pub p5: f64,
+    #[serde(default)]
+    pub p95: f64,
+}
+
+/// `/sensitivity/sobol`: the Sobol indices of the acceleration at one step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SobolMsg {
+    pub t: f64,
+    pub variables: Vec<String>,
+    pub first_order: Vec<f64>,
+    pub total: Vec<f64>,
+    /// Process mode: the rail noise's share of the variance (0 otherwise).
+    pub excitation_share: f64,
 }
 
 /// `/montecarlo/acceleration`.

@@ -173,7 +173,34 @@ pub fn acceleration(report: &Report, n: usize) -> AccelerationMsg {
         at_mean_parameters: r.at_mean_parameters[n],
         mean_xdd: r.mean_xdd[n],
         mean_thetadd: r.mean_thetadd[n],
+        p5: r.p5[n],
+        p95: r.p95[n],
     }
+}
+
+/// The `/sensitivity/sobol` message at step n.
+pub fn sobol(report: &Report, n: usize) -> SobolMsg {
+    let s = &report.sensitivity;
+    SobolMsg {
+        t: report.response.t[n],
+        variables: s.variables.clone(),
+        first_order: s.first_order.iter().map(|v| v[n]).collect(),
+        total: s.total.iter().map(|v| v[n]).collect(),
+        excitation_share: s.excitation_share.as_ref().map_or(0.0, |e| e[n]),
+    }
+}
+
+/// The `/ride/quality` message: the report's `ride` with `t` (the end of
+/// the run) and without the Monte Carlo part when none ran (a run file
+/// holds no nulls).
+pub fn ride_quality(report: &Report) -> Value {
+    let mut v = serde_json::to_value(&report.ride).expect("ride figures serialize");
+    if let Value::Object(map) = &mut v {
+        map.retain(|_, x| !x.is_null());
+        let t = report.response.t.last().copied().unwrap_or(0.0);
+        map.insert("t".into(), Value::from(t));
+    }
+    v
 }
 
 /// The `/response/summary` message.
@@ -305,6 +332,7 @@ pub fn write_run<W: Write + Seek>(
             },
         )?;
         ch.write(&RESPONSE_ACCELERATION, t, &acceleration(report, n))?;
+        ch.write(&SENSITIVITY_SOBOL, t, &sobol(report, n))?;
         if let Some(mc) = &result.montecarlo {
             ch.write(
                 &MONTECARLO_ACCELERATION,
@@ -322,6 +350,7 @@ pub fn write_run<W: Write + Seek>(
     }
     let t_end = *e.t.last().expect("at least one step");
     ch.write(&RESPONSE_SUMMARY, t_end, &summary(report))?;
+    ch.write(&RIDE_QUALITY, t_end, &ride_quality(report))?;
     let mut metadata = BTreeMap::from([
         ("version".to_string(), crate::VERSION.to_string()),
         (

@@ -847,6 +847,12 @@ pub fn recorded_terms(basis: &Basis) -> Vec<usize> {
 pub struct TermMasks {
     pub keep: Vec<bool>,
     pub top: Vec<bool>,
+    /// The one variable a term depends on (first-order Sobol share), if one.
+    pub only: Vec<Option<usize>>,
+    /// The variables a term depends on (total Sobol share).
+    pub involves: Vec<Vec<usize>>,
+    /// Number of random variables.
+    pub variables: usize,
 }
 
 impl TermMasks {
@@ -865,7 +871,22 @@ impl TermMasks {
                 crate::config::BasisKind::Total => alpha.iter().sum::<usize>() == basis.order,
             })
             .collect();
-        Self { keep, top }
+        let involves: Vec<Vec<usize>> = basis
+            .indices
+            .iter()
+            .map(|alpha| (0..alpha.len()).filter(|&i| alpha[i] > 0).collect())
+            .collect();
+        let only = involves
+            .iter()
+            .map(|v| if v.len() == 1 { Some(v[0]) } else { None })
+            .collect();
+        Self {
+            keep,
+            top,
+            only,
+            involves,
+            variables: basis.dims(),
+        }
     }
 }
 
@@ -884,6 +905,11 @@ pub struct CoefficientHistory {
     pub mean: Vec<f64>,
     /// √(Σ_{α≠0} a_α²).
     pub sd: Vec<f64>,
+    /// Σ a_α² over the terms of variable i alone, `[step][i]` flattened
+    /// (the numerator of the first-order Sobol index, docs/model.md §13).
+    pub first_energy: Vec<f64>,
+    /// Σ a_α² over the terms that involve variable i (total index).
+    pub total_energy: Vec<f64>,
 }
 
 impl CoefficientHistory {
@@ -894,6 +920,8 @@ impl CoefficientHistory {
             top_energy: Vec::with_capacity(steps),
             mean: Vec::with_capacity(steps),
             sd: Vec::with_capacity(steps),
+            first_energy: Vec::new(),
+            total_energy: Vec::new(),
         }
     }
 
@@ -905,6 +933,9 @@ impl CoefficientHistory {
         coefficient: impl Fn(usize) -> f64,
     ) {
         let (mut energy, mut rest, mut top) = (0.0, 0.0, 0.0);
+        let first_at = self.first_energy.len();
+        self.first_energy.resize(first_at + masks.variables, 0.0);
+        self.total_energy.resize(first_at + masks.variables, 0.0);
         for (a, (&kept, &highest)) in masks.keep.iter().zip(&masks.top).enumerate().skip(1) {
             let c = coefficient(a);
             energy += c * c;
@@ -913,6 +944,12 @@ impl CoefficientHistory {
             }
             if highest {
                 top += c * c;
+            }
+            if let Some(i) = masks.only[a] {
+                self.first_energy[first_at + i] += c * c;
+            }
+            for &i in &masks.involves[a] {
+                self.total_energy[first_at + i] += c * c;
             }
         }
         self.mean.push(coefficient(0));

@@ -8,6 +8,8 @@ pub mod expansion;
 pub mod galerkin;
 pub mod montecarlo;
 pub mod process;
+pub mod ride;
+pub mod sensitivity;
 
 use crate::config::StatsMode;
 use crate::model::{Model, ModelError, observation_accel};
@@ -25,6 +27,8 @@ pub enum StochasticError {
     MonteCarlo(#[from] MonteCarloError),
     #[error(transparent)]
     Solve(#[from] galerkin::SolveError),
+    #[error(transparent)]
+    Ride(#[from] ride::RideError),
 }
 
 /// Mean and SD of the observation acceleration, and how they were found.
@@ -46,6 +50,8 @@ pub struct StochasticResult {
     pub mean_xdd: Vec<f64>,
     pub mean_thetadd: Vec<f64>,
     pub montecarlo: Option<McResult>,
+    /// Ride figures of every Monte Carlo sample, in sample order.
+    pub montecarlo_ride: Option<Vec<Option<ride::RideFigures>>>,
     /// Process mode: share of the shoe-force variance the noise chaos keeps.
     pub noise_chaos_capture: Option<f64>,
     /// Order kept, method, truncation estimate.
@@ -60,8 +66,6 @@ pub fn analyse(
 ) -> Result<StochasticResult, StochasticError> {
     let s = &model.scenario;
     let vars = random_variables(s);
-    let dt = s.solver.dt;
-    let h = model.observation_height();
     let (chaos, noise): (Option<ChaosLoads>, Option<NoiseGrid>) = match s.stats.mode {
         StatsMode::Realization => (None, None),
         StatsMode::Process => {
@@ -99,42 +103,28 @@ pub fn analyse(
         .zip(&sd_exc)
         .map(|(p, e)| (p * p + e * e).sqrt())
         .collect();
-    let montecarlo = if s.montecarlo.samples > 0 {
-        let len = mean.len();
-        let response = |i: usize, p: &[f64; crate::config::PARAMETERS]| {
-            let car = crate::model::car::CarParameters::from_array(std::array::from_fn(|k| p[k]));
-            match &noise {
-                None if s.random.shoe_is_random() => {
-                    let first = crate::config::FIRST_SHOE_PARAMETER;
-                    let [fx, mt] = model.load_with(&model.law_with(p[first], p[first + 1]));
-                    observation_accel(&car, &fx, &mt, h, model.scheme, dt)
-                }
-                None => observation_accel(
-                    &car,
-                    &model.excitation.force_x,
-                    &model.excitation.moment,
-                    h,
-                    model.scheme,
-                    dt,
-                ),
-                Some(grid) => {
-                    let field = grid.sample(s.rail.seed, 1 + i as u64);
-                    let (fx, mt) = process::noisy_load(model, grid, &field);
-                    observation_accel(&car, &fx, &mt, h, model.scheme, dt)
-                }
-            }
+    let (montecarlo, montecarlo_ride) = if s.montecarlo.samples > 0 {
+        let ctx = ride::RideContext::of(s);
+        let draw = montecarlo::Draw {
+            purpose: crate::random::Purpose::MonteCarloParameters,
+            seed: s.montecarlo.seed,
+            means: s.parameter_means(),
         };
-        Some(montecarlo::run(
+        let noise = noise
+            .as_ref()
+            .map(|g| (g, crate::random::Purpose::SampleRailNoise, s.rail.seed));
+        let (mc, figures) = montecarlo::run_observed(
             s.montecarlo.samples,
-            len,
-            s.montecarlo.seed,
-            s.parameter_means(),
+            mean.len(),
+            &draw,
             &vars,
-            response,
+            |i, p| sample_history(model, noise, i, p),
+            |_, history| ctx.figures(history, &mut ride::Scratch::default()),
             progress,
-        )?)
+        )?;
+        (Some(mc), Some(figures))
     } else {
-        None
+        (None, None)
     };
     Ok(StochasticResult {
         variables: vars,
@@ -147,6 +137,7 @@ pub fn analyse(
         sd_param,
         sd_exc,
         montecarlo,
+        montecarlo_ride,
         expansion,
         noise_chaos_capture: chaos.map(|c| {
             if c.total_variance > 0.0 {
@@ -186,4 +177,167 @@ impl StochasticResult {
             sd_relative: ds / max_abs(&mc.sd).max(f64::MIN_POSITIVE),
         })
     }
+}
+
+/// Sample i's observation acceleration for car parameters `p`: on the run's
+/// load, on the load of random shoe parameters, or (process mode) on the
+/// deterministic profile plus rail noise stream i of `(purpose, seed)`.
+pub fn sample_history(
+    model: &Model,
+    noise: Option<(&NoiseGrid, crate::random::Purpose, u64)>,
+    i: usize,
+    p: &[f64; crate::config::PARAMETERS],
+) -> Result<Vec<f64>, ModelError> {
+    let s = &model.scenario;
+    let (h, dt) = (model.observation_height(), s.solver.dt);
+    let car = crate::model::car::CarParameters::from_array(std::array::from_fn(|k| p[k]));
+    match noise {
+        None if s.random.shoe_is_random() => {
+            let first = crate::config::FIRST_SHOE_PARAMETER;
+            let [fx, mt] = model.load_with(&model.law_with(p[first], p[first + 1]));
+            observation_accel(&car, &fx, &mt, h, model.scheme, dt)
+        }
+        None => observation_accel(
+            &car,
+            &model.excitation.force_x,
+            &model.excitation.moment,
+            h,
+            model.scheme,
+            dt,
+        ),
+        Some((grid, purpose, seed)) => {
+            let field = grid.sample_from(&mut crate::random::stream(purpose, seed, i as u64));
+            let (fx, mt) = process::noisy_load(model, grid, &field);
+            observation_accel(&car, &fx, &mt, h, model.scheme, dt)
+        }
+    }
+}
+
+/// The run's verdict: ride quality, the acceleration's P5–P95 band and the
+/// sensitivity indices.
+#[derive(Debug, Clone)]
+pub struct Verdict {
+    pub ride: ride::RideQuality,
+    pub p5: Vec<f64>,
+    pub p95: Vec<f64>,
+    pub sensitivity: sensitivity::Sensitivity,
+}
+
+/// Judge a run: `at_mean` is the acceleration at the mean parameters.
+/// `progress(done)` counts process mode's joint samples, after the Monte
+/// Carlo samples.
+pub fn judge(
+    model: &Model,
+    at_mean: &[f64],
+    result: &StochasticResult,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Verdict, StochasticError> {
+    use ride::{RideContext, RideQuality, RideSource, Surrogate};
+    let s = &model.scenario;
+    let ctx = RideContext::of(s);
+    let (at_mean_parameters, short_window) = ctx.at_mean(at_mean)?;
+    let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
+    let n = s.ride.samples;
+    let band_points = n.min(ride::BAND_SAMPLES);
+    let r = result.variables.len();
+    // (R + 1)·base more samples: half the distribution's cost
+    let base = (n / (2 * (r + 1))).max(ride::MIN_PICK_FREEZE_ROWS);
+    let points: Vec<Vec<f64>> = (0..n.max(base))
+        .map(|i| surrogate.draw(crate::random::Purpose::RideParameters, s.ride.seed, i))
+        .collect();
+    let mut rated_a = None;
+    let (sampled, p5, p95) = match s.stats.mode {
+        StatsMode::Realization => {
+            let figures = surrogate.figures(&points[..n]);
+            rated_a = Some(
+                figures[..base]
+                    .iter()
+                    .map(|f| f.map_or(0.0, |f| RideQuality::rated(ctx.weighting, &f)))
+                    .collect(),
+            );
+            let (p5, p95) = surrogate.band(&points[..band_points]);
+            (ctx.summarise(RideSource::Surrogate, &figures), p5, p95)
+        }
+        StatsMode::Process => {
+            let grid = NoiseGrid::of(model);
+            let draw = montecarlo::Draw {
+                purpose: crate::random::Purpose::RideParameters,
+                seed: s.ride.seed,
+                means: s.parameter_means(),
+            };
+            let noise = Some((&grid, crate::random::Purpose::RideRailNoise, s.ride.seed));
+            let offset = s.montecarlo.samples;
+            let (_, observed) = montecarlo::run_observed(
+                n,
+                result.mean.len(),
+                &draw,
+                &result.variables,
+                |i, p| sample_history(model, noise, i, p),
+                |i, history| {
+                    let figures = ctx.figures(history, &mut ride::Scratch::default());
+                    let trace = (i < band_points)
+                        .then(|| history.iter().map(|&v| v as f32).collect::<Vec<f32>>());
+                    (figures, trace)
+                },
+                &|done| progress(offset + done),
+            )?;
+            let (figures, traces): (Vec<_>, Vec<_>) = observed.into_iter().unzip();
+            let traces: Vec<Vec<f32>> = traces.into_iter().flatten().collect();
+            let (p5, p95) = ride::band_of_traces(&traces);
+            (ctx.summarise(RideSource::JointSampling, &figures), p5, p95)
+        }
+    };
+    let montecarlo = result
+        .montecarlo_ride
+        .as_ref()
+        .map(|f| ctx.summarise(RideSource::Montecarlo, f));
+    let figure_sensitivity =
+        ride::figure_sensitivity(&surrogate, &ctx, &points[..base], rated_a, s.ride.seed);
+    let mut warnings: Vec<String> = short_window.into_iter().collect();
+    let nyquist = 0.5 / s.solver.dt;
+    if 100.0 > nyquist / 3.0 {
+        warnings.push(format!(
+            "Wd's 100 Hz band limit lies above a third of the Nyquist frequency ({} Hz at \
+             solver.dt = {} s): the weighting is distorted above about {} Hz; lower solver.dt",
+            crate::text::num(nyquist),
+            crate::text::num(s.solver.dt),
+            crate::text::num((nyquist / 3.0).floor())
+        ));
+    }
+    if surrogate.info.variance_share < 0.999 {
+        warnings.push(format!(
+            "the surrogate samples the {} lowest-degree terms, which hold {:.2} % of the variance \
+             in the window",
+            surrogate.info.terms,
+            100.0 * surrogate.info.variance_share
+        ));
+    }
+    let sensitivity = sensitivity::Sensitivity::of(
+        result
+            .variables
+            .iter()
+            .map(|v| v.name().to_string())
+            .collect(),
+        &result.pce.accel,
+        (ctx.first, ctx.last),
+        (s.stats.mode == StatsMode::Process).then_some(&result.sd_exc[..]),
+        figure_sensitivity,
+    );
+    Ok(Verdict {
+        ride: RideQuality {
+            weighting: s.ride.weighting,
+            window: ctx.window,
+            limit_mg: s.ride.limit_mg,
+            at_mean_parameters,
+            distribution: sampled.distribution,
+            exceedance: sampled.exceedance,
+            montecarlo,
+            surrogate: surrogate.info,
+            band_samples: band_points,
+            warnings,
+        },
+        p5,
+        p95,
+        sensitivity,
+    })
 }

@@ -9,6 +9,7 @@
 use super::basis::RandomVariable;
 use crate::config::PARAMETERS;
 use crate::model::ModelError;
+use crate::random::Purpose;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
@@ -117,23 +118,30 @@ impl Accumulator {
     }
 }
 
-/// The generator of sample i's standard variables.
+/// The generator of Monte Carlo sample i's standard variables.
 pub fn sample_rng(seed: u64, sample: usize) -> ChaCha8Rng {
-    crate::random::stream(
-        crate::random::Purpose::MonteCarloParameters,
-        seed,
-        sample as u64,
-    )
+    crate::random::stream(Purpose::MonteCarloParameters, seed, sample as u64)
 }
 
-/// Draw sample i's parameters (means where they are not random).
+/// Draw Monte Carlo sample i's parameters (means where they are not random).
 pub fn sample_parameters(
     means: [f64; PARAMETERS],
     vars: &[RandomVariable],
     seed: u64,
     sample: usize,
 ) -> Result<[f64; PARAMETERS], MonteCarloError> {
-    let mut rng = sample_rng(seed, sample);
+    sample_parameters_of(Purpose::MonteCarloParameters, means, vars, seed, sample)
+}
+
+/// Draw sample i's parameters from the streams of `purpose`.
+pub fn sample_parameters_of(
+    purpose: Purpose,
+    means: [f64; PARAMETERS],
+    vars: &[RandomVariable],
+    seed: u64,
+    sample: usize,
+) -> Result<[f64; PARAMETERS], MonteCarloError> {
+    let mut rng = crate::random::stream(purpose, seed, sample as u64);
     let mut p = means;
     for v in vars {
         let value = v.value(v.family.sample(&mut rng));
@@ -160,35 +168,66 @@ pub fn run(
     response: impl Fn(usize, &[f64; PARAMETERS]) -> Result<Vec<f64>, ModelError> + Sync,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<McResult, MonteCarloError> {
+    let draw = Draw {
+        purpose: Purpose::MonteCarloParameters,
+        seed,
+        means,
+    };
+    run_observed(samples, len, &draw, vars, response, |_, _| (), progress).map(|(mc, _)| mc)
+}
+
+/// Where a sampling run draws its parameters from.
+#[derive(Debug, Clone, Copy)]
+pub struct Draw {
+    pub purpose: Purpose,
+    pub seed: u64,
+    pub means: [f64; PARAMETERS],
+}
+
+/// [`run`], also returning `observe(i, history)` of every sample in sample
+/// order (the ride figures of each sample, say).
+pub fn run_observed<O: Send>(
+    samples: usize,
+    len: usize,
+    draw: &Draw,
+    vars: &[RandomVariable],
+    response: impl Fn(usize, &[f64; PARAMETERS]) -> Result<Vec<f64>, ModelError> + Sync,
+    observe: impl Fn(usize, &[f64]) -> O + Sync,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<(McResult, Vec<O>), MonteCarloError> {
     let chunks = samples.div_ceil(CHUNK);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let mut total = Accumulator::new(len);
+    let mut observed = Vec::with_capacity(samples);
     // Chunks run in parallel a batch at a time and merge in chunk order:
     // memory stays at CHUNKS_IN_FLIGHT accumulators and the result is the
     // same whatever the thread count.
     for batch in (0..chunks).step_by(CHUNKS_IN_FLIGHT) {
-        let partial: Vec<Accumulator> = (batch..(batch + CHUNKS_IN_FLIGHT).min(chunks))
+        let partial: Vec<(Accumulator, Vec<O>)> = (batch..(batch + CHUNKS_IN_FLIGHT).min(chunks))
             .into_par_iter()
             .map(|c| {
                 let mut acc = Accumulator::new(len);
+                let mut seen = Vec::with_capacity(CHUNK);
                 for i in c * CHUNK..((c + 1) * CHUNK).min(samples) {
-                    let p = sample_parameters(means, vars, seed, i)?;
+                    let p = sample_parameters_of(draw.purpose, draw.means, vars, draw.seed, i)?;
                     let history = response(i, &p).map_err(|e| MonteCarloError::Model {
                         sample: i,
                         message: e.to_string(),
                     })?;
                     acc.push(&history);
+                    seen.push(observe(i, &history));
                 }
                 let n = done.fetch_add(acc.n, std::sync::atomic::Ordering::Relaxed) + acc.n;
                 progress(n);
-                Ok(acc)
+                Ok((acc, seen))
             })
             .collect::<Result<_, MonteCarloError>>()?;
-        for p in &partial {
-            total.merge(p);
+        for (p, seen) in partial {
+            total.merge(&p);
+            observed.extend(seen);
         }
     }
-    Ok(total.finish())
+    Ok((total.finish(), observed))
 }
 
 #[cfg(test)]

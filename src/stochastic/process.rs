@@ -70,7 +70,11 @@ impl NoiseGrid {
 
     /// One realization of the field (mm): stream `realization` of the rail seed.
     pub fn sample(&self, seed: u64, realization: u64) -> Vec<f64> {
-        let mut rng = noise_rng(seed, realization);
+        self.sample_from(&mut noise_rng(seed, realization))
+    }
+
+    /// One realization of the field (mm) drawn from `rng`.
+    pub fn sample_from(&self, mut rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
         (0..self.count)
             .map(|_| {
                 let z: f64 = StandardNormal.sample(&mut rng);

@@ -6,6 +6,7 @@ mod expansion;
 mod hardening;
 mod record;
 mod replay;
+mod ride;
 mod schemas;
 mod stochastic;
 mod util;

@@ -5,6 +5,12 @@
 //! validation pass after which nothing downstream re-checks its inputs.
 //! The dotted paths (`car.m`, `random.l1.cv`, …) are a public interface.
 
+mod ride;
+
+pub use ride::{
+    MAX_RIDE_SAMPLES, MILLI_G, MIN_RIDE_SAMPLES, RideConfig, RideWeighting, RideWindow,
+};
+
 use crate::text::{clip, num, plural, serde_message};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -492,6 +498,7 @@ pub struct Scenario {
     pub pce: PceConfig,
     pub stats: StatsConfig,
     pub montecarlo: MonteCarloConfig,
+    pub ride: RideConfig,
 }
 
 /// Largest number of basis terms accepted (a 2·P-DOF dense system).
@@ -832,6 +839,7 @@ impl Scenario {
                 "at most 10 000 000",
             ));
         }
+        self.validate_ride()?;
         crate::footprint::check(self)
     }
 

@@ -1,0 +1,604 @@
+//! Ride-quality figures of the stochastic response (docs/model.md §12):
+//! the half-cycle peak-to-peak figures at the mean parameters and their
+//! distribution over the random parameters — sampled on the expansion (the
+//! surrogate: each coefficient trace filtered once, samples as one matrix
+//! product per block), or integrated sample by sample where the surrogate
+//! does not hold the randomness (process mode, Monte Carlo) — with the
+//! probability of exceeding the contract's limit and the per-step P5–P95
+//! band of the acceleration.
+
+use super::basis::{Basis, RandomVariable};
+use super::galerkin::PceResponse;
+use crate::config::{MILLI_G, RideWeighting, Scenario};
+use crate::random::Purpose;
+use crate::signal::{
+    Filter, HalfCycleScan, PeakToPeak, Spread, peak_to_peak_of_peaks, peak_to_peak_with,
+    wilson_interval,
+};
+use nalgebra::DMatrix;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Samples whose traces give the per-step P5–P95 band (a per-step
+/// selection over all 10⁴ samples would cost more than the figures).
+pub const BAND_SAMPLES: usize = 1000;
+/// Surrogate samples evaluated together.
+const BLOCK: usize = 16;
+/// Time steps per matrix product (a 16-sample chunk is 64 KiB: cache-resident).
+const TIME_CHUNK: usize = 512;
+/// Bootstrap resamples of the pick-freeze estimates.
+pub const BOOTSTRAP: usize = 200;
+/// Fewest rows of a pick-freeze matrix (the indices' intervals grow as
+/// 1/√rows; the figures' cost is `(R + 2)·rows` surrogate samples).
+pub const MIN_PICK_FREEZE_ROWS: usize = 100;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RideError {
+    #[error(
+        "ride.window [{t0}, {t1}] s holds {found} complete half-cycle(s) of the {signal} \
+         acceleration at the mean parameters; a peak-to-peak value needs two: widen ride.window"
+    )]
+    NoHalfCycles {
+        t0: String,
+        t1: String,
+        found: usize,
+        signal: &'static str,
+    },
+}
+
+/// The four figures of one acceleration history (m/s²).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct RideFigures {
+    /// Max peak-to-peak of the weighted acceleration (= unweighted with
+    /// `ride.weighting = none`).
+    pub max_pkpk: f64,
+    pub a95_pkpk: f64,
+    pub max_pkpk_unweighted: f64,
+    pub a95_pkpk_unweighted: f64,
+}
+
+/// Where a distribution of ride figures came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RideSource {
+    /// Samples of the expansion.
+    Surrogate,
+    /// Process mode: car parameters and rail noise drawn together, each
+    /// sample integrated.
+    JointSampling,
+    /// The run's Monte Carlo samples.
+    Montecarlo,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RideDistribution {
+    pub source: RideSource,
+    pub samples: usize,
+    /// Samples with fewer than two complete half-cycles (figures 0).
+    pub samples_without_peaks: usize,
+    pub max_pkpk: Spread,
+    pub a95_pkpk: Spread,
+    pub max_pkpk_unweighted: Spread,
+    pub a95_pkpk_unweighted: Spread,
+}
+
+/// P(rated max pk-pk > limit) with its 95 % Wilson interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Exceedance {
+    pub probability: f64,
+    pub ci95: [f64; 2],
+    pub exceeding: usize,
+}
+
+/// A distribution with its exceedance (the Monte Carlo check).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampledRide {
+    #[serde(flatten)]
+    pub distribution: RideDistribution,
+    pub exceedance: Exceedance,
+}
+
+/// Terms of the expansion the surrogate samples (all but the highest
+/// degrees of bases above 64 terms) and the variance share they hold.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SurrogateInfo {
+    pub terms: usize,
+    pub variance_share: f64,
+}
+
+/// Everything the run says about its ride (the report's `ride`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RideQuality {
+    pub weighting: RideWeighting,
+    /// `[t0, t1]` (s).
+    pub window: [f64; 2],
+    pub limit_mg: f64,
+    pub at_mean_parameters: RideFigures,
+    pub distribution: RideDistribution,
+    pub exceedance: Exceedance,
+    pub montecarlo: Option<SampledRide>,
+    pub surrogate: SurrogateInfo,
+    /// Samples behind `response.p5` / `response.p95`.
+    pub band_samples: usize,
+    pub warnings: Vec<String>,
+}
+
+impl RideQuality {
+    /// The figure a limit applies to, of a set of figures.
+    pub fn rated(weighting: RideWeighting, f: &RideFigures) -> f64 {
+        match weighting {
+            RideWeighting::Wd => f.max_pkpk,
+            RideWeighting::None => f.max_pkpk_unweighted,
+        }
+    }
+}
+
+/// The weighting filter and the window of a scenario.
+#[derive(Debug, Clone)]
+pub struct RideContext {
+    pub filter: Filter,
+    /// First and last step of the window (inclusive).
+    pub first: usize,
+    pub last: usize,
+    pub window: [f64; 2],
+    pub weighting: RideWeighting,
+    /// The limit in m/s².
+    pub limit: f64,
+    /// Whether the user gave the window (`ride.window = [t0, t1]`).
+    pub explicit_window: bool,
+}
+
+impl RideContext {
+    pub fn of(s: &Scenario) -> Self {
+        let dt = s.solver.dt;
+        let window = s.ride_window();
+        let steps = s.steps();
+        // the steps inside [t0, t1], with rounding slack of 1e-9 of a step
+        let first = ((window[0] / dt) - 1e-9).ceil().max(0.0) as usize;
+        let last = (((window[1] / dt) + 1e-9).floor() as usize).min(steps);
+        let filter = match s.ride.weighting {
+            // Unweighted figures are asked for too, so Wd is always built;
+            // `weighting` only says which one the limit applies to.
+            RideWeighting::Wd | RideWeighting::None => Filter::wd(dt),
+        };
+        Self {
+            filter,
+            first,
+            last: last.max(first),
+            window,
+            weighting: s.ride.weighting,
+            limit: s.ride.limit_mg * MILLI_G,
+            explicit_window: matches!(s.ride.window, crate::config::RideWindow::Span(_)),
+        }
+    }
+
+    fn slice<'a>(&self, x: &'a [f64]) -> &'a [f64] {
+        &x[self.first..=self.last]
+    }
+
+    /// Figures of one full unweighted history (filtered here from t = 0).
+    pub fn figures(&self, accel: &[f64], scratch: &mut Scratch) -> Option<RideFigures> {
+        let weighted = self.filter.apply(accel);
+        self.figures_of(self.slice(accel), self.slice(&weighted), scratch)
+    }
+
+    /// Figures of window slices already weighted.
+    fn figures_of(&self, raw: &[f64], weighted: &[f64], s: &mut Scratch) -> Option<RideFigures> {
+        let w = peak_to_peak_with(weighted, &mut s.peaks, &mut s.values)?;
+        let u = peak_to_peak_with(raw, &mut s.peaks, &mut s.values)?;
+        Some(RideFigures {
+            max_pkpk: w.max,
+            a95_pkpk: w.a95,
+            max_pkpk_unweighted: u.max,
+            a95_pkpk_unweighted: u.a95,
+        })
+    }
+
+    /// Figures at the mean parameters. When the window holds too few
+    /// half-cycles of a signal that is not identically zero there, an error
+    /// for a window the user gave, a warning (and zero figures) for the
+    /// default one, so a short run still runs.
+    pub fn at_mean(&self, accel: &[f64]) -> Result<(RideFigures, Option<String>), RideError> {
+        let weighted = self.filter.apply(accel);
+        let mut short = None;
+        for (signal, x) in [
+            ("Wd-weighted", self.slice(&weighted)),
+            ("unweighted", self.slice(accel)),
+        ] {
+            if x.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            let mut peaks = Vec::new();
+            crate::signal::half_cycle_peaks_into(x, &mut peaks);
+            if peaks.len() < 2 {
+                let error = RideError::NoHalfCycles {
+                    t0: crate::text::num(self.window[0]),
+                    t1: crate::text::num(self.window[1]),
+                    found: peaks.len(),
+                    signal,
+                };
+                if self.explicit_window {
+                    return Err(error);
+                }
+                short = Some(format!("{error} (the figures are 0)"));
+                break;
+            }
+        }
+        let mut s = Scratch::default();
+        let pp = |x: &[f64], s: &mut Scratch| {
+            peak_to_peak_with(x, &mut s.peaks, &mut s.values).unwrap_or(PeakToPeak {
+                max: 0.0,
+                a95: 0.0,
+                values: 0,
+            })
+        };
+        let w = pp(self.slice(&weighted), &mut s);
+        let u = pp(self.slice(accel), &mut s);
+        let figures = RideFigures {
+            max_pkpk: w.max,
+            a95_pkpk: w.a95,
+            max_pkpk_unweighted: u.max,
+            a95_pkpk_unweighted: u.a95,
+        };
+        Ok((figures, short))
+    }
+
+    /// The distribution and exceedance of per-sample figures.
+    pub fn summarise(&self, source: RideSource, samples: &[Option<RideFigures>]) -> SampledRide {
+        let without = samples.iter().filter(|f| f.is_none()).count();
+        let figures: Vec<RideFigures> = samples.iter().map(|f| f.unwrap_or_default()).collect();
+        let spread = |pick: fn(&RideFigures) -> f64| {
+            let mut v: Vec<f64> = figures.iter().map(pick).collect();
+            Spread::of(&mut v)
+        };
+        let exceeding = figures
+            .iter()
+            .filter(|f| RideQuality::rated(self.weighting, f) > self.limit)
+            .count();
+        SampledRide {
+            distribution: RideDistribution {
+                source,
+                samples: samples.len(),
+                samples_without_peaks: without,
+                max_pkpk: spread(|f| f.max_pkpk),
+                a95_pkpk: spread(|f| f.a95_pkpk),
+                max_pkpk_unweighted: spread(|f| f.max_pkpk_unweighted),
+                a95_pkpk_unweighted: spread(|f| f.a95_pkpk_unweighted),
+            },
+            exceedance: Exceedance {
+                probability: exceeding as f64 / samples.len().max(1) as f64,
+                ci95: wilson_interval(exceeding, samples.len()),
+                exceeding,
+            },
+        }
+    }
+}
+
+/// Reusable buffers of the peak-to-peak scan.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    peaks: Vec<f64>,
+    values: Vec<f64>,
+}
+
+/// The expansion as a sampler: its kept coefficient traces, unweighted and
+/// weighted, in the window; and all steps for the band.
+pub struct Surrogate<'a> {
+    basis: &'a Basis,
+    variables: &'a [RandomVariable],
+    kept: &'a [usize],
+    /// K × steps: column n holds the kept coefficients of step n.
+    coefficients: DMatrix<f64>,
+    /// Window steps × K, column k the coefficient trace k.
+    raw: DMatrix<f64>,
+    weighted: DMatrix<f64>,
+    pub info: SurrogateInfo,
+}
+
+impl<'a> Surrogate<'a> {
+    pub fn new(
+        ctx: &RideContext,
+        basis: &'a Basis,
+        variables: &'a [RandomVariable],
+        pce: &'a PceResponse,
+    ) -> Self {
+        let kept = &pce.recorded;
+        let k = kept.len();
+        let steps = pce.steps();
+        let coefficients = DMatrix::from_column_slice(k, steps, &pce.accel.recorded);
+        let width = ctx.last - ctx.first + 1;
+        let raw = coefficients.columns(ctx.first, width).transpose();
+        let mut weighted = DMatrix::zeros(width, k);
+        for j in 0..k {
+            let trace: Vec<f64> = coefficients.row(j).iter().copied().collect();
+            let filtered = ctx.filter.apply(&trace);
+            weighted
+                .column_mut(j)
+                .copy_from_slice(&filtered[ctx.first..=ctx.last]);
+        }
+        let window = ctx.first..=ctx.last;
+        let variance: f64 = window.clone().map(|n| pce.accel.sd[n].powi(2)).sum();
+        let rest: f64 = window.map(|n| pce.accel.rest_energy[n]).sum();
+        Self {
+            basis,
+            variables,
+            kept,
+            coefficients,
+            raw,
+            weighted,
+            info: SurrogateInfo {
+                terms: k,
+                variance_share: if variance > 0.0 {
+                    1.0 - rest / variance
+                } else {
+                    1.0
+                },
+            },
+        }
+    }
+
+    /// The kept basis functions at ξ.
+    fn psi(&self, xi: &[f64]) -> Vec<f64> {
+        let all = self.basis.evaluate(xi);
+        self.kept.iter().map(|&a| all[a]).collect()
+    }
+
+    /// Standard variables of sample `i` of `purpose`.
+    pub fn draw(&self, purpose: Purpose, seed: u64, i: usize) -> Vec<f64> {
+        let mut rng = crate::random::stream(purpose, seed, i as u64);
+        self.variables
+            .iter()
+            .map(|v| v.family.sample(&mut rng))
+            .collect()
+    }
+
+    /// K × n matrix of ψ at the given points.
+    fn psi_matrix(&self, points: &[Vec<f64>]) -> DMatrix<f64> {
+        let mut m = DMatrix::zeros(self.kept.len(), points.len());
+        for (j, xi) in points.iter().enumerate() {
+            m.column_mut(j).copy_from_slice(&self.psi(xi));
+        }
+        m
+    }
+
+    /// Figures of the surrogate at each point, in order. Blocks of a fixed
+    /// size make the result independent of the thread count; each block is
+    /// produced a time chunk at a time so its traces stay in cache while
+    /// they are scanned.
+    pub fn figures(&self, points: &[Vec<f64>]) -> Vec<Option<RideFigures>> {
+        points
+            .par_chunks(BLOCK)
+            .flat_map_iter(|block| {
+                let [raw, weighted] = self.scan(&[&self.raw, &self.weighted], block);
+                let mut values = Vec::new();
+                raw.iter()
+                    .zip(&weighted)
+                    .map(|(u, w)| {
+                        let w = peak_to_peak_of_peaks(&w.peaks, &mut values)?;
+                        let u = peak_to_peak_of_peaks(&u.peaks, &mut values)?;
+                        Some(RideFigures {
+                            max_pkpk: w.max,
+                            a95_pkpk: w.a95,
+                            max_pkpk_unweighted: u.max,
+                            a95_pkpk_unweighted: u.a95,
+                        })
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    /// The half-cycle scans of each signal (window × K coefficient
+    /// matrices) at the block's points.
+    fn scan<const S: usize>(
+        &self,
+        signals: &[&DMatrix<f64>; S],
+        block: &[Vec<f64>],
+    ) -> [Vec<HalfCycleScan>; S] {
+        let psi = self.psi_matrix(block);
+        let rows = self.raw.nrows();
+        let mut scans: [Vec<HalfCycleScan>; S] =
+            std::array::from_fn(|_| vec![HalfCycleScan::default(); block.len()]);
+        let mut y = DMatrix::zeros(TIME_CHUNK.min(rows), block.len());
+        for c0 in (0..rows).step_by(TIME_CHUNK) {
+            let len = TIME_CHUNK.min(rows - c0);
+            if y.nrows() != len {
+                y = DMatrix::zeros(len, block.len());
+            }
+            for (signal, scans) in signals.iter().zip(scans.iter_mut()) {
+                y.gemm(1.0, &signal.rows(c0, len), &psi, 0.0);
+                for (j, scan) in scans.iter_mut().enumerate() {
+                    scan.feed(y.column(j).as_slice());
+                }
+            }
+        }
+        scans
+    }
+
+    /// The rated max pk-pk only (the pick-freeze estimator's function).
+    pub fn rated(&self, ctx: &RideContext, points: &[Vec<f64>]) -> Vec<f64> {
+        let signal = match ctx.weighting {
+            RideWeighting::Wd => &self.weighted,
+            RideWeighting::None => &self.raw,
+        };
+        points
+            .par_chunks(BLOCK)
+            .flat_map_iter(|block| {
+                let [scans] = self.scan(&[signal], block);
+                let mut values = Vec::new();
+                scans
+                    .iter()
+                    .map(|s| peak_to_peak_of_peaks(&s.peaks, &mut values).map_or(0.0, |p| p.max))
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    /// Per-step nearest-rank P5 and P95 of the surrogate at `points`.
+    pub fn band(&self, points: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
+        let psi = self.psi_matrix(points).transpose();
+        let steps = self.coefficients.ncols();
+        let chunks: Vec<(Vec<f64>, Vec<f64>)> = (0..steps)
+            .into_par_iter()
+            .step_by(256)
+            .map(|c0| {
+                let len = 256.min(steps - c0);
+                let y = &psi * self.coefficients.columns(c0, len);
+                let mut lo = Vec::with_capacity(len);
+                let mut hi = Vec::with_capacity(len);
+                let mut column = Vec::with_capacity(points.len());
+                for j in 0..len {
+                    column.clear();
+                    column.extend(y.column(j).iter());
+                    let [a, b] = percentiles_5_95(&mut column);
+                    lo.push(a);
+                    hi.push(b);
+                }
+                (lo, hi)
+            })
+            .collect();
+        let (mut p5, mut p95) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
+        for (lo, hi) in chunks {
+            p5.extend(lo);
+            p95.extend(hi);
+        }
+        (p5, p95)
+    }
+}
+
+/// Nearest-rank P5 and P95 of `values` (reordered).
+pub fn percentiles_5_95(values: &mut [f64]) -> [f64; 2] {
+    let n = values.len();
+    let hi = crate::signal::nearest_rank(n, 0.95);
+    let lo = crate::signal::nearest_rank(n, 0.05);
+    let (below, p95, _) = values.select_nth_unstable_by(hi, f64::total_cmp);
+    let p95 = *p95;
+    let p5 = if lo < hi {
+        *below.select_nth_unstable_by(lo, f64::total_cmp).1
+    } else {
+        p95
+    };
+    [p5, p95]
+}
+
+/// Per-step P5 and P95 of stored sample traces (process mode's band).
+pub fn band_of_traces(traces: &[Vec<f32>]) -> (Vec<f64>, Vec<f64>) {
+    let steps = traces.first().map_or(0, Vec::len);
+    (0..steps)
+        .into_par_iter()
+        .map(|n| {
+            let mut column: Vec<f64> = traces.iter().map(|t| f64::from(t[n])).collect();
+            let [a, b] = percentiles_5_95(&mut column);
+            (a, b)
+        })
+        .unzip()
+}
+
+/// First-order and total Sobol indices of the rated max pk-pk by
+/// pick-freeze on the surrogate (Saltelli 2010 first order, Jansen total),
+/// with bootstrap percentile intervals.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FigureSensitivity {
+    pub first_order: Vec<f64>,
+    pub total: Vec<f64>,
+    pub first_order_ci95: Vec<[f64; 2]>,
+    pub total_ci95: Vec<[f64; 2]>,
+    /// Rows of each pick-freeze matrix.
+    pub base_samples: usize,
+}
+
+/// Pick-freeze estimates of `f`'s indices from matrices A, B and A_B^(i),
+/// over the given rows (all of them, or a bootstrap resample).
+pub fn pick_freeze(
+    f_a: &[f64],
+    f_b: &[f64],
+    f_ab: &[Vec<f64>],
+    rows: &[usize],
+) -> (Vec<f64>, Vec<f64>) {
+    let n = rows.len() as f64;
+    let mean = rows.iter().map(|&j| f_a[j] + f_b[j]).sum::<f64>() / (2.0 * n);
+    let var = rows
+        .iter()
+        .map(|&j| (f_a[j] - mean).powi(2) + (f_b[j] - mean).powi(2))
+        .sum::<f64>()
+        / (2.0 * n);
+    f_ab.iter()
+        .map(|fi| {
+            if var <= 0.0 {
+                return (0.0, 0.0);
+            }
+            // f(B) centred: the same expectation, far less noise when the
+            // figure's mean is large against its SD (ride figures: ≈ 15×)
+            let first = rows
+                .iter()
+                .map(|&j| (f_b[j] - mean) * (fi[j] - f_a[j]))
+                .sum::<f64>()
+                / n;
+            let total = rows.iter().map(|&j| (f_a[j] - fi[j]).powi(2)).sum::<f64>() / (2.0 * n);
+            (first / var, total / var)
+        })
+        .unzip()
+}
+
+/// The ride figures' sensitivity on the surrogate. Matrix A is `a` (the
+/// distribution's own samples, whose rated figures `f_a` are known when
+/// the distribution came from the surrogate); B is drawn here.
+pub fn figure_sensitivity(
+    surrogate: &Surrogate,
+    ctx: &RideContext,
+    a: &[Vec<f64>],
+    f_a: Option<Vec<f64>>,
+    seed: u64,
+) -> FigureSensitivity {
+    let r = surrogate.variables.len();
+    let base = a.len();
+    let b: Vec<Vec<f64>> = (0..base)
+        .map(|i| surrogate.draw(Purpose::RideSensitivity, seed, i))
+        .collect();
+    let f_a = f_a.unwrap_or_else(|| surrogate.rated(ctx, a));
+    let f_b = surrogate.rated(ctx, &b);
+    let f_ab: Vec<Vec<f64>> = (0..r)
+        .map(|i| {
+            let mixed: Vec<Vec<f64>> = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| {
+                    let mut m = x.clone();
+                    m[i] = y[i];
+                    m
+                })
+                .collect();
+            surrogate.rated(ctx, &mixed)
+        })
+        .collect();
+    let all: Vec<usize> = (0..base).collect();
+    let (first_order, total) = pick_freeze(&f_a, &f_b, &f_ab, &all);
+    let mut rng = crate::random::stream(Purpose::RideBootstrap, seed, 0);
+    let mut boot_first = vec![Vec::with_capacity(BOOTSTRAP); r];
+    let mut boot_total = vec![Vec::with_capacity(BOOTSTRAP); r];
+    for _ in 0..BOOTSTRAP {
+        let rows: Vec<usize> = (0..base)
+            .map(|_| (rand::Rng::next_u64(&mut rng) % base as u64) as usize)
+            .collect();
+        let (f, t) = pick_freeze(&f_a, &f_b, &f_ab, &rows);
+        for i in 0..r {
+            boot_first[i].push(f[i]);
+            boot_total[i].push(t[i]);
+        }
+    }
+    let interval = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        [
+            v[crate::signal::nearest_rank(n, 0.025)],
+            v[crate::signal::nearest_rank(n, 0.975)],
+        ]
+    };
+    FigureSensitivity {
+        first_order,
+        total,
+        first_order_ci95: boot_first.iter_mut().map(interval).collect(),
+        total_ci95: boot_total.iter_mut().map(interval).collect(),
+        base_samples: base,
+    }
+}
