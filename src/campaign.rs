@@ -382,8 +382,13 @@ pub struct KeyFigures {
     pub peak_abs_mean: f64,
     /// Peak SD (m/s²).
     pub peak_sd: f64,
-    /// Mean of SD/|mean| at the ten instants.
+    /// Mean of SD/|mean| over the ten instants whose |mean| is at least
+    /// `CV_MEAN_FLOOR` of the peak |mean| (near a zero of the mean the CV
+    /// is unbounded and says nothing about the scatter).
     pub mean_cv_at_instants: f64,
+    /// The instants (s) left out of that mean.
+    #[serde(default)]
+    pub cv_left_out_t: Vec<f64>,
     /// Mean SD at the ten instants (m/s²).
     pub mean_sd_at_instants: f64,
     /// Mean, SD and CV at the ten instants.
@@ -393,15 +398,86 @@ pub struct KeyFigures {
     /// max |SD − SD_MC| / max SD_MC, when Monte Carlo ran.
     pub pce_mc_sd_relative: Option<f64>,
     pub montecarlo_samples: usize,
+    /// The run's ride figures (absent from manifests written before them).
+    #[serde(default)]
+    pub ride: Option<RideKey>,
+}
+
+/// A run's ride verdict in the manifest (m/s² unless named mg).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RideKey {
+    pub limit_mg: f64,
+    /// Rated max peak-to-peak at the mean parameters.
+    pub max_pkpk_at_mean: f64,
+    pub max_pkpk_p5: f64,
+    pub max_pkpk_p50: f64,
+    pub max_pkpk_p95: f64,
+    pub p_exceed: f64,
+    pub p_exceed_ci95: [f64; 2],
+    /// The variable behind most of the scatter, and its share.
+    pub dominant: String,
+    pub dominant_share: f64,
+}
+
+impl RideKey {
+    pub fn of(report: &Report) -> Self {
+        use crate::stochastic::ride::RideQuality;
+        let r = &report.ride;
+        let d = &r.distribution;
+        let spread = match r.weighting {
+            crate::config::RideWeighting::Wd => &d.max_pkpk,
+            crate::config::RideWeighting::None => &d.max_pkpk_unweighted,
+        };
+        RideKey {
+            limit_mg: r.limit_mg,
+            max_pkpk_at_mean: RideQuality::rated(r.weighting, &r.at_mean_parameters),
+            max_pkpk_p5: spread.p5,
+            max_pkpk_p50: spread.p50,
+            max_pkpk_p95: spread.p95,
+            p_exceed: r.exceedance.probability,
+            p_exceed_ci95: r.exceedance.ci95,
+            dominant: report.sensitivity.dominant.name.clone(),
+            dominant_share: report.sensitivity.dominant.share,
+        }
+    }
+}
+
+/// Instants whose |mean| is below this share of the peak |mean| are left
+/// out of CV averages.
+pub const CV_MEAN_FLOOR: f64 = 0.1;
+
+/// Whether instant `row` counts in a CV average of a run with this peak.
+fn cv_counts(row: &crate::report::InstantRow, peak_abs_mean: f64) -> bool {
+    row.mean.abs() >= CV_MEAN_FLOOR * peak_abs_mean
+}
+
+/// Mean CV over the instants `keep` selects (0 when none does).
+fn mean_cv(instants: &[crate::report::InstantRow], keep: impl Fn(usize) -> bool) -> f64 {
+    let kept: Vec<f64> = (0..instants.len())
+        .filter(|&i| keep(i))
+        .map(|i| instants[i].cv)
+        .collect();
+    if kept.is_empty() {
+        0.0
+    } else {
+        kept.iter().sum::<f64>() / kept.len() as f64
+    }
 }
 
 impl KeyFigures {
     pub fn of(report: &Report) -> Self {
         let n = report.instants.len().max(1) as f64;
+        let peak = report.peaks.max_abs_mean;
+        let rows = &report.instants;
         KeyFigures {
             peak_abs_mean: report.peaks.max_abs_mean,
             peak_sd: report.peaks.max_sd,
-            mean_cv_at_instants: report.instants.iter().map(|r| r.cv).sum::<f64>() / n,
+            mean_cv_at_instants: mean_cv(rows, |i| cv_counts(&rows[i], peak)),
+            cv_left_out_t: rows
+                .iter()
+                .filter(|r| !cv_counts(r, peak))
+                .map(|r| r.t)
+                .collect(),
             mean_sd_at_instants: report.instants.iter().map(|r| r.sd).sum::<f64>() / n,
             instants: report.instants.clone(),
             pce_mc_mean_relative: report
@@ -410,6 +486,7 @@ impl KeyFigures {
                 .map(|m| m.agreement.mean_relative),
             pce_mc_sd_relative: report.montecarlo.as_ref().map(|m| m.agreement.sd_relative),
             montecarlo_samples: report.montecarlo.as_ref().map_or(0, |m| m.samples),
+            ride: Some(RideKey::of(report)),
         }
     }
 }
@@ -553,7 +630,14 @@ pub fn findings(m: &Manifest) -> Vec<Finding> {
             },
             (StudyKind::Cv, [Some(big), Some(small), ..]) => {
                 let sd_ratio = big.mean_sd_at_instants / small.mean_sd_at_instants;
-                let cv_ratio = big.mean_cv_at_instants / small.mean_cv_at_instants;
+                // the CV over the instants both runs keep (a mean near zero
+                // at one instant would dominate an average of ratios)
+                let both = |i: usize| {
+                    cv_counts(&big.instants[i], big.peak_abs_mean)
+                        && small.instants.get(i).is_some_and(|r| cv_counts(r, small.peak_abs_mean))
+                };
+                let kept = (0..big.instants.len()).filter(|&i| both(i)).count();
+                let cv_ratio = mean_cv(&big.instants, both) / mean_cv(&small.instants, both);
                 let mean_change = big
                     .instants
                     .iter()
@@ -565,7 +649,9 @@ pub fn findings(m: &Manifest) -> Vec<Finding> {
                     study: s.title.clone(),
                     paper: "a 10× larger CV leaves the mean nearly unchanged but raises the SD 8.1× and the CV 3× (Fig. 13, Table 1)".into(),
                     ours: format!(
-                        "SD ratio {sd_ratio:.2}×, CV ratio {cv_ratio:.2}×, largest change of the mean at the ten instants {:.1} % of the peak",
+                        "SD ratio {sd_ratio:.2}×, CV ratio {cv_ratio:.2}× (over the {kept} of {} instants where |mean| ≥ {} % of its peak in both runs), largest change of the mean at the ten instants {:.1} % of the peak",
+                        big.instants.len(),
+                        100.0 * CV_MEAN_FLOOR,
                         100.0 * mean_change
                     ),
                     agrees: sd_ratio > 3.0 && cv_ratio > 1.5 && mean_change < 0.2,
@@ -597,6 +683,77 @@ pub fn findings(m: &Manifest) -> Vec<Finding> {
     out
 }
 
+/// One line of an exceedance plot: runs that differ only in `path`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExceedanceSeries {
+    /// The other overrides the runs share ("" when none).
+    pub label: String,
+    /// (value of the path, P(exceed), its 95 % interval), by value.
+    pub points: Vec<(f64, f64, [f64; 2])>,
+}
+
+/// For every numeric path a campaign sweeps over at least three values,
+/// P(exceed) against it, one series per combination of the other
+/// overrides — e.g. against `motion.speed` per shoe law and mode.
+pub fn exceedance_sweeps(m: &Manifest) -> Vec<(String, Vec<ExceedanceSeries>)> {
+    let mut paths: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for r in &m.runs {
+        for (p, v) in &r.overrides {
+            if let Some(x) = v.as_f64() {
+                paths.entry(p.clone()).or_default().push(x);
+            }
+        }
+    }
+    // overrides every run shares say nothing about a series
+    let mut strings: BTreeMap<&String, Vec<&Value>> = BTreeMap::new();
+    for r in &m.runs {
+        for (p, v) in &r.overrides {
+            strings.entry(p).or_default().push(v);
+        }
+    }
+    let shared: Vec<String> = strings
+        .into_iter()
+        .filter(|(_, v)| v.len() == m.runs.len() && v.iter().all(|x| *x == v[0]))
+        .map(|(p, _)| p.clone())
+        .collect();
+    let mut out = Vec::new();
+    for (path, mut values) in paths {
+        values.sort_by(f64::total_cmp);
+        values.dedup();
+        if values.len() < 3 {
+            continue;
+        }
+        let mut groups: BTreeMap<String, Vec<(f64, f64, [f64; 2])>> = BTreeMap::new();
+        for r in &m.runs {
+            let (Some(x), Some(ride)) = (
+                r.overrides.get(&path).and_then(Value::as_f64),
+                r.key_figures.ride.as_ref(),
+            ) else {
+                continue;
+            };
+            let label: Vec<String> = r
+                .overrides
+                .iter()
+                .filter(|(p, _)| **p != path && !shared.contains(p))
+                .map(|(p, v)| format!("{p}={}", v.as_str().map_or(v.to_string(), str::to_string)))
+                .collect();
+            groups
+                .entry(label.join(" "))
+                .or_default()
+                .push((x, ride.p_exceed, ride.p_exceed_ci95));
+        }
+        let series = groups
+            .into_iter()
+            .map(|(label, mut points)| {
+                points.sort_by(|a, b| a.0.total_cmp(&b.0));
+                ExceedanceSeries { label, points }
+            })
+            .collect();
+        out.push((path, series));
+    }
+    out
+}
+
 /// `summary.md`: the runs in a table, the studies' findings, the plots.
 pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
     let mut s = String::new();
@@ -610,9 +767,9 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
     );
     let _ = writeln!(
         s,
-        "| run | overrides | peak \\|mean\\| (m/s²) | peak SD (m/s²) | mean SD at 10 instants | mean CV at 10 instants | PCE vs MC (mean, SD) | file | sha256 |"
+        "| run | overrides | peak \\|mean\\| (m/s²) | peak SD (m/s²) | mean SD at 10 instants | mean CV (instants kept) | max pk-pk at mean (mg) | max pk-pk P50 [P5, P95] (mg) | P(> limit) [95 %] | drives the scatter | PCE vs MC (mean, SD) | file | sha256 |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &m.runs {
         let k = &r.key_figures;
         let over: Vec<String> = r
@@ -624,9 +781,30 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
             (Some(a), Some(b)) => format!("{:.3} %, {:.2} %", 100.0 * a, 100.0 * b),
             _ => "—".into(),
         };
+        let mg = |v: f64| v / crate::config::MILLI_G;
+        let (at, spread, exceed, drives) = match &k.ride {
+            Some(ride) => (
+                format!("{:.2}", mg(ride.max_pkpk_at_mean)),
+                format!(
+                    "{:.2} [{:.2}, {:.2}]",
+                    mg(ride.max_pkpk_p50),
+                    mg(ride.max_pkpk_p5),
+                    mg(ride.max_pkpk_p95)
+                ),
+                format!(
+                    "{:.2} % [{:.2}, {:.2}] (> {} mg)",
+                    100.0 * ride.p_exceed,
+                    100.0 * ride.p_exceed_ci95[0],
+                    100.0 * ride.p_exceed_ci95[1],
+                    crate::text::num(ride.limit_mg)
+                ),
+                format!("{} ({:.0} %)", ride.dominant, 100.0 * ride.dominant_share),
+            ),
+            None => ("—".into(), "—".into(), "—".into(), "—".into()),
+        };
         let _ = writeln!(
             s,
-            "| {} | {} | {:.4} | {:.4} | {:.4} | {:.3} | {} | {} | `{}` |",
+            "| {} | {} | {:.4} | {:.4} | {:.4} | {:.3} ({}/{}) | {} | {} | {} | {} | {} | {} | `{}` |",
             r.name,
             if over.is_empty() {
                 "—".into()
@@ -637,6 +815,12 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
             k.peak_sd,
             k.mean_sd_at_instants,
             k.mean_cv_at_instants,
+            k.instants.len() - k.cv_left_out_t.len(),
+            k.instants.len(),
+            at,
+            spread,
+            exceed,
+            drives,
             mc,
             r.file,
             &r.sha256[..12.min(r.sha256.len())]
@@ -692,11 +876,25 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
                     let cells: Vec<String> = k
                         .instants
                         .iter()
-                        .map(|r| format!("{:.4}", [r.mean, r.sd, r.cv][get]))
+                        .map(|r| {
+                            let cell = format!("{:.4}", [r.mean, r.sd, r.cv][get]);
+                            if get == 2 && !cv_counts(r, k.peak_abs_mean) {
+                                format!("({cell})")
+                            } else {
+                                cell
+                            }
+                        })
                         .collect();
                     let _ = writeln!(s, "| {name} | {row} | {} |", cells.join(" | "));
                 }
             }
+            let _ = writeln!(
+                s,
+                "\nA CV in parentheses is left out of the averages: there |mean| < {} % of the \
+                 run's peak |mean|, so SD/|mean| is unbounded and measures the mean's zero, not \
+                 the scatter.",
+                100.0 * CV_MEAN_FLOOR
+            );
         }
     }
     if !plots.is_empty() {
@@ -714,6 +912,33 @@ mod tests {
 
     fn file(text: &str) -> Result<Vec<PlannedRun>, CampaignError> {
         CampaignFile::parse(text, "c.json")?.expand(&Scenario::default(), "c.json")
+    }
+
+    #[test]
+    fn the_cv_average_leaves_out_instants_where_the_mean_is_near_zero() {
+        let row = |t: f64, mean: f64, sd: f64| crate::report::InstantRow {
+            t,
+            at_mean_parameters: mean,
+            mean,
+            sd,
+            cv: crate::report::coefficient_of_variation(sd, mean),
+        };
+        // the default run's instant at 1.875 s: mean −0.0024, CV 9.1
+        let rows = vec![
+            row(1.25, -0.036, 0.0076),
+            row(1.875, -0.00235, 0.0214),
+            row(2.5, 0.047, 0.0254),
+        ];
+        let peak = 0.5346;
+        let kept: Vec<bool> = rows.iter().map(|r| cv_counts(r, peak)).collect();
+        assert_eq!(kept, [false, false, false]);
+        let peak = 0.1;
+        let kept: Vec<bool> = rows.iter().map(|r| cv_counts(r, peak)).collect();
+        assert_eq!(kept, [true, false, true]);
+        let averaged = mean_cv(&rows, |i| kept[i]);
+        let direct = (0.0076 / 0.036 + 0.0254 / 0.047) / 2.0;
+        assert!((averaged - direct).abs() < 1e-12, "{averaged} vs {direct}");
+        assert_eq!(mean_cv(&rows, |_| false), 0.0);
     }
 
     #[test]

@@ -92,9 +92,18 @@ pub fn band(report: &Report) -> Result<String, PlotError> {
     let r = &report.response;
     let upper: Vec<f64> = r.mean.iter().zip(&r.sd).map(|(m, s)| m + s).collect();
     let lower: Vec<f64> = r.mean.iter().zip(&r.sd).map(|(m, s)| m - s).collect();
-    let (y0, y1) = range(upper.iter().chain(&lower).copied());
+    let (y0, y1) = range(
+        upper
+            .iter()
+            .chain(&lower)
+            .chain(&r.p5)
+            .chain(&r.p95)
+            .copied(),
+    );
+    // headroom above the data for the legend
+    let y1 = y1 + 0.4 * (y1 - y0);
     let t_end = *r.t.last().unwrap_or(&1.0);
-    let title = "Car-floor acceleration: mean ± SD";
+    let title = "Car-floor acceleration: mean ± SD and the P5–P95 band";
     let axes = ("time (s)", "acceleration (m/s²)");
     chart(
         what,
@@ -124,14 +133,36 @@ pub fn band(report: &Report) -> Result<String, PlotError> {
                     .zip(v.iter().copied())
                     .collect::<Vec<_>>()
             };
+            let green = RGBColor(0, 140, 60);
+            for (i, edge) in [&r.p5, &r.p95].into_iter().enumerate() {
+                let drawn = chart
+                    .draw_series(DashedLineSeries::new(
+                        series(edge),
+                        6,
+                        4,
+                        green.stroke_width(1),
+                    ))
+                    .map_err(err(what))?;
+                if i == 0 {
+                    drawn
+                        .label(format!("P5 and P95 ({} samples)", report.ride.band_samples))
+                        .legend(line_key(green.to_rgba()));
+                }
+            }
             chart
-                .draw_series(LineSeries::new(series(&r.mean), &BLUE))
+                .draw_series(LineSeries::new(series(&r.mean), BLUE.stroke_width(2)))
                 .map_err(err(what))?
                 .label("mean (PCE)")
                 .legend(line_key(BLUE.to_rgba()));
             if let Some(mc) = &report.montecarlo {
+                // dashed, so the expansion's mean under it stays visible
                 chart
-                    .draw_series(LineSeries::new(series(&mc.mean), RED.mix(0.8)))
+                    .draw_series(DashedLineSeries::new(
+                        series(&mc.mean),
+                        5,
+                        5,
+                        RED.mix(0.9).stroke_width(1),
+                    ))
                     .map_err(err(what))?
                     .label(format!("mean (Monte Carlo, {} samples)", mc.samples))
                     .legend(line_key(RED.mix(0.8)));
@@ -232,10 +263,190 @@ pub fn shoe(model: &Model) -> Result<String, PlotError> {
     )
 }
 
+/// Histogram of the rated max peak-to-peak (mg) with the limit and
+/// P(exceed), and the Monte Carlo histogram beside it when it ran.
+pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
+    use crate::config::{MILLI_G, RideWeighting};
+    let what = "the ride histogram";
+    let ride = &report.ride;
+    let h = &ride.distribution.histogram;
+    let mg = |v: f64| v / MILLI_G;
+    let mc = ride.montecarlo.as_ref().map(|m| &m.distribution.histogram);
+    let edges = h.edges.iter().chain(mc.iter().flat_map(|m| m.edges.iter()));
+    let (x0, x1) = range(edges.map(|&e| mg(e)).chain(std::iter::once(ride.limit_mg)));
+    let density = |h: &crate::stochastic::ride::Histogram| -> Vec<(f64, f64, f64)> {
+        let total: usize = h.counts.iter().sum();
+        h.counts
+            .iter()
+            .enumerate()
+            .map(|(k, &c)| {
+                let (a, b) = (mg(h.edges[k]), mg(h.edges[k + 1]));
+                let width = (b - a).max(f64::MIN_POSITIVE);
+                (a, b, c as f64 / total.max(1) as f64 / width)
+            })
+            .collect()
+    };
+    let bars = density(h);
+    let mc_bars = mc.map(density);
+    let top = bars
+        .iter()
+        .chain(mc_bars.iter().flatten())
+        .map(|b| b.2)
+        .fold(0.0, f64::max)
+        .max(1e-12)
+        * 1.25;
+    let label = match ride.weighting {
+        RideWeighting::Wd => "Wd-weighted max peak-to-peak (mg)",
+        RideWeighting::None => "unweighted max peak-to-peak (mg)",
+    };
+    let e = &ride.exceedance;
+    let title = format!(
+        "Ride: P(max pk-pk > {} mg) = {:.2} % [{:.2}, {:.2}] %",
+        crate::text::num(ride.limit_mg),
+        100.0 * e.probability,
+        100.0 * e.ci95[0],
+        100.0 * e.ci95[1]
+    );
+    chart(
+        what,
+        SIZE,
+        &title,
+        (label, "probability density (1/mg)"),
+        x0..x1,
+        0.0..top,
+        SeriesLabelPosition::UpperRight,
+        |chart| {
+            let blue = BLUE.mix(0.45);
+            chart
+                .draw_series(
+                    bars.iter()
+                        .map(|&(a, b, d)| Rectangle::new([(a, 0.0), (b, d)], blue.filled())),
+                )
+                .map_err(err(what))?
+                .label(format!(
+                    "{} samples of the expansion",
+                    ride.distribution.samples
+                ))
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], blue.filled()));
+            if let (Some(bars), Some(m)) = (&mc_bars, &ride.montecarlo) {
+                let outline: Vec<(f64, f64)> = bars
+                    .iter()
+                    .flat_map(|&(a, b, d)| [(a, d), (b, d)])
+                    .collect();
+                chart
+                    .draw_series(LineSeries::new(outline, RED.stroke_width(2)))
+                    .map_err(err(what))?
+                    .label(format!("{} Monte Carlo samples", m.distribution.samples))
+                    .legend(line_key(RED.to_rgba()));
+            }
+            let limit = ride.limit_mg;
+            chart
+                .draw_series(LineSeries::new(
+                    [(limit, 0.0), (limit, top)],
+                    BLACK.stroke_width(2),
+                ))
+                .map_err(err(what))?
+                .label(format!("limit {} mg", crate::text::num(limit)))
+                .legend(line_key(BLACK.to_rgba()));
+            let at = mg(crate::stochastic::ride::RideQuality::rated(
+                ride.weighting,
+                &ride.at_mean_parameters,
+            ));
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(at, 0.0), (at, top)],
+                    6,
+                    4,
+                    RGBColor(0, 140, 60).stroke_width(2),
+                ))
+                .map_err(err(what))?
+                .label(format!("at the mean parameters, {at:.2} mg"))
+                .legend(line_key(RGBColor(0, 140, 60).to_rgba()));
+            Ok(())
+        },
+    )
+}
+
+/// First-order Sobol indices over time, stacked, with the interactions
+/// (1 − Σ S_i) on top; process mode scales them by the parameters' share
+/// and adds the rail noise.
+pub fn sobol(report: &Report) -> Result<String, PlotError> {
+    let what = "the Sobol plot";
+    let sens = &report.sensitivity;
+    let t = &report.response.t;
+    let t_end = *t.last().unwrap_or(&1.0);
+    let mut layers: Vec<(String, Vec<f64>)> = Vec::new();
+    let scale: Vec<f64> = match &sens.excitation_share {
+        Some(e) => e.iter().map(|x| 1.0 - x).collect(),
+        None => vec![1.0; t.len()],
+    };
+    for (name, s) in sens.variables.iter().zip(&sens.first_order) {
+        layers.push((
+            format!("{name} (first order)"),
+            s.iter().zip(&scale).map(|(a, b)| a * b).collect(),
+        ));
+    }
+    let any_variance: Vec<bool> = (0..t.len())
+        .map(|n| sens.total.iter().any(|v| v[n] > 0.0))
+        .collect();
+    let interactions: Vec<f64> = (0..t.len())
+        .map(|n| {
+            let first: f64 = sens.first_order.iter().map(|v| v[n]).sum();
+            if any_variance[n] {
+                (1.0 - first).max(0.0) * scale[n]
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    layers.push(("interactions".into(), interactions));
+    if let Some(e) = &sens.excitation_share {
+        layers.push(("rail noise".into(), e.clone()));
+    }
+    let title = format!(
+        "Which variable drives the scatter: {} ({:.0} % of the variance in the window)",
+        sens.dominant.name,
+        100.0 * sens.dominant.share
+    );
+    chart(
+        what,
+        SIZE,
+        &title,
+        ("time (s)", "share of the variance"),
+        0.0..t_end,
+        0.0..1.3,
+        SeriesLabelPosition::UpperRight,
+        |chart| {
+            let mut base = vec![0.0; t.len()];
+            for (i, (name, layer)) in layers.iter().enumerate() {
+                let top: Vec<f64> = base.iter().zip(layer).map(|(b, l)| b + l).collect();
+                let color = Palette99::pick(i).mix(0.7);
+                let polygon: Vec<(f64, f64)> = t
+                    .iter()
+                    .zip(&top)
+                    .map(|(&x, &y)| (x, y))
+                    .chain(t.iter().zip(&base).rev().map(|(&x, &y)| (x, y)))
+                    .collect();
+                chart
+                    .draw_series(std::iter::once(Polygon::new(polygon, color.filled())))
+                    .map_err(err(what))?
+                    .label(name.clone())
+                    .legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.filled())
+                    });
+                base = top;
+            }
+            Ok(())
+        },
+    )
+}
+
 /// All plots of a run, as (file name, SVG text).
 pub fn all(model: &Model, report: &Report) -> Result<Vec<(&'static str, String)>, PlotError> {
     Ok(vec![
         ("acceleration-band.svg", band(report)?),
+        ("ride-histogram.svg", ride_histogram(report)?),
+        ("sobol-indices.svg", sobol(report)?),
         ("rail-profile.svg", rail(model)?),
         ("shoe-force.svg", shoe(model)?),
     ])
@@ -273,6 +484,55 @@ pub fn compare(
                     .map_err(err(what))?
                     .label(name.clone())
                     .legend(line_key(color));
+            }
+            Ok(())
+        },
+    )
+}
+
+/// P(exceed limit) against a swept value, with 95 % intervals as whiskers.
+pub fn exceedance_against(
+    path: &str,
+    limit_mg: Option<f64>,
+    series: &[crate::campaign::ExceedanceSeries],
+) -> Result<String, PlotError> {
+    let what = "an exceedance plot";
+    let (x0, x1) = range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
+    let title = match limit_mg {
+        Some(l) => format!("P(max pk-pk > {} mg) against {path}", crate::text::num(l)),
+        None => format!("P(max pk-pk > limit) against {path}"),
+    };
+    // the legend sits above the data: one row per series
+    let top = 1.05 + 0.08 * series.len() as f64;
+    chart(
+        what,
+        SIZE,
+        &title,
+        (path, "probability of exceeding the limit"),
+        x0..x1,
+        -0.02..top,
+        SeriesLabelPosition::UpperLeft,
+        |chart| {
+            for (i, s) in series.iter().enumerate() {
+                let color = Palette99::pick(i).to_rgba();
+                let line: Vec<(f64, f64)> = s.points.iter().map(|p| (p.0, p.1)).collect();
+                chart
+                    .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))
+                    .map_err(err(what))?
+                    .label(if s.label.is_empty() {
+                        "P(exceed)".to_string()
+                    } else {
+                        s.label.clone()
+                    })
+                    .legend(line_key(color));
+                chart
+                    .draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                    .map_err(err(what))?;
+                chart
+                    .draw_series(s.points.iter().map(|&(x, _, ci)| {
+                        PathElement::new([(x, ci[0]), (x, ci[1])], color.stroke_width(1))
+                    }))
+                    .map_err(err(what))?;
             }
             Ok(())
         },

@@ -354,20 +354,32 @@ fn write_summary(manifest: &Manifest, dir: &Path) -> Result<()> {
         ));
         sds.push((r.name.clone(), t, acc.iter().map(|m| m.sd).collect()));
     }
-    let plots = [
+    let mut plots = vec![
         (
-            "compare-mean.svg",
+            "compare-mean.svg".to_string(),
             elevib::plot::compare("Mean car-floor acceleration", "mean (m/s²)", &means)?,
         ),
         (
-            "compare-sd.svg",
+            "compare-sd.svg".to_string(),
             elevib::plot::compare("SD of the car-floor acceleration", "SD (m/s²)", &sds)?,
         ),
     ];
+    let limit = manifest
+        .runs
+        .iter()
+        .find_map(|r| r.key_figures.ride.as_ref().map(|k| k.limit_mg));
+    for (path, series) in elevib::campaign::exceedance_sweeps(manifest) {
+        // path is a scenario path the campaign file validated: [a-z_.0-9]
+        let name = format!("exceedance-vs-{}.svg", path.replace('.', "-"));
+        plots.push((
+            name,
+            elevib::plot::exceedance_against(&path, limit, &series)?,
+        ));
+    }
     for (name, svg) in &plots {
         write_atomically(&dir.join(name), true, svg.as_bytes())?;
     }
-    let names: Vec<&str> = plots.iter().map(|p| p.0).collect();
+    let names: Vec<&str> = plots.iter().map(|p| p.0.as_str()).collect();
     write_atomically(
         &dir.join("summary.md"),
         true,

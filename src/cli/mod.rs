@@ -74,7 +74,7 @@ pub struct OutputArgs {
     /// Write the machine-readable report (schemas/report.schema.json).
     #[arg(long, value_name = "FILE.json")]
     pub report: Option<std::path::PathBuf>,
-    /// Write SVG plots (mean ± SD band, rail profile, shoe force law) into DIR.
+    /// Write SVG plots (acceleration band, ride histogram, Sobol indices, rail profile, shoe force law) into DIR.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<std::path::PathBuf>,
     /// Overwrite existing output files.

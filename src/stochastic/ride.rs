@@ -80,6 +80,48 @@ pub struct RideDistribution {
     pub a95_pkpk: Spread,
     pub max_pkpk_unweighted: Spread,
     pub a95_pkpk_unweighted: Spread,
+    /// Histogram of the rated max pk-pk (the one the limit applies to).
+    pub histogram: Histogram,
+}
+
+/// Counts of values in equal bins.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Histogram {
+    /// Bin edges (m/s²), one more than the counts.
+    pub edges: Vec<f64>,
+    pub counts: Vec<usize>,
+}
+
+/// Bins of a ride-figure histogram.
+pub const HISTOGRAM_BINS: usize = 40;
+
+impl Histogram {
+    /// `bins` equal bins from the smallest to the largest value.
+    pub fn of(values: &[f64], bins: usize) -> Self {
+        let (lo, hi) = values
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        if !(lo.is_finite() && hi.is_finite()) {
+            return Histogram {
+                edges: vec![0.0, 0.0],
+                counts: vec![0],
+            };
+        }
+        let width = (hi - lo) / bins as f64;
+        let edges = (0..=bins).map(|k| lo + width * k as f64).collect();
+        let mut counts = vec![0; bins];
+        for &v in values {
+            let k = if width > 0.0 {
+                (((v - lo) / width) as usize).min(bins - 1)
+            } else {
+                0
+            };
+            counts[k] += 1;
+        }
+        Histogram { edges, counts }
+    }
 }
 
 /// P(rated max pk-pk > limit) with its 95 % Wilson interval.
@@ -251,10 +293,11 @@ impl RideContext {
             let mut v: Vec<f64> = figures.iter().map(pick).collect();
             Spread::of(&mut v)
         };
-        let exceeding = figures
+        let rated: Vec<f64> = figures
             .iter()
-            .filter(|f| RideQuality::rated(self.weighting, f) > self.limit)
-            .count();
+            .map(|f| RideQuality::rated(self.weighting, f))
+            .collect();
+        let exceeding = rated.iter().filter(|&&v| v > self.limit).count();
         SampledRide {
             distribution: RideDistribution {
                 source,
@@ -264,6 +307,7 @@ impl RideContext {
                 a95_pkpk: spread(|f| f.a95_pkpk),
                 max_pkpk_unweighted: spread(|f| f.max_pkpk_unweighted),
                 a95_pkpk_unweighted: spread(|f| f.a95_pkpk_unweighted),
+                histogram: Histogram::of(&rated, HISTOGRAM_BINS),
             },
             exceedance: Exceedance {
                 probability: exceeding as f64 / samples.len().max(1) as f64,

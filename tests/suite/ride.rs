@@ -373,3 +373,46 @@ fn the_ride_block_is_printed_in_both_units() {
     assert!(out.contains("(95 % Wilson interval)"), "{out}");
     assert!(out.contains("scatter driven by l2"), "{out}");
 }
+
+#[test]
+fn a_campaign_carries_ride_figures_and_plots_exceedance_against_speed() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("sweep.json"),
+        r#"{"name": "ride-sweep",
+            "sweep": {"motion.speed": [6, 7, 8]},
+            "runs": [{"name": "r", "set": {"motion.duration": 2, "ride.samples": 200, "ride.limit_mg": 20}}]}"#,
+    )
+    .unwrap();
+    let o = elevib(
+        &["campaign", "sweep.json", "-o", "out", "--quiet"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("out");
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    let runs = manifest["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 3);
+    for r in runs {
+        let ride = &r["key_figures"]["ride"];
+        assert_eq!(ride["limit_mg"], 20.0);
+        let p = ride["p_exceed"].as_f64().unwrap();
+        let ci = ride["p_exceed_ci95"].as_array().unwrap();
+        assert!(ci[0].as_f64().unwrap() <= p && p <= ci[1].as_f64().unwrap());
+        assert!(ride["max_pkpk_p5"].as_f64() <= ride["max_pkpk_p95"].as_f64());
+    }
+    let svg = std::fs::read_to_string(out.join("exceedance-vs-motion-speed.svg")).unwrap();
+    assert!(
+        svg.contains("P(max pk-pk &gt; 20 mg) against motion.speed")
+            || svg.contains("P(max pk-pk > 20 mg) against motion.speed"),
+        "{}",
+        &svg[..svg.len().min(2000)]
+    );
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        summary.contains("![exceedance-vs-motion-speed.svg]"),
+        "{summary}"
+    );
+    assert!(summary.contains("max pk-pk P50 [P5, P95] (mg)") && summary.contains("(> 20 mg)"));
+}

@@ -104,7 +104,10 @@ fn foxglove_layout_paths_exist() {
             }
         }
         if let Some(t) = panel["topicPath"].as_str() {
-            paths.push(format!("{t}.instants"));
+            assert!(
+                elevib::record::TOPICS.iter().any(|x| x.topic == t),
+                "{id}: {t}"
+            );
         }
         assert!(
             layout["layout"].to_string().contains(id.as_str()),
@@ -114,7 +117,8 @@ fn foxglove_layout_paths_exist() {
     assert!(paths.len() >= 10);
     for path in paths {
         let (topic, field) = path.rsplit_once('.').unwrap();
-        let field = field.trim_end_matches("[:]");
+        // `deviation_mm[:]`, `first_order[0]`: the field before the index
+        let field = field.split('[').next().unwrap();
         let t = elevib::record::TOPICS
             .iter()
             .find(|t| t.topic == topic)
