@@ -115,19 +115,23 @@ impl Filter {
     }
 
     /// The filtered signal, zero initial state (transposed direct form II).
+    /// All sections advance in one pass: their recurrences are independent
+    /// chains the processor overlaps, where one pass per section would wait
+    /// on each chain in turn.
     pub fn apply(&self, x: &[f64]) -> Vec<f64> {
-        let mut y = x.to_vec();
-        for q in &self.sections {
-            let (mut z1, mut z2) = (0.0, 0.0);
-            for v in y.iter_mut() {
-                let input = *v;
-                let out = q.b[0] * input + z1;
-                z1 = q.b[1] * input - q.a[0] * out + z2;
-                z2 = q.b[2] * input - q.a[1] * out;
-                *v = out;
-            }
-        }
-        y
+        let mut state = vec![(0.0f64, 0.0f64); self.sections.len()];
+        x.iter()
+            .map(|&input| {
+                let mut v = input;
+                for (q, (z1, z2)) in self.sections.iter().zip(state.iter_mut()) {
+                    let out = q.b[0] * v + *z1;
+                    *z1 = q.b[1] * v - q.a[0] * out + *z2;
+                    *z2 = q.b[2] * v - q.a[1] * out;
+                    v = out;
+                }
+                v
+            })
+            .collect()
     }
 }
 
