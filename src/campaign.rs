@@ -507,6 +507,10 @@ pub struct ManifestRun {
     /// The run's mean and SD histories are kept out of the manifest; the
     /// summary plots read them from the run files.
     pub file_bytes: u64,
+    /// Position of the run in the campaign (merged shards are put back in
+    /// this order).
+    #[serde(default)]
+    pub order: usize,
 }
 
 /// A run that failed.
@@ -536,8 +540,8 @@ impl Manifest {
         }
     }
 
-    /// Merge shard manifests: runs by name (sorted), failures dropped where
-    /// another shard has the run.
+    /// Merge shard manifests: runs in the campaign's order, failures
+    /// dropped where another shard has the run.
     pub fn merge(parts: Vec<Manifest>) -> Manifest {
         let mut runs: BTreeMap<String, ManifestRun> = BTreeMap::new();
         let mut failures: BTreeMap<String, ManifestFailure> = BTreeMap::new();
@@ -558,11 +562,13 @@ impl Manifest {
             }
         }
         failures.retain(|name, _| !runs.contains_key(name));
+        let mut runs: Vec<ManifestRun> = runs.into_values().collect();
+        runs.sort_by_key(|r| r.order);
         Manifest {
             campaign,
             elevib_version: crate::VERSION.to_string(),
             shard: None,
-            runs: runs.into_values().collect(),
+            runs,
             failures: failures.into_values().collect(),
             studies,
         }

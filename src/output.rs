@@ -234,17 +234,37 @@ pub fn create_atomically<E: Into<BoxError>>(
     replace: Replace,
     fill: impl FnOnce(&mut BufWriter<File>) -> Result<(), E>,
 ) -> Result<(), OutputError> {
+    prepare(path, folder_of(path), replace, fill)?.commit()
+}
+
+/// A finished temporary waiting to be renamed to its path: outputs that
+/// must appear together are all prepared, then all committed. Dropped
+/// without a commit, the temporary is removed.
+pub struct Prepared {
+    tmp: tempfile::TempPath,
+    path: PathBuf,
+    replace: Replace,
+    _owned: Owned,
+}
+
+/// Write `path`'s content into a temporary in `staging` (a folder on the
+/// same file system; `path`'s own folder unless that does not exist yet).
+pub fn prepare<E: Into<BoxError>>(
+    path: &Path,
+    staging: &Path,
+    replace: Replace,
+    fill: impl FnOnce(&mut BufWriter<File>) -> Result<(), E>,
+) -> Result<Prepared, OutputError> {
     check_target(path, replace)?;
-    let dir = folder_of(path);
     let tmp = tempfile::Builder::new()
         .prefix(&format!("{PREFIX}{}-{}-", host_name(), std::process::id()))
         .suffix(SUFFIX)
         .rand_bytes(8)
-        .tempfile_in(dir)
-        .map_err(io_error("create a temporary file in", dir))?;
+        .tempfile_in(staging)
+        .map_err(io_error("create a temporary file in", staging))?;
     let (file, tmp_path) = tmp.into_parts();
     register(&tmp_path);
-    let _owned = Owned(tmp_path.to_path_buf());
+    let owned = Owned(tmp_path.to_path_buf());
     // Temporary files are created 0600; a finished output is an ordinary file.
     #[cfg(unix)]
     {
@@ -258,22 +278,38 @@ pub fn create_atomically<E: Into<BoxError>>(
         .into_inner()
         .map_err(|e| io_error("write", path)(e.into_error()))?;
     file.sync_all().map_err(io_error("write", path))?;
-    hold_for_kill_tests(&tmp_path);
-    match replace {
-        Replace::Allowed => tmp_path
-            .persist(path)
-            .map_err(|e| io_error("rename the finished file to", path)(e.error))?,
-        Replace::Never => tmp_path.persist_noclobber(path).map_err(|e| {
-            if path.exists() {
-                OutputError::AppearedMeanwhile {
-                    path: path.display().to_string(),
+    Ok(Prepared {
+        tmp: tmp_path,
+        path: path.to_path_buf(),
+        replace,
+        _owned: owned,
+    })
+}
+
+impl Prepared {
+    /// Rename the temporary to its path.
+    pub fn commit(self) -> Result<(), OutputError> {
+        let Prepared {
+            tmp, path, replace, ..
+        } = self;
+        let path = path.as_path();
+        hold_for_kill_tests(&tmp);
+        match replace {
+            Replace::Allowed => tmp
+                .persist(path)
+                .map_err(|e| io_error("rename the finished file to", path)(e.error))?,
+            Replace::Never => tmp.persist_noclobber(path).map_err(|e| {
+                if path.exists() {
+                    OutputError::AppearedMeanwhile {
+                        path: path.display().to_string(),
+                    }
+                } else {
+                    io_error("rename the finished file to", path)(e.error)
                 }
-            } else {
-                io_error("rename the finished file to", path)(e.error)
-            }
-        })?,
+            })?,
+        }
+        Ok(())
     }
-    Ok(())
 }
 
 /// Write `bytes` to `path` through a temporary file renamed when complete.
@@ -309,8 +345,15 @@ pub struct FolderLock {
 }
 
 impl FolderLock {
+    /// The folder's lock (`.elevib.lock`).
     pub fn acquire(dir: &Path) -> Result<Self, OutputError> {
-        let path = dir.join(LOCK_NAME);
+        Self::acquire_named(dir, LOCK_NAME)
+    }
+
+    /// A lock of its own name in the folder: shards of one campaign share
+    /// its folder and write disjoint files, so each takes its own.
+    pub fn acquire_named(dir: &Path, name: &str) -> Result<Self, OutputError> {
+        let path = dir.join(name);
         let mine = format!("{} {}\n", std::process::id(), host_name());
         let mut took_over_from = None;
         for _ in 0..3 {
@@ -329,7 +372,12 @@ impl FolderLock {
                     });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let text = std::fs::read_to_string(&path).unwrap_or_default();
+                    let mut text = std::fs::read_to_string(&path).unwrap_or_default();
+                    if text.is_empty() {
+                        // its owner is between creating and writing it
+                        std::thread::sleep(std::time::Duration::from_millis(50));
+                        text = std::fs::read_to_string(&path).unwrap_or_default();
+                    }
                     let mut words = text.split_whitespace();
                     let pid: u32 = words.next().and_then(|p| p.parse().ok()).unwrap_or(0);
                     let host = words.next().unwrap_or("").to_string();

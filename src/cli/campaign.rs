@@ -115,6 +115,7 @@ fn execute(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun> 
         key_figures: KeyFigures::of(&report),
         wall_time_s: start.elapsed().as_secs_f64(),
         file_bytes: bytes.len() as u64,
+        order: 0,
     })
 }
 
@@ -222,7 +223,13 @@ fn run_campaign(args: &CampaignArgs) -> Result<()> {
         file.name.clone()
     };
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let lock = elevib::output::FolderLock::acquire(dir)?;
+    let lock = match shard {
+        None => elevib::output::FolderLock::acquire(dir)?,
+        Some(s) => elevib::output::FolderLock::acquire_named(
+            dir,
+            &format!(".elevib-shard-{}-of-{}.lock", s.index, s.count),
+        )?,
+    };
     if let Some(pid) = lock.took_over_from {
         eprintln!(
             "took over {}'s lock from elevib process {pid}, which is no longer running",
@@ -234,11 +241,11 @@ fn run_campaign(args: &CampaignArgs) -> Result<()> {
     let previous: Option<Manifest> = std::fs::read(&manifest_path)
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok());
-    let selected: Vec<&PlannedRun> = runs
+    // (position in the campaign, run): merged shards keep the campaign's order
+    let selected: Vec<(usize, &PlannedRun)> = runs
         .iter()
         .enumerate()
         .filter(|(k, _)| shard.is_none_or(|s| s.selects(*k)))
-        .map(|(_, r)| r)
         .collect();
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
         indicatif::ProgressBar::hidden()
@@ -273,11 +280,12 @@ fn run_campaign(args: &CampaignArgs) -> Result<()> {
         selected
             .par_iter()
             .enumerate()
-            .map(|(index, run)| {
+            .map(|(index, &(order, run))| {
                 let outcome = match resumable(previous.as_ref(), run, dir) {
                     Some(done) => Ok((done, true)),
                     None => execute_guarded(run, &campaign, dir).map(|r| (r, false)),
-                };
+                }
+                .map(|(r, resumed)| (ManifestRun { order, ..r }, resumed));
                 bar.inc(1);
                 let (entry, resumed) = match outcome {
                     Ok((r, resumed)) => (Ok(r), Some(resumed)),

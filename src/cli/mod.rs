@@ -35,6 +35,8 @@ pub enum Command {
     Analyse(analyse::AnalyseArgs),
     /// Run a campaign of variants (parallel, shardable, resumable), or merge shards.
     Campaign(campaign::CampaignArgs),
+    /// List every scenario path (for --set and scenario files) with its type, unit, default and range.
+    Paths,
 }
 
 /// The scenario a command runs: defaults, then a file, then overrides.
@@ -96,26 +98,59 @@ pub fn run_and_record(
     for path in mcap.iter().copied().chain(out.report.as_deref()) {
         check_overwrite(path, out.force)?;
     }
-    let samples = model.scenario.montecarlo.samples as u64;
-    let bar = out.progress(samples, "Monte Carlo");
+    if let Some(dir) = &out.plot {
+        check_plot_folder(dir)?;
+    }
+    let total = model.scenario.montecarlo.samples
+        + match model.scenario.stats.mode {
+            elevib::config::StatsMode::Process => model.scenario.ride.samples,
+            elevib::config::StatsMode::Realization => 0,
+        };
+    let bar = out.progress(total as u64, "sampling");
     let (result, report) = elevib::report::run(model, &|done| bar.set_position(done as u64))?;
     bar.finish_and_clear();
+    // Every output is written to a temporary first and all are renamed at
+    // the end: they appear together or not at all.
+    let replace = elevib::output::Replace::from_force(out.force);
+    let mut staged = Vec::new();
     if let Some(path) = mcap {
-        create_atomically(path, out.force, |w| {
-            elevib::record::writer::write_run(w, model, &result, &report, &record)
-                .with_context(|| format!("cannot record the run to {}", path.display()))?;
-            Ok(())
-        })?;
+        clear_stale_partials(folder_of(path));
+        staged.push(elevib::output::prepare(
+            path,
+            folder_of(path),
+            replace,
+            |w| {
+                elevib::record::writer::write_run(w, model, &result, &report, &record)
+                    .with_context(|| format!("cannot record the run to {}", path.display()))
+                    .map(|_| ())
+                    .map_err(|e| std::io::Error::other(error_chain(&e)))
+            },
+        )?);
     }
     if let Some(path) = &out.report {
         let json = serde_json::to_vec_pretty(&report).context("cannot encode the report")?;
-        write_atomically(path, out.force, &json)?;
+        staged.push(elevib::output::prepare(
+            path,
+            folder_of(path),
+            replace,
+            |w| w.write_all(&json),
+        )?);
     }
     if let Some(dir) = &out.plot {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        // staged beside the folder, which is created only when all is ready
+        let staging = folder_of(dir);
         for (name, svg) in elevib::plot::all(model, &report)? {
-            write_atomically(&dir.join(name), true, svg.as_bytes())?;
+            staged.push(elevib::output::prepare(
+                &dir.join(name),
+                staging,
+                elevib::output::Replace::Allowed,
+                |w| w.write_all(svg.as_bytes()),
+            )?);
         }
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    for file in staged {
+        file.commit()?;
     }
     Ok(report)
 }
@@ -135,6 +170,26 @@ impl OutputArgs {
         bar.set_message(what.to_string());
         bar
     }
+}
+
+/// A plot folder can be written: it is a folder or does not exist yet, in
+/// a folder that does.
+pub fn check_plot_folder(dir: &Path) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        anyhow::bail!(
+            "cannot write plots into {}: it is a file, not a folder",
+            dir.display()
+        );
+    }
+    let parent = folder_of(dir);
+    if !parent.is_dir() {
+        anyhow::bail!(
+            "cannot write plots into {}: the folder {} does not exist",
+            dir.display(),
+            parent.display()
+        );
+    }
+    Ok(())
 }
 
 /// Refuse to replace an existing file unless asked to.
@@ -219,6 +274,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Import(args) => import::run(args),
         Command::Analyse(args) => analyse::run(args),
         Command::Campaign(args) => campaign::run(args),
+        Command::Paths => {
+            print!("{}", elevib::config::paths::table());
+            Ok(())
+        }
     }
 }
 

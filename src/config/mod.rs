@@ -5,6 +5,7 @@
 //! validation pass after which nothing downstream re-checks its inputs.
 //! The dotted paths (`car.m`, `random.l1.cv`, …) are a public interface.
 
+pub mod paths;
 mod ride;
 
 pub use ride::{
@@ -33,6 +34,15 @@ pub enum ConfigError {
         source_name: String,
         path: String,
         message: String,
+    },
+    /// A value of the wrong kind at a known path, in the path's own words.
+    #[error("{prefix}{path} expects {expects}, got '{got}'")]
+    Type {
+        /// "FILE: " for a scenario file, "" for --set (the user typed the path).
+        prefix: String,
+        path: String,
+        expects: String,
+        got: String,
     },
     /// An override names a key the scenario does not have.
     #[error("unknown key `{path}`{hint}")]
@@ -586,14 +596,38 @@ impl Scenario {
         Self::from_value(value, source_name)
     }
 
-    /// Build a scenario from a JSON value, naming the path of any misfit.
+    /// Build a scenario from a JSON value, naming the path of any misfit:
+    /// a value of the wrong kind at a known path in that path's words
+    /// ("motion.speed expects a number in m/s (> 0), got 'abc'").
     pub fn from_value(value: Value, source_name: &str) -> Result<Self, ConfigError> {
+        let tree = value.clone();
         serde_path_to_error::deserialize(value).map_err(|e| {
             let path = e.path().to_string();
-            ConfigError::Shape {
-                source_name: source_name.to_string(),
-                path,
-                message: serde_message(&e.into_inner().to_string()),
+            let message = e.into_inner().to_string();
+            let misfit = [
+                "invalid type",
+                "unknown variant",
+                "invalid value",
+                "expected",
+            ]
+            .iter()
+            .any(|m| message.contains(m));
+            match (paths::find(&path), paths::value_at(&tree, &path)) {
+                (Some(spec), Some(got)) if misfit => ConfigError::Type {
+                    prefix: if source_name == "--set" {
+                        String::new()
+                    } else {
+                        format!("{source_name}: ")
+                    },
+                    path,
+                    expects: spec.expects(),
+                    got: paths::shown(got),
+                },
+                _ => ConfigError::Shape {
+                    source_name: source_name.to_string(),
+                    path,
+                    message: serde_message(&message),
+                },
             }
         })
     }
@@ -629,14 +663,8 @@ impl Scenario {
 
     /// Check every value against its physical and numerical range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let car = &self.car;
-        positive("car.m", car.m)?;
-        positive("car.J", car.j)?;
-        positive("car.k", car.k)?;
-        non_negative("car.c", car.c)?;
-        positive("car.l1", car.l1)?;
-        positive("car.l2", car.l2)?;
-        finite("car.observation_height", car.observation_height)?;
+        // every plain range of the path table; what depends on other paths follows
+        self.check_table_ranges()?;
 
         for (name, param) in PARAMETER_NAMES.iter().zip(self.random.by_index()) {
             let path = format!("random.{name}.cv");
@@ -654,27 +682,7 @@ impl Scenario {
             }
         }
 
-        let shoe = &self.shoe;
-        positive("shoe.L", shoe.width)?;
-        positive("shoe.R", shoe.radius)?;
-        positive("shoe.d", shoe.d)?;
-        positive("shoe.E", shoe.modulus)?;
-        positive("shoe.k", shoe.k)?;
-
-        if !(0.0..0.5).contains(&shoe.mu) {
-            return Err(range(
-                "shoe.mu",
-                shoe.mu,
-                "Poisson's ratio must be in [0, 0.5)",
-            ));
-        }
-        if let Some(z) = shoe.linear_fit_max_mm {
-            positive("shoe.linear_fit_max_mm", z)?;
-        }
-
         let rail = &self.rail;
-        positive("rail.length", rail.length)?;
-        finite("rail.first_joint", rail.first_joint)?;
         positive("rail.pulse.width", rail.pulse.width)?;
         if rail.pulse.width > rail.length {
             return Err(range(
@@ -686,19 +694,8 @@ impl Scenario {
                 ),
             ));
         }
-        finite("rail.pulse.amplitude_mm", rail.pulse.amplitude_mm)?;
-        non_negative("rail.noise_sd_mm", rail.noise_sd_mm)?;
-        positive("rail.grid", rail.grid)?;
-        non_negative("rail.scale", rail.scale)?;
 
         let motion = &self.motion;
-        positive("motion.speed", motion.speed)?;
-        finite("motion.start", motion.start)?;
-        positive("motion.duration", motion.duration)?;
-        positive("motion.acceleration", motion.acceleration)?;
-        if let Some(j) = motion.jerk {
-            positive("motion.jerk", j)?;
-        }
         if motion.profile == MotionProfileKind::Trapezoid {
             let ramp =
                 crate::model::motion::ramp_time(motion.speed, motion.acceleration, motion.jerk);
@@ -936,14 +933,6 @@ fn range(path: &str, value: f64, requirement: &str) -> ConfigError {
     }
 }
 
-fn finite(path: &str, value: f64) -> Result<(), ConfigError> {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(range(path, value, "must be a finite number"))
-    }
-}
-
 fn positive(path: &str, value: f64) -> Result<(), ConfigError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
@@ -1086,16 +1075,13 @@ mod tests {
             .with_overrides(&["car.m=heavy"])
             .unwrap_err()
             .to_string();
-        assert!(
-            e.contains("car.m") && e.contains("expected a number") && !e.contains("f64"),
-            "{e}"
-        );
+        assert_eq!(e, "car.m expects a number in kg (> 0), got 'heavy'");
         let e = Scenario::from_json(r#"{"pce": {"order": "three"}}"#, "f.json")
             .unwrap_err()
             .to_string();
-        assert!(
-            e.contains("pce.order") && e.contains("expected a whole number ≥ 0"),
-            "{e}"
+        assert_eq!(
+            e,
+            "f.json: pce.order expects a whole number 0 to 10, or auto, got 'three'"
         );
         // a huge value is echoed as a line, not a page
         let long = format!("car.m={}", "9".repeat(40_000) + "x");

@@ -212,3 +212,50 @@ fn a_failing_run_is_reported_and_the_others_go_on() {
     assert_eq!(m["failures"][0]["name"], "overflow");
     assert!(d.join("out/ok2.mcap").exists() && !d.join("out/overflow.mcap").exists());
 }
+
+/// Found on a real Slurm: array tasks share the campaign's folder, so two
+/// shards running at once must not refuse each other; and the merge keeps
+/// the campaign file's order, not the names'.
+#[test]
+fn concurrent_shards_share_a_folder_and_merge_in_campaign_order() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("c.json"),
+        r#"{"name": "order",
+            "base": {"motion": {"duration": 0.5}, "ride": {"samples": 100}},
+            "runs": [{"name": "zeta"}, {"name": "alpha", "set": {"rail.scale": 0.5}},
+                     {"name": "mu", "set": {"shoe.model": "linear"}}, {"name": "beta", "set": {"car.m": 900}}]}"#,
+    )
+    .unwrap();
+    let bin = env!("CARGO_BIN_EXE_elevib");
+    let shards: Vec<std::process::Child> = (0..2)
+        .map(|i| {
+            std::process::Command::new(bin)
+                .args(["campaign", "c.json", "-o", "out", "--quiet", "--shard"])
+                .arg(format!("{i}/2"))
+                .current_dir(dir.path())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for child in shards {
+        let o = child.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let o = elevib(&["campaign", "merge", "out"], dir.path());
+    assert!(o.status.success(), "{}", crate::util::stderr(&o));
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("out/manifest.json")).unwrap())
+            .unwrap();
+    let names: Vec<&str> = m["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["zeta", "alpha", "mu", "beta"]);
+    let summary = std::fs::read_to_string(dir.path().join("out/summary.md")).unwrap();
+    let at = |n: &str| summary.find(&format!("| {n} |")).unwrap();
+    assert!(at("zeta") < at("alpha") && at("alpha") < at("mu") && at("mu") < at("beta"));
+}

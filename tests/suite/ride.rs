@@ -237,6 +237,10 @@ fn window_averaged_indices_match_pick_freeze_on_the_model() {
             .sum();
         let estimate = v_i / variance;
         let from_coefficients = report.sensitivity.window_average.first_order[i];
+        eprintln!(
+            "{}: pick-freeze {estimate:.4}, coefficients {from_coefficients:.4}",
+            vars[i].name()
+        );
         assert!(
             (estimate - from_coefficients).abs() < 0.03,
             "{}: pick-freeze {estimate:.4} vs coefficients {from_coefficients:.4}",
@@ -356,6 +360,43 @@ fn a_window_without_two_half_cycles_is_an_error_not_nan() {
     );
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("(the figures are 0)"), "{}", stdout(&o));
+}
+
+#[test]
+fn analyse_gives_the_ride_verdict_of_a_recorded_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(
+        &[
+            "simulate",
+            "-o",
+            "run.mcap",
+            "--set",
+            "motion.duration=2",
+            "--quiet",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = elevib(
+        &["analyse", "run.mcap", "-o", "again.mcap", "--quiet"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (first, again) = (
+        stdout(&o),
+        stdout(&elevib(
+            &["simulate", "--no-record", "--set", "motion.duration=2"],
+            dir.path(),
+        )),
+    );
+    let ride = |s: &str| {
+        s.lines()
+            .filter(|l| l.contains("pk-pk"))
+            .map(str::to_string)
+            .collect::<Vec<_>>()
+    };
+    assert!(!ride(&first).is_empty(), "{first}");
+    assert_eq!(ride(&first), ride(&again));
 }
 
 #[test]
