@@ -766,9 +766,9 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
     let _ = writeln!(s, "# Campaign `{}`\n", m.campaign);
     let _ = writeln!(
         s,
-        "elevib {}; {} run(s), {} failed.\n",
+        "elevib {}; {}, {} failed.\n",
         m.elevib_version,
-        m.runs.len(),
+        crate::text::plural(m.runs.len(), "run", "runs"),
         m.failures.len()
     );
     let _ = writeln!(

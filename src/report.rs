@@ -40,6 +40,40 @@ pub struct Report {
     pub ride: RideQuality,
     /// Sobol indices per step, averaged over the ride window, of the ride figures.
     pub sensitivity: Sensitivity,
+    /// What to watch in this run's numbers (e.g. a step too coarse for the car's modes).
+    pub warnings: Vec<String>,
+}
+
+/// Steps per period of the car's fastest mode below which a run warns:
+/// Wilson-θ's period error is ≈ 1 % at 20 steps a period.
+pub const MIN_STEPS_PER_PERIOD: f64 = 20.0;
+
+/// `x` rounded down to two significant figures, as text (0.04653 → "0.046").
+fn two_figures_down(x: f64) -> String {
+    let decimals = (1.0 - x.log10().floor()).max(0.0) as usize;
+    let scale = 10f64.powi(decimals as i32);
+    format!("{:.*}", decimals, (x * scale).floor() / scale)
+}
+
+/// The warnings of a run's inputs.
+fn input_warnings(model: &Model) -> Vec<String> {
+    let f = model.car.natural_frequencies_hz();
+    let fastest = f[0].max(f[1]);
+    let dt = model.scenario.solver.dt;
+    let per_period = 1.0 / (fastest * dt);
+    let mut out = Vec::new();
+    if per_period < MIN_STEPS_PER_PERIOD {
+        out.push(format!(
+            "solver.dt = {} s is {:.1} steps per period of the car's {:.3} Hz mode; below {} \
+             the integration's phase error grows (lower solver.dt to {} s or less)",
+            crate::text::num(dt),
+            per_period,
+            fastest,
+            MIN_STEPS_PER_PERIOD,
+            two_figures_down(1.0 / (fastest * MIN_STEPS_PER_PERIOD))
+        ));
+    }
+    out
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -257,6 +291,7 @@ impl Report {
                 .expect("every expansion path reports its solver"),
             ride: verdict.ride,
             sensitivity: verdict.sensitivity,
+            warnings: input_warnings(model),
         }
     }
 
@@ -380,11 +415,11 @@ impl Report {
             .collect();
         let _ = writeln!(
             out,
-            "elevib {} — {} mode, {} shoe, {} random variable(s): {}",
+            "elevib {} — {} mode, {} shoe, {}: {}",
             self.elevib_version,
             value_name(&s.stats.mode),
             value_name(&s.shoe.model),
-            vars.len(),
+            crate::text::plural(vars.len(), "random variable", "random variables"),
             if vars.is_empty() {
                 "none".to_string()
             } else {
@@ -393,10 +428,10 @@ impl Report {
         );
         let _ = writeln!(
             out,
-            "basis {} order {} ({} terms), natural frequencies {:.4} / {:.4} Hz, k_lin {:.0} N/m over {:.4} mm",
+            "basis {} order {} ({}), natural frequencies {:.4} / {:.4} Hz, k_lin {:.0} N/m over {:.4} mm",
             self.basis.kind,
             self.basis.order,
-            self.basis.terms,
+            crate::text::plural(self.basis.terms, "term", "terms"),
             self.natural_frequencies_hz[0],
             self.natural_frequencies_hz[1],
             self.shoe.k_lin,
@@ -450,6 +485,9 @@ impl Report {
             }
         );
         if let Some(w) = &e.warning {
+            let _ = writeln!(out, "warning: {w}");
+        }
+        for w in &self.warnings {
             let _ = writeln!(out, "warning: {w}");
         }
         if let Some(c) = self.noise_chaos_capture {

@@ -321,9 +321,9 @@ fn run_campaign(args: &CampaignArgs) -> Result<()> {
         write_summary(&manifest, dir)?;
     }
     println!(
-        "campaign `{campaign}`{}: {} run, {skipped} already done, {} failed; manifest {}",
+        "campaign `{campaign}`{}: {}, {skipped} already done, {} failed; manifest {}",
         shard.map(|s| format!(" shard {s}")).unwrap_or_default(),
-        ran,
+        elevib::text::plural(ran, "run", "runs"),
         manifest.failures.len(),
         manifest_path.display()
     );
@@ -476,13 +476,17 @@ fn merge(dirs: &[PathBuf]) -> Result<()> {
     )?;
     write_summary(&merged, target)?;
     println!(
-        "merged {n} shards: {} runs, {} failed, into {}",
-        merged.runs.len(),
+        "merged {}: {}, {} failed, into {}",
+        elevib::text::plural(n, "shard", "shards"),
+        elevib::text::plural(merged.runs.len(), "run", "runs"),
         merged.failures.len(),
         target.join("manifest.json").display()
     );
     if !merged.failures.is_empty() {
-        bail!("{} runs failed", merged.failures.len());
+        bail!(
+            "{} failed",
+            elevib::text::plural(merged.failures.len(), "run", "runs")
+        );
     }
     Ok(())
 }

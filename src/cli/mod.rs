@@ -83,7 +83,7 @@ pub struct OutputArgs {
     #[arg(long)]
     pub force: bool,
     /// Keep every N-th step on the per-step channels (and the last step).
-    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = at_least_one)]
     pub record_every: u64,
 }
 
@@ -169,6 +169,17 @@ impl OutputArgs {
         );
         bar.set_message(what.to_string());
         bar
+    }
+}
+
+/// `--record-every`: a whole number ≥ 1, said in words.
+fn at_least_one(text: &str) -> Result<u64, String> {
+    match text.parse::<u64>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!(
+            "must be a whole number ≥ 1 (1 keeps every step), got '{}'",
+            elevib::text::clip(text)
+        )),
     }
 }
 

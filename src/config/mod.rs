@@ -734,6 +734,30 @@ impl Scenario {
             ));
         }
         let steps = (motion.duration / solver.dt).round();
+        // a dt that does not divide the run would end it a fraction of a
+        // step late (and ask the rail for heights beyond it)
+        if (steps * solver.dt - motion.duration).abs() > 1e-9 * motion.duration
+            && steps <= MAX_STEPS as f64
+        {
+            let whole = (motion.duration / solver.dt).floor().max(1.0);
+            return Err(range(
+                "solver.dt",
+                solver.dt,
+                &format!(
+                    "does not divide motion.duration = {} s into whole steps ({:.2} of them); \
+                     use solver.dt = {}{} or motion.duration = {} s ({} steps)",
+                    num(motion.duration),
+                    motion.duration / solver.dt,
+                    num(dividing_dt(motion.duration, solver.dt)),
+                    format_args!(
+                        " ({} steps)",
+                        num((motion.duration / dividing_dt(motion.duration, solver.dt)).round())
+                    ),
+                    num(whole * solver.dt),
+                    num(whole),
+                ),
+            ));
+        }
         if steps > MAX_STEPS as f64 {
             return Err(range(
                 "solver.dt",
@@ -933,6 +957,23 @@ fn range(path: &str, value: f64, requirement: &str) -> ConfigError {
     }
 }
 
+/// The largest "round" step (1, 2, 2.5 or 5 × 10^k) at most `dt` that
+/// divides `duration` into whole steps.
+fn dividing_dt(duration: f64, dt: f64) -> f64 {
+    let mut k = dt.log10().floor() as i32 + 1;
+    for _ in 0..12 {
+        for m in [5.0, 2.5, 2.0, 1.0] {
+            let c = m * 10f64.powi(k);
+            let n = (duration / c).round();
+            if c <= dt && n >= 1.0 && (n * c - duration).abs() <= 1e-9 * duration {
+                return c;
+            }
+        }
+        k -= 1;
+    }
+    duration / (duration / dt).ceil()
+}
+
 fn positive(path: &str, value: f64) -> Result<(), ConfigError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
@@ -1081,7 +1122,7 @@ mod tests {
             .to_string();
         assert_eq!(
             e,
-            "f.json: pce.order expects a whole number 0 to 10, or auto, got 'three'"
+            "f.json: pce.order expects a whole number or auto (0 to 10), got 'three'"
         );
         // a huge value is echoed as a line, not a page
         let long = format!("car.m={}", "9".repeat(40_000) + "x");

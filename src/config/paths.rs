@@ -241,9 +241,9 @@ const RAIL_MOTION_SOLVER: [PathSpec; 19] = [
 const EXPANSION_AND_SAMPLING: [PathSpec; 14] = [
     spec(
         "pce.order",
-        Kind::Other("a whole number 0 to 10, or auto"),
+        Kind::Other("a whole number or auto"),
         "",
-        Bound::Checked("0 to 10, or auto"),
+        Bound::Checked("0 to 10"),
     ),
     spec("pce.basis", Kind::Choice(&["tensor", "total"]), "", Finite),
     spec(

@@ -35,13 +35,14 @@ pub const MIN_PICK_FREEZE_ROWS: usize = 100;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RideError {
     #[error(
-        "ride.window [{t0}, {t1}] s holds {found} complete half-cycle(s) of the {signal} \
+        "ride.window [{t0}, {t1}] s holds {found} of the {signal} \
          acceleration at the mean parameters; a peak-to-peak value needs two: widen ride.window"
     )]
     NoHalfCycles {
         t0: String,
         t1: String,
-        found: usize,
+        /// "1 complete half-cycle", "0 complete half-cycles".
+        found: String,
         signal: &'static str,
     },
 }
@@ -256,7 +257,11 @@ impl RideContext {
                 let error = RideError::NoHalfCycles {
                     t0: crate::text::num(self.window[0]),
                     t1: crate::text::num(self.window[1]),
-                    found: peaks.len(),
+                    found: crate::text::plural(
+                        peaks.len(),
+                        "complete half-cycle",
+                        "complete half-cycles",
+                    ),
                     signal,
                 };
                 if self.explicit_window {

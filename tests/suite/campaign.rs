@@ -87,7 +87,7 @@ fn shards_together_equal_one_unsharded_run_and_resume_skips_done_runs() {
     // resume: nothing to do; a damaged file is re-run
     let o = elevib(&["campaign", "c.json", "-o", "whole", "-q"], d);
     let out = String::from_utf8_lossy(&o.stdout).to_string();
-    assert!(out.contains("0 run, 8 already done"), "{out}");
+    assert!(out.contains("0 runs, 8 already done"), "{out}");
     std::fs::write(
         d.join("whole/a_rail.scale-1_shoe.model-linear.mcap"),
         b"damaged",
@@ -104,7 +104,7 @@ fn shards_together_equal_one_unsharded_run_and_resume_skips_done_runs() {
     std::fs::write(d.join("c.json"), SMALL.replace("0.6", "0.5")).unwrap();
     let o = elevib(&["campaign", "c.json", "-o", "whole", "-q"], d);
     let out = String::from_utf8_lossy(&o.stdout).to_string();
-    assert!(out.contains("8 run, 0 already done"), "{out}");
+    assert!(out.contains("8 runs, 0 already done"), "{out}");
     // merging an incomplete set of shards is refused
     let o = elevib(&["campaign", "merge", "shard1"], d);
     assert_eq!(o.status.code(), Some(1));

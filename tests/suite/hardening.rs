@@ -470,7 +470,7 @@ fn a_killed_campaign_resumes_from_its_manifest_and_a_second_one_is_locked_out() 
     let o = elevib(&args, d);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
-        stdout(&o).contains("2 run, 1 already done"),
+        stdout(&o).contains("2 runs, 1 already done"),
         "{}",
         stdout(&o)
     );

@@ -2,6 +2,7 @@
 
 mod campaign;
 mod cli;
+mod everyday;
 mod expansion;
 mod hardening;
 mod record;
