@@ -26,6 +26,7 @@
 pub mod analyse;
 pub mod campaign;
 pub mod config;
+pub mod export;
 pub mod footprint;
 pub mod integrate;
 pub mod model;

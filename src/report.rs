@@ -48,6 +48,17 @@ pub struct Report {
 /// Wilson-θ's period error is ≈ 1 % at 20 steps a period.
 pub const MIN_STEPS_PER_PERIOD: f64 = 20.0;
 
+/// A time for a message: at most three decimals, no trailing zeros.
+fn short(x: f64) -> String {
+    let s = format!("{x:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s.is_empty() || s == "-" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}
+
 /// `x` rounded down to two significant figures, as text (0.04653 → "0.046").
 fn two_figures_down(x: f64) -> String {
     let decimals = (1.0 - x.log10().floor()).max(0.0) as usize;
@@ -312,8 +323,8 @@ impl Report {
         let _ = writeln!(
             out,
             "ride ({label}, window [{}, {}] s, limit {} mg on the max pk-pk):",
-            crate::text::num(r.window[0]),
-            crate::text::num(r.window[1]),
+            short(r.window[0]),
+            short(r.window[1]),
             crate::text::num(r.limit_mg)
         );
         let at = &r.at_mean_parameters;

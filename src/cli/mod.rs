@@ -2,6 +2,7 @@
 
 mod analyse;
 mod campaign;
+mod export;
 mod import;
 mod inspect;
 mod simulate;
@@ -35,6 +36,8 @@ pub enum Command {
     Analyse(analyse::AnalyseArgs),
     /// Run a campaign of variants (parallel, shardable, resumable), or merge shards.
     Campaign(campaign::CampaignArgs),
+    /// Write a recording's channels as CSV files (one per channel, units in the header).
+    Export(export::ExportArgs),
     /// List every scenario path (for --set and scenario files) with its type, unit, default and range.
     Paths,
 }
@@ -285,6 +288,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Import(args) => import::run(args),
         Command::Analyse(args) => analyse::run(args),
         Command::Campaign(args) => campaign::run(args),
+        Command::Export(args) => export::run(args),
         Command::Paths => {
             print!("{}", elevib::config::paths::table());
             Ok(())

@@ -330,6 +330,9 @@ pub struct MotionConfig {
     pub acceleration: f64,
     /// Trapezoid: jerk limit (m/s³); `null` = no limit.
     pub jerk: Option<f64>,
+    /// Distance the car travels (m); when set, `duration` follows from it
+    /// (constant speed: travel/speed; trapezoid: travel/speed + one ramp).
+    pub travel: Option<f64>,
 }
 
 impl Default for MotionConfig {
@@ -341,6 +344,7 @@ impl Default for MotionConfig {
             duration: 6.25,
             acceleration: 1.2,
             jerk: None,
+            travel: None,
         }
     }
 }
@@ -601,7 +605,7 @@ impl Scenario {
     /// ("motion.speed expects a number in m/s (> 0), got 'abc'").
     pub fn from_value(value: Value, source_name: &str) -> Result<Self, ConfigError> {
         let tree = value.clone();
-        serde_path_to_error::deserialize(value).map_err(|e| {
+        let scenario: Scenario = serde_path_to_error::deserialize(value).map_err(|e| {
             let path = e.path().to_string();
             let message = e.into_inner().to_string();
             let misfit = [
@@ -629,7 +633,8 @@ impl Scenario {
                     message: serde_message(&message),
                 },
             }
-        })
+        })?;
+        Ok(scenario.with_travel_resolved())
     }
 
     /// Apply `path=value` overrides in order. The value is read as JSON when
@@ -651,6 +656,28 @@ impl Scenario {
             *slot = parse_override_value(slot, text.trim());
         }
         Self::from_value(tree, "--set")
+    }
+
+    /// `motion.duration` from `motion.travel` when the travel is given.
+    fn with_travel_resolved(mut self) -> Self {
+        let m = &mut self.motion;
+        if let Some(travel) = m.travel {
+            let ramp = match m.profile {
+                MotionProfileKind::Constant => 0.0,
+                MotionProfileKind::Trapezoid => {
+                    crate::model::motion::ramp_time(m.speed, m.acceleration, m.jerk)
+                }
+            };
+            let duration = travel / m.speed + ramp;
+            // one the step divides (validation checks the rest)
+            let dt = self.solver.dt;
+            m.duration = if dt > 0.0 && duration.is_finite() {
+                (duration / dt).ceil() * dt
+            } else {
+                duration
+            };
+        }
+        self
     }
 
     /// Every leaf path of the scenario, dotted (the `--set` vocabulary).
@@ -705,7 +732,9 @@ impl Scenario {
                     motion.duration,
                     &format!(
                         "a trapezoid to {} m/s needs at least {:.4} s (two ramps of {:.4} s); \
-                         raise motion.duration or motion.acceleration, or lower motion.speed",
+                         raise motion.duration or motion.acceleration, lower motion.speed, \
+                         or give the distance instead (motion.travel in m) and the duration \
+                         follows from it",
                         num(motion.speed),
                         2.0 * ramp,
                         ramp

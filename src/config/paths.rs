@@ -186,7 +186,7 @@ const CAR_AND_SHOE: [PathSpec; 15] = [
     spec("shoe.linear_fit_max_mm", OptionalNumber, "mm", Positive),
 ];
 
-const RAIL_MOTION_SOLVER: [PathSpec; 19] = [
+const RAIL_MOTION_SOLVER: [PathSpec; 20] = [
     spec("rail.length", Number, "m", Positive),
     spec("rail.first_joint", Number, "m", Finite),
     spec(
@@ -212,6 +212,7 @@ const RAIL_MOTION_SOLVER: [PathSpec; 19] = [
     spec("motion.duration", Number, "s", Positive),
     spec("motion.acceleration", Number, "m/s²", Positive),
     spec("motion.jerk", OptionalNumber, "m/s³", Positive),
+    spec("motion.travel", OptionalNumber, "m", Positive),
     spec(
         "solver.method",
         Kind::Choice(&["wilson", "newmark"]),

@@ -174,6 +174,7 @@ mod tests {
             duration: 2.0 * ramp_time(8.0, 1.2, jerk) + 5.0,
             acceleration: 1.2,
             jerk,
+            travel: None,
         };
         let m = Motion::from_config(&cfg);
         (cfg, m)

@@ -52,7 +52,10 @@ fn bad_configuration_is_reported_and_nothing_is_written() {
         (&["--set", "car.m=-1"], &["car.m", "> 0"]),
         (&["--set", "car.mass=1"], &["unknown key `car.mass`"]),
         (&["--config", "bad.json"], &["bad.json", "line 2", "column"]),
-        (&["--set", "car.m=heavy"], &["car.m", "expected a number"]),
+        (
+            &["--set", "car.m=heavy"],
+            &["car.m expects a number in kg (> 0), got 'heavy'"],
+        ),
         (&["--set", "random.l1.cv=-0.1"], &["random.l1.cv"]),
         (
             &["--set", "random.l1.dist=cauchy"],

@@ -147,3 +147,134 @@ fn every_output_is_checked_before_any_work() {
     );
     assert!(!stderr(&o).contains(".partial"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_trapezoid_takes_its_travel_and_derives_the_duration() {
+    // the default duration is too short for a trapezoid to 8 m/s: the error
+    // says what would fit and that the travel can be given instead
+    fails_with(
+        &["simulate", "--set", "motion.profile=trapezoid"],
+        "a trapezoid to 8 m/s needs at least 13.3333 s (two ramps of 6.6667 s); raise \
+         motion.duration or motion.acceleration, lower motion.speed, or give the distance \
+         instead (motion.travel in m) and the duration follows from it",
+    );
+    let s = elevib::config::Scenario::default()
+        .with_overrides(&["motion.profile=trapezoid", "motion.travel=60"])
+        .unwrap();
+    s.validate().unwrap();
+    // 60 m at 8 m/s plus one ramp of 8/1.2 s, rounded up to a whole step
+    assert!((s.motion.duration - (60.0 / 8.0 + 8.0 / 1.2)).abs() <= s.solver.dt);
+    let motion = elevib::model::motion::Motion::from_config(&s.motion);
+    let end = motion.at(s.motion.duration).position;
+    assert!((end - 60.0).abs() < 8.0 * s.solver.dt, "{end}");
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(
+        &[
+            "simulate",
+            "--no-record",
+            "--set",
+            "motion.profile=trapezoid",
+            "--set",
+            "motion.travel=60",
+            "--set",
+            "ride.samples=100",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    // the cruise window is the constant-speed phase
+    assert!(
+        stdout(&o).contains("window [6.667, 7.5] s"),
+        "{}",
+        stdout(&o)
+    );
+}
+
+/// `export --csv` round trip: every CSV number is the MCAP message's f64,
+/// bit for bit; the rail profile is one row per sample.
+#[test]
+fn export_writes_every_channel_as_csv_bit_for_bit() {
+    use elevib::record::{RailProfileMsg, reader};
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(
+        &[
+            "simulate",
+            "-o",
+            "run.mcap",
+            "--quiet",
+            "--set",
+            "motion.duration=1",
+            "--set",
+            "montecarlo.samples=32",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = elevib(&["export", "run.mcap", "--csv", "csv"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let files = files_in(&dir.path().join("csv"));
+    for want in [
+        "response_acceleration.csv",
+        "montecarlo_acceleration.csv",
+        "rail_profile.csv",
+        "shoe_forces.csv",
+        "ride_quality.csv",
+        "sensitivity_sobol.csv",
+    ] {
+        assert!(files.contains(&want.to_string()), "{files:?}");
+    }
+    let bytes = std::fs::read(dir.path().join("run.mcap")).unwrap();
+    let rec = reader::read(&bytes).unwrap();
+    let mut csv = csv::Reader::from_path(dir.path().join("csv/response_acceleration.csv")).unwrap();
+    let header: Vec<String> = csv.headers().unwrap().iter().map(str::to_string).collect();
+    assert_eq!(header[0], "t (s)");
+    assert_eq!(header[1], "mean (m/s²)");
+    let messages: Vec<serde_json::Value> = rec
+        .topic_messages("/response/acceleration")
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect();
+    let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), messages.len());
+    for (row, msg) in rows.iter().zip(&messages) {
+        for (name, cell) in header.iter().zip(row.iter()) {
+            let field = name.split(' ').next().unwrap();
+            let want = msg[field].as_f64().unwrap();
+            let got: f64 = cell.parse().unwrap();
+            assert_eq!(got.to_bits(), want.to_bits(), "{field}: {cell} vs {want}");
+        }
+    }
+    let profile: RailProfileMsg =
+        serde_json::from_slice(&rec.topic_messages("/rail/profile").next().unwrap().data).unwrap();
+    let mut csv = csv::Reader::from_path(dir.path().join("csv/rail_profile.csv")).unwrap();
+    assert_eq!(
+        csv.headers().unwrap().iter().collect::<Vec<_>>()[..3],
+        ["index", "position_m (m)", "deviation_mm (mm)"]
+    );
+    let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), profile.position_m.len());
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!(
+            row[1].parse::<f64>().unwrap().to_bits(),
+            profile.position_m[i].to_bits()
+        );
+        assert_eq!(
+            row[2].parse::<f64>().unwrap().to_bits(),
+            profile.deviation_mm[i].to_bits()
+        );
+    }
+    // the same files again need --force
+    let o = elevib(&["export", "run.mcap", "--csv", "csv"], dir.path());
+    assert!(
+        !o.status.success() && stderr(&o).contains("pass --force"),
+        "{}",
+        stderr(&o)
+    );
+    // a damaged file is refused and nothing is written
+    let mut cut = bytes.clone();
+    cut.truncate(bytes.len() / 2);
+    std::fs::write(dir.path().join("cut.mcap"), cut).unwrap();
+    let o = elevib(&["export", "cut.mcap", "--csv", "cut"], dir.path());
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("cut.mcap: truncated"), "{}", stderr(&o));
+    assert!(!dir.path().join("cut").exists());
+}

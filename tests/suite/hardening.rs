@@ -554,7 +554,7 @@ fn messages_are_short_readable_and_say_each_thing_once() {
     let o = elevib(&["campaign", "c.json", "-o", "out"], d);
     let e = stderr(&o);
     assert!(
-        e.contains("car.m") && e.contains("expected a number"),
+        e.contains("car.m expects a number in kg (> 0), got 'heavy'"),
         "{e}"
     );
     said_once(&e);

@@ -320,7 +320,10 @@ fn ride_paths_are_validated_with_their_names() {
             "`ride.samples` = 99: must be between 100",
         ),
         ("ride.weighting=wk", "ride.weighting"),
-        ("ride.window=crusie", "expected \"cruise\" or [t0, t1] in s"),
+        (
+            "ride.window=crusie",
+            "ride.window expects cruise or [t0, t1] in s (inside [0, motion.duration]), got 'crusie'",
+        ),
     ] {
         let o = elevib(&["simulate", "--no-record", "--set", set], dir.path());
         assert!(!o.status.success(), "{set} was accepted");
