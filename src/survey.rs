@@ -42,7 +42,13 @@ pub struct SurveyFormat {
     pub position_column: String,
     pub deviation_column: String,
     pub units: DeviationUnit,
+    /// Take deviations beyond `PLAUSIBLE_DEVIATION_MM` as they are.
+    pub accept_large_deviations: bool,
 }
+
+/// Largest |deviation| (mm) of any real guide rail survey: beyond it the
+/// values are most likely in another unit (µm read as mm).
+pub const PLAUSIBLE_DEVIATION_MM: f64 = 20.0;
 
 impl Default for SurveyFormat {
     fn default() -> Self {
@@ -50,6 +56,7 @@ impl Default for SurveyFormat {
             position_column: "position_m".into(),
             deviation_column: "deviation_mm".into(),
             units: DeviationUnit::Mm,
+            accept_large_deviations: false,
         }
     }
 }
@@ -73,7 +80,29 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
         file: file.to_string(),
         message,
     };
+    let header_line = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'));
+    let Some(header_line) = header_line else {
+        return Err(file_err(
+            "empty: no header row and no data (a survey starts with a header row, e.g. \
+             `position_m,deviation_mm`)"
+                .into(),
+        ));
+    };
+    // a comma file, or a semicolon / tab one recognised by its header
+    let delimiter = if header_line.contains(',') {
+        b','
+    } else if header_line.contains(';') {
+        b';'
+    } else if header_line.contains('\t') {
+        b'\t'
+    } else {
+        b','
+    };
     let mut reader = csv::ReaderBuilder::new()
+        .delimiter(delimiter)
         .comment(Some(b'#'))
         .trim(csv::Trim::All)
         .flexible(false)
@@ -85,9 +114,15 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
     let find = |name: &str| {
         headers.iter().position(|h| h == name).ok_or_else(|| {
             file_err(format!(
-                "no column `{}`; the header has {} (choose with --position-column / --deviation-column)",
+                "no column `{}`; the header has {} (read with `{}` between columns; choose the \
+                 columns with --position-column / --deviation-column)",
                 clip(name),
-                clip(&format!("{:?}", headers.iter().collect::<Vec<_>>()))
+                clip(&format!("{:?}", headers.iter().collect::<Vec<_>>())),
+                match delimiter {
+                    b';' => "semicolons",
+                    b'\t' => "tabs",
+                    _ => "commas",
+                }
             ))
         })
     };
@@ -148,6 +183,20 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
                 });
             }
         }
+        if d.abs() > PLAUSIBLE_DEVIATION_MM && !format.accept_large_deviations {
+            return Err(SurveyError::Cell {
+                file: file.to_string(),
+                line,
+                column: format.deviation_column.clone(),
+                message: format!(
+                    "deviation {} mm is beyond any real rail (> {} mm); most likely the column \
+                     is in µm read as mm: pass --units um, or --accept-large-deviations to take \
+                     it as it is",
+                    num(d),
+                    num(PLAUSIBLE_DEVIATION_MM)
+                ),
+            });
+        }
         position_m.push(y);
         deviation_mm.push(d);
     }
@@ -184,6 +233,7 @@ mod tests {
             position_column: "h".into(),
             deviation_column: "dev".into(),
             units: DeviationUnit::Um,
+            accept_large_deviations: false,
         };
         let p = parse("dev,h\n100,0\n-50,2\n", "u.csv", &um).unwrap();
         assert_eq!(p.deviation_mm, [0.1, -0.05]);
@@ -213,5 +263,33 @@ mod tests {
         );
         let e = err("position_m,deviation_mm\n0,0\n1,1,7\n");
         assert!(e.contains("line 3") && e.contains("malformed"), "{e}");
+    }
+
+    #[test]
+    fn implausible_surveys_are_refused_with_the_likely_fix() {
+        assert_eq!(
+            err("# only a comment\n\n"),
+            "s.csv: empty: no header row and no data (a survey starts with a header row, e.g. \
+             `position_m,deviation_mm`)"
+        );
+        assert_eq!(
+            err("position_m,deviation_mm\n0,0\n1,150\n"),
+            "s.csv, line 3, column `deviation_mm`: deviation 150 mm is beyond any real rail \
+             (> 20 mm); most likely the column is in µm read as mm: pass --units um, or \
+             --accept-large-deviations to take it as it is"
+        );
+        let large = SurveyFormat {
+            accept_large_deviations: true,
+            ..SurveyFormat::default()
+        };
+        assert!(parse("position_m,deviation_mm\n0,0\n1,150\n", "s.csv", &large).is_ok());
+        // semicolons and tabs are recognised by the header
+        for sep in [";", "\t"] {
+            let text = format!("position_m{sep}deviation_mm\n0{sep}0.1\n1{sep}0.2\n");
+            let p = parse(&text, "s.csv", &SurveyFormat::default()).unwrap();
+            assert_eq!(p.deviation_mm, [0.1, 0.2]);
+        }
+        let e = err("position_m|deviation_mm\n0|0\n");
+        assert!(e.contains("read with `commas` between columns"), "{e}");
     }
 }

@@ -12,6 +12,15 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  elevib analyse run.mcap                         # replay a run: identical, and says so
+  elevib analyse survey.mcap -o survey-run.mcap   # the default car on a measured rail
+  elevib analyse run.mcap --no-record --set random.l1.cv=0.005
+  elevib analyse survey.mcap --print-config       # the scenario it would use
+
+The scenario is the file's recorded one (defaults for a survey), then
+--config's keys over it, then --set; the output says which and what part of
+the rail the run used.")]
 pub struct AnalyseArgs {
     /// A run file or an imported survey (MCAP).
     pub input: PathBuf,
@@ -28,6 +37,12 @@ pub struct AnalyseArgs {
     pub scenario: ScenarioArgs,
     #[command(flatten)]
     pub output: OutputArgs,
+    /// Print the scenario the re-run would use (JSON) and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    /// Do not write an MCAP file.
+    #[arg(long)]
+    pub no_record: bool,
 }
 
 /// The scenario of the re-run: the recorded one (defaults for a survey),
@@ -77,8 +92,16 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
     }
     let recorded = input.scenario.clone();
     let scenario = resolve(recorded.clone(), &args.scenario)?;
+    if args.print_config {
+        println!("{scenario}");
+        return Ok(());
+    }
     let model = Model::build(&scenario, Some(&input.rail))
         .with_context(|| format!("cannot run on the rail of {name}"))?;
+    println!(
+        "{}",
+        what_it_used(&name, recorded.is_some(), &args.scenario, &model)
+    );
     let mcap = args
         .mcap
         .clone()
@@ -96,7 +119,8 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
             ("input_sha256".to_string(), sha256_hex(&bytes)),
         ]),
     };
-    let report = run_and_record(&model, &args.output, Some(&mcap), record)?;
+    let target = (!args.no_record).then_some(mcap.as_path());
+    let report = run_and_record(&model, &args.output, target, record)?;
     print!("{}", report.summary_table());
     if !input.recorded.is_empty() {
         let c = compare(&input.recorded, &report);
@@ -122,8 +146,46 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
             print_side_by_side(&input.recorded, &report);
         }
     }
-    println!("recorded to {}", mcap.display());
+    if !args.no_record {
+        println!("recorded to {}", mcap.display());
+    }
     Ok(())
+}
+
+/// Where the scenario came from and which part of the rail the run used.
+fn what_it_used(name: &str, recorded: bool, args: &ScenarioArgs, model: &Model) -> String {
+    let mut source = vec![if recorded {
+        format!("the scenario recorded in {name} (/run/config)")
+    } else {
+        "the defaults (the file records no scenario)".to_string()
+    }];
+    if let Some(c) = &args.config {
+        source.push(format!("the keys of {}", c.display()));
+    }
+    if !args.overrides.is_empty() {
+        source.push(format!("--set {}", args.overrides.join(" ")));
+    }
+    let s = &model.scenario;
+    let motion = elevib::model::motion::Motion::from_config(&s.motion);
+    let (lo, hi) = motion.height_range(s.motion.duration);
+    let (reach_lo, reach_hi) = (lo - s.car.l2, hi + s.car.l1);
+    let (a, b) = model.rail.range();
+    let mut cropped = Vec::new();
+    if reach_lo > a {
+        cropped.push(format!("[{a:.3}, {reach_lo:.3}) m"));
+    }
+    if reach_hi < b {
+        cropped.push(format!("({reach_hi:.3}, {b:.3}] m"));
+    }
+    format!(
+        "scenario: {}\nrail: {name} covers [{a:.3}, {b:.3}] m; the shoes reach [{reach_lo:.3}, {reach_hi:.3}] m{}\n",
+        source.join(", then "),
+        if cropped.is_empty() {
+            String::new()
+        } else {
+            format!("; not used: {}", cropped.join(" and "))
+        }
+    )
 }
 
 /// Recorded and re-run mean and SD at the ten instants of the re-run.

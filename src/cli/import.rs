@@ -9,6 +9,13 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  elevib import samples/survey.csv -o survey.mcap
+  elevib import laser.csv -o survey.mcap --units um --position-column height --deviation-column dev
+  elevib analyse survey.mcap -o survey-run.mcap    # then run the car on it
+
+The CSV has a header row (commas; semicolons or tabs are recognised), `#`
+comment lines, positions in m increasing strictly.")]
 pub struct ImportArgs {
     /// Survey CSV with a header row (`#` lines are comments).
     pub survey: PathBuf,
@@ -21,9 +28,13 @@ pub struct ImportArgs {
     /// Column of the lateral deviation of the rail.
     #[arg(long, default_value = "deviation_mm")]
     pub deviation_column: String,
-    /// Unit of the deviation column.
+    /// Unit of the deviation column (um and µm are the same).
     #[arg(long, value_enum, default_value = "mm")]
     pub units: Units,
+    /// Take deviations beyond 20 mm as they are (beyond any real rail they
+    /// are refused: most likely µm read as mm).
+    #[arg(long)]
+    pub accept_large_deviations: bool,
     /// Overwrite the output if it exists.
     #[arg(long)]
     pub force: bool,
@@ -32,6 +43,7 @@ pub struct ImportArgs {
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum Units {
     Mm,
+    #[value(alias = "µm", alias = "μm")]
     Um,
     M,
 }
@@ -51,6 +63,7 @@ pub fn run(args: ImportArgs) -> Result<()> {
             Units::Um => DeviationUnit::Um,
             Units::M => DeviationUnit::M,
         },
+        accept_large_deviations: args.accept_large_deviations,
     };
     let profile = parse(&text, &name, &format)?;
     let (lo, hi) = profile.range();

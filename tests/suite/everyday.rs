@@ -278,3 +278,82 @@ fn export_writes_every_channel_as_csv_bit_for_bit() {
     assert!(stderr(&o).contains("cut.mcap: truncated"), "{}", stderr(&o));
     assert!(!dir.path().join("cut").exists());
 }
+
+#[test]
+fn import_takes_micrometres_by_either_spelling_and_refuses_implausible_rails() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("um.csv"),
+        "position_m;deviation_um\n0;150\n10;-200\n20;50\n",
+    )
+    .unwrap();
+    // µm read as mm: refused, with the fix
+    let o = elevib(
+        &[
+            "import",
+            "um.csv",
+            "-o",
+            "a.mcap",
+            "--deviation-column",
+            "deviation_um",
+        ],
+        dir.path(),
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("pass --units um"), "{}", stderr(&o));
+    for units in ["um", "µm"] {
+        let o = elevib(
+            &[
+                "import",
+                "um.csv",
+                "-o",
+                "a.mcap",
+                "--force",
+                "--deviation-column",
+                "deviation_um",
+                "--units",
+                units,
+            ],
+            dir.path(),
+        );
+        assert!(o.status.success(), "{units}: {}", stderr(&o));
+        assert!(
+            stdout(&o).contains("max |deviation| 0.2000 mm"),
+            "{}",
+            stdout(&o)
+        );
+    }
+}
+
+#[test]
+fn analyse_says_what_it_used() {
+    let dir = tempfile::tempdir().unwrap();
+    let survey = format!("{}/samples/survey.csv", env!("CARGO_MANIFEST_DIR"));
+    let o = elevib(&["import", &survey, "-o", "s.mcap"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = elevib(
+        &[
+            "analyse",
+            "s.mcap",
+            "--no-record",
+            "--set",
+            "ride.samples=100",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(
+        out.starts_with(
+            "scenario: the defaults (the file records no scenario), then --set ride.samples=100\n\
+             rail: s.mcap covers [-1.628, 51.838] m; the shoes reach [-1.400, 51.600] m; not used: \
+             [-1.628, -1.400) m and (51.600, 51.838] m"
+        ),
+        "{out}"
+    );
+    assert!(!out.contains("recorded to"));
+    assert_eq!(files_in(dir.path()), ["s.mcap"]);
+    let o = elevib(&["analyse", "s.mcap", "--print-config"], dir.path());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["car"]["m"], 1000.0);
+}

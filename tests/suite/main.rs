@@ -5,6 +5,7 @@ mod cli;
 mod everyday;
 mod expansion;
 mod hardening;
+mod readme;
 mod record;
 mod replay;
 mod ride;
