@@ -86,8 +86,45 @@ fn line_key(color: RGBAColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> 
     move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color)
 }
 
-/// Mean ± SD of the observation acceleration against time.
-pub fn band(report: &Report) -> Result<String, PlotError> {
+/// Times (s) at which a shoe passes a joint of a generated rail: the upper
+/// shoe's and the lower shoe's.
+pub fn joint_passages(model: &Model) -> [Vec<f64>; 2] {
+    let e = &model.excitation;
+    if model.rail.pulse_mm.is_none() {
+        return [Vec::new(), Vec::new()];
+    }
+    let rail = &model.scenario.rail;
+    let passages = |y: &[f64]| -> Vec<f64> {
+        let (lo, hi) = (y[0], *y.last().unwrap_or(&y[0]));
+        joint_heights(rail, lo, hi)
+            .into_iter()
+            .filter_map(|j| {
+                let k = y.iter().position(|&h| h >= j)?;
+                Some(e.t[k])
+            })
+            .collect()
+    };
+    [passages(&e.y_upper), passages(&e.y_lower)]
+}
+
+/// What a run's plots say it is: speed, shoe law, rail.
+fn run_label(model: &Model) -> String {
+    let s = &model.scenario;
+    format!(
+        "{} m/s, {} shoe, {}",
+        crate::text::num(s.motion.speed),
+        crate::config::value_name(&s.shoe.model),
+        if model.rail.pulse_mm.is_some() {
+            format!("generated rail ×{}", crate::text::num(s.rail.scale))
+        } else {
+            "surveyed rail".to_string()
+        }
+    )
+}
+
+/// Mean ± SD of the observation acceleration against time, the P5–P95
+/// band, and the moments the shoes pass a joint.
+pub fn band(model: &Model, report: &Report) -> Result<String, PlotError> {
     let what = "the mean ± SD plot";
     let r = &report.response;
     let upper: Vec<f64> = r.mean.iter().zip(&r.sd).map(|(m, s)| m + s).collect();
@@ -103,17 +140,19 @@ pub fn band(report: &Report) -> Result<String, PlotError> {
     // headroom above the data for the legend
     let y1 = y1 + 0.4 * (y1 - y0);
     let t_end = *r.t.last().unwrap_or(&1.0);
-    let title = "Car-floor acceleration: mean ± SD and the P5–P95 band";
+    let title = format!("Car-floor acceleration ({})", run_label(model));
+    let [upper_joints, lower_joints] = joint_passages(model);
     let axes = ("time (s)", "acceleration (m/s²)");
     chart(
         what,
         SIZE,
-        title,
+        &title,
         axes,
         0.0..t_end,
         y0..y1,
         SeriesLabelPosition::UpperRight,
         |chart| {
+            joint_lines(chart, what, &upper_joints, &lower_joints, (y0, y1))?;
             let band: Vec<(f64, f64)> =
                 r.t.iter()
                     .zip(&upper)
@@ -188,12 +227,109 @@ pub fn band(report: &Report) -> Result<String, PlotError> {
     )
 }
 
+/// Vertical lines where the upper (solid) and lower (dashed) shoe passes
+/// a joint, with legend entries.
+fn joint_lines(
+    chart: &mut Chart<'_, '_>,
+    what: &'static str,
+    upper: &[f64],
+    lower: &[f64],
+    (y0, y1): (f64, f64),
+) -> Result<(), PlotError> {
+    let color = RGBColor(150, 60, 0).mix(0.55);
+    for (i, &t) in upper.iter().enumerate() {
+        let drawn = chart
+            .draw_series(LineSeries::new([(t, y0), (t, y1)], color.stroke_width(1)))
+            .map_err(err(what))?;
+        if i == 0 {
+            drawn.label("upper shoe at a joint").legend(line_key(color));
+        }
+    }
+    for (i, &t) in lower.iter().enumerate() {
+        let drawn = chart
+            .draw_series(DashedLineSeries::new(
+                [(t, y0), (t, y1)],
+                4,
+                4,
+                color.stroke_width(1),
+            ))
+            .map_err(err(what))?;
+        if i == 0 {
+            drawn
+                .label("lower shoe at a joint (dashed)")
+                .legend(line_key(color));
+        }
+    }
+    Ok(())
+}
+
+/// Amplitude spectrum of the mean acceleration (a DFT up to 20 Hz on the
+/// run's frequency grid 1/T), the car's natural frequencies marked.
+pub fn spectrum(model: &Model, report: &Report) -> Result<String, PlotError> {
+    let what = "the spectrum plot";
+    let r = &report.response;
+    let n = r.mean.len();
+    let dt = model.scenario.solver.dt;
+    let span = n as f64 * dt;
+    let top_hz = 20.0f64.min(0.5 / dt);
+    let bins = (top_hz * span) as usize;
+    let points: Vec<(f64, f64)> = (1..=bins)
+        .map(|k| {
+            let w = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+            let (re, im) = r
+                .mean
+                .iter()
+                .enumerate()
+                .fold((0.0, 0.0), |(a, b), (i, &x)| {
+                    let p = w * i as f64;
+                    (a + x * p.cos(), b - x * p.sin())
+                });
+            (k as f64 / span, 2.0 * (re * re + im * im).sqrt() / n as f64)
+        })
+        .collect();
+    let peak = points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-12);
+    chart(
+        what,
+        SIZE,
+        &format!(
+            "Amplitude spectrum of the mean acceleration ({})",
+            run_label(model)
+        ),
+        ("frequency (Hz)", "amplitude (m/s²)"),
+        0.0..top_hz,
+        0.0..peak * 1.35,
+        SeriesLabelPosition::UpperRight,
+        |chart| {
+            chart
+                .draw_series(LineSeries::new(points.clone(), BLUE.stroke_width(2)))
+                .map_err(err(what))?
+                .label("mean acceleration")
+                .legend(line_key(BLUE.to_rgba()));
+            for (i, f) in report.natural_frequencies_hz.iter().enumerate() {
+                let color = [RED, RGBColor(0, 140, 60)][i];
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        [(*f, 0.0), (*f, peak * 1.35)],
+                        6,
+                        4,
+                        color.stroke_width(2),
+                    ))
+                    .map_err(err(what))?
+                    .label(format!("natural frequency {} {:.3} Hz", i + 1, f))
+                    .legend(line_key(color.to_rgba()));
+            }
+            Ok(())
+        },
+    )
+}
+
 /// Rail deviation against height, joints marked.
 pub fn rail(model: &Model) -> Result<String, PlotError> {
     let what = "the rail profile plot";
     let p = &model.rail;
     let (lo, hi) = p.range();
     let (d0, d1) = range(p.deviation_mm.iter().copied());
+    let d1 = d1 + 0.3 * (d1 - d0);
     let axes = ("height (m)", "deviation (mm)");
     chart(
         what,
@@ -205,10 +341,22 @@ pub fn rail(model: &Model) -> Result<String, PlotError> {
         SeriesLabelPosition::UpperRight,
         |chart| {
             if p.pulse_mm.is_some() {
-                for y in joint_heights(&model.scenario.rail, lo, hi) {
-                    chart
-                        .draw_series(LineSeries::new([(y, d0), (y, d1)], BLACK.mix(0.25)))
+                let color = RGBColor(150, 60, 0).mix(0.6);
+                for (i, y) in joint_heights(&model.scenario.rail, lo, hi)
+                    .into_iter()
+                    .enumerate()
+                {
+                    let drawn = chart
+                        .draw_series(DashedLineSeries::new(
+                            [(y, d0), (y, d1)],
+                            6,
+                            4,
+                            color.stroke_width(2),
+                        ))
                         .map_err(err(what))?;
+                    if i == 0 {
+                        drawn.label("joints").legend(line_key(color));
+                    }
                 }
             }
             chart
@@ -444,7 +592,8 @@ pub fn sobol(report: &Report) -> Result<String, PlotError> {
 /// All plots of a run, as (file name, SVG text).
 pub fn all(model: &Model, report: &Report) -> Result<Vec<(&'static str, String)>, PlotError> {
     Ok(vec![
-        ("acceleration-band.svg", band(report)?),
+        ("acceleration-band.svg", band(model, report)?),
+        ("acceleration-spectrum.svg", spectrum(model, report)?),
         ("ride-histogram.svg", ride_histogram(report)?),
         ("sobol-indices.svg", sobol(report)?),
         ("rail-profile.svg", rail(model)?),
@@ -465,6 +614,8 @@ pub fn compare(
         .fold(0.0, f64::max)
         .max(1e-9);
     let (y0, y1) = range(series.iter().flat_map(|s| s.2.iter().copied()));
+    // the legend above the data: one row per run
+    let y1 = y1 + (y1 - y0) * (0.08 * series.len() as f64 + 0.1);
     chart(
         what,
         SIZE,

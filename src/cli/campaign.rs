@@ -18,7 +18,18 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(Debug, Args)]
-#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+#[command(
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true,
+    after_help = "Examples:
+  elevib campaign samples/paper-studies.json -o runs/paper --jobs 2
+  elevib campaign samples/speed-sweep.json -o runs/speed   # P(exceed) against speed
+  elevib campaign c.json -o /shared/c --shard 3/8           # one of 8 machines
+  elevib campaign merge /shared/c                           # gather the 8 shards
+
+Re-running skips runs already done (their file matches the manifest); a
+failing run is listed and the others go on (exit 1 at the end)."
+)]
 pub struct CampaignArgs {
     #[command(subcommand)]
     pub action: Option<CampaignAction>,
@@ -28,7 +39,7 @@ pub struct CampaignArgs {
     /// Archive folder: one MCAP per run, manifest.json, summary.md, plots.
     #[arg(short = 'o', long = "output", value_name = "DIR", required = true)]
     pub dir: Option<PathBuf>,
-    /// Runs at once (default: all cores).
+    /// Runs at once, in threads (default: all cores; at most 4 × the cores).
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
     /// Run only shard i of N (0 ≤ i < N), e.g. --shard $SLURM_ARRAY_TASK_ID/8.
@@ -41,7 +52,10 @@ pub struct CampaignArgs {
 
 #[derive(Debug, Subcommand)]
 pub enum CampaignAction {
-    /// Merge the shard manifests of one or more archive folders into the first.
+    /// Merge the shard manifests of one or more archive folders into the first:
+    /// checks every run file against its shard's manifest, copies files from
+    /// the other folders, writes manifest.json, summary.md and the plots in
+    /// the campaign's order.
     Merge {
         #[arg(required = true, value_name = "DIR")]
         dirs: Vec<PathBuf>,

@@ -7,6 +7,12 @@ use serde::Serialize;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  elevib inspect run.mcap          # channels, counts, the recorded scenario, integrity
+  elevib inspect --json run.mcap   # the same for scripts (JSON even for a broken file)
+
+Exit code 1 when the file is damaged (CRC, truncation, a message that does
+not fit its schema).")]
 pub struct InspectArgs {
     /// The MCAP file.
     pub file: PathBuf,

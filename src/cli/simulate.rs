@@ -8,6 +8,16 @@ use elevib::record::writer::RecordOptions;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  elevib simulate -o run.mcap                                # the paper's case, recorded
+  elevib simulate --no-record --set random.l1.cv=0.005       # Table 1, smaller scatter
+  elevib simulate --no-record --set montecarlo.samples=10000 # check against Monte Carlo
+  elevib simulate --no-record --set ride.limit_mg=40 --plot plots
+  elevib simulate --set motion.profile=trapezoid --set motion.travel=60 -o trip.mcap
+  elevib paths                                               # every --set path, unit, default
+
+Figures print in m/s² and mg (1 mg = 9.80665e-3 m/s²). Every output is
+checked before the run computes and all appear together at the end.")]
 pub struct SimulateArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,

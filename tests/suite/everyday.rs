@@ -357,3 +357,59 @@ fn analyse_says_what_it_used() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["car"]["m"], 1000.0);
 }
+
+#[test]
+fn every_subcommand_teaches_by_example() {
+    let dir = tempfile::tempdir().unwrap();
+    for sub in [
+        "simulate", "analyse", "import", "inspect", "campaign", "export",
+    ] {
+        let o = elevib(&[sub, "--help"], dir.path());
+        assert!(o.status.success());
+        let help = stdout(&o);
+        assert!(help.contains("Examples:\n  elevib "), "{sub}: {help}");
+    }
+    let o = elevib(&["campaign", "merge", "--help"], dir.path());
+    assert!(stdout(&o).contains("checks every run file against its shard's manifest"));
+}
+
+#[test]
+fn plots_mark_the_joints_and_the_natural_frequencies() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(
+        &[
+            "simulate",
+            "--no-record",
+            "--plot",
+            "p",
+            "--set",
+            "ride.samples=100",
+            "--set",
+            "motion.duration=2",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let names = files_in(&dir.path().join("p"));
+    assert_eq!(
+        names,
+        [
+            "acceleration-band.svg",
+            "acceleration-spectrum.svg",
+            "rail-profile.svg",
+            "ride-histogram.svg",
+            "shoe-force.svg",
+            "sobol-indices.svg"
+        ]
+    );
+    let band = std::fs::read_to_string(dir.path().join("p/acceleration-band.svg")).unwrap();
+    assert!(band.contains("upper shoe at a joint") && band.contains("generated rail"));
+    let spectrum = std::fs::read_to_string(dir.path().join("p/acceleration-spectrum.svg")).unwrap();
+    assert!(
+        spectrum.contains("natural frequency 1 0.866 Hz"),
+        "{}",
+        &spectrum[..500]
+    );
+    let rail = std::fs::read_to_string(dir.path().join("p/rail-profile.svg")).unwrap();
+    assert!(rail.contains(">joints<") || rail.contains("joints"));
+}

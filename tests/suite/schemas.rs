@@ -161,3 +161,54 @@ fn sample_campaigns_validate_and_expand() {
         }
     }
 }
+
+/// The layout's array plot takes its x values from the current message
+/// (a viewer pairs "accumulated" x values of every message with the y
+/// values of one and draws nothing), and the Monte Carlo series draw on
+/// top of the expansion's, thinner, so both show where they agree.
+#[test]
+fn foxglove_layout_draws_arrays_and_overlapping_series() {
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(format!(
+            "{}/samples/foxglove-layout.json",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    for (id, panel) in layout["configById"].as_object().unwrap() {
+        let paths: Vec<&Value> = panel["paths"]
+            .as_array()
+            .map_or(Vec::new(), |p| p.iter().collect());
+        if paths
+            .iter()
+            .any(|p| p["value"].as_str().unwrap().ends_with("[:]"))
+        {
+            assert_eq!(panel["xAxisVal"], "currentCustom", "{id}");
+        }
+        let mc: Vec<usize> = (0..paths.len())
+            .filter(|&i| {
+                paths[i]["value"]
+                    .as_str()
+                    .unwrap()
+                    .starts_with("/montecarlo")
+            })
+            .collect();
+        let pce: Vec<usize> = (0..paths.len())
+            .filter(|&i| paths[i]["value"].as_str().unwrap().starts_with("/response"))
+            .collect();
+        if !mc.is_empty() && !pce.is_empty() {
+            assert!(
+                pce.iter().max() < mc.iter().min(),
+                "{id}: Monte Carlo must draw last"
+            );
+            for (&m, &p) in mc.iter().zip(&pce) {
+                assert!(
+                    paths[m]["lineSize"].as_f64() < paths[p]["lineSize"].as_f64(),
+                    "{id}"
+                );
+                assert_ne!(paths[m]["color"], paths[p]["color"], "{id}");
+            }
+        }
+    }
+}
