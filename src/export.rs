@@ -70,12 +70,13 @@ pub fn unit_of(description: &str) -> String {
     while let Some(open) = rest.find('(') {
         let after = &rest[open + 1..];
         let Some(close) = after.find(')') else { break };
-        let inner = after[..close].trim();
+        // "(mg; 1 mg = …)": the unit before any remark
+        let inner = after[..close].split([';', ',']).next().unwrap_or("").trim();
         // products and quotients of SI symbols only ("m/s²", "N·m", "kg·m²")
         let unitlike = !inner.is_empty()
-            && inner
-                .split(['/', '·'])
-                .all(|piece| UNIT_SYMBOLS.contains(&piece.trim_end_matches(['²', '³', '⁻', '¹'])));
+            && inner.split(['/', '·']).all(|piece| {
+                UNIT_SYMBOLS.contains(&piece.trim_end_matches(['²', '³', '⁴', '⁻', '¹']))
+            });
         if unitlike {
             return inner.to_string();
         }

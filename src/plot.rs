@@ -1,5 +1,10 @@
-//! SVG plots of a run: the mean ± SD band (with Monte Carlo when present),
-//! the rail profile with its joints, and the shoe force laws.
+//! SVG plots of a run: the acceleration band (mean ± SD, P5–P95, Monte
+//! Carlo when present, the moments the shoes pass joints), its spectrum,
+//! the ride histogram, the Sobol indices, the rail profile with its joints,
+//! the shoe force laws, and the campaign comparisons.
+//!
+//! Over 600 lines because every chart is drawn through the one frame
+//! (`chart`) and legend keys defined here; the charts are short each.
 
 use crate::model::Model;
 use crate::model::rail::joint_heights;

@@ -6,6 +6,10 @@
 //! does not hold the randomness (process mode, Monte Carlo) — with the
 //! probability of exceeding the contract's limit and the per-step P5–P95
 //! band of the acceleration.
+//!
+//! Over 600 lines because the figures, the surrogate that samples them and
+//! the pick-freeze estimate of their sensitivity share one window, one
+//! filter and one block layout; split, each part would re-derive them.
 
 use super::basis::{Basis, RandomVariable};
 use super::galerkin::PceResponse;

@@ -212,3 +212,59 @@ fn foxglove_layout_draws_arrays_and_overlapping_series() {
         }
     }
 }
+
+/// Every number a schema describes says its unit — "(m/s²)" — or that it
+/// has none: "(dimensionless)", "(count)", "(integer)", "(bytes)", "(unit
+/// of the parameter)"; array items may take it from their array.
+#[test]
+fn every_number_in_every_schema_names_its_unit() {
+    const MARKERS: [&str; 5] = [
+        "(dimensionless)",
+        "(count)",
+        "(integer)",
+        "(bytes)",
+        "(unit of the parameter)",
+    ];
+    fn says_unit(node: &Value) -> bool {
+        let d = node["description"].as_str().unwrap_or("");
+        !elevib::export::unit_of(d).is_empty() || MARKERS.iter().any(|m| d.contains(m))
+    }
+    fn is_number(node: &Value) -> bool {
+        match &node["type"] {
+            Value::String(t) => t == "number" || t == "integer",
+            Value::Array(ts) => ts.iter().any(|t| t == "number" || t == "integer"),
+            _ => false,
+        }
+    }
+    fn walk(node: &Value, path: &str, inherited: bool, missing: &mut Vec<String>) {
+        if !node.is_object() {
+            return;
+        }
+        if is_number(node) && !inherited && !says_unit(node) {
+            missing.push(path.to_string());
+        }
+        let mine = inherited || says_unit(node);
+        if let Some(props) = node["properties"].as_object() {
+            for (k, v) in props {
+                walk(v, &format!("{path}.{k}"), false, missing);
+            }
+        }
+        walk(&node["items"], &format!("{path}[]"), mine, missing);
+        for key in ["oneOf", "anyOf"] {
+            for x in node[key].as_array().into_iter().flatten() {
+                walk(x, path, mine, missing);
+            }
+        }
+    }
+    let mut missing = Vec::new();
+    for entry in std::fs::read_dir(format!("{}/schemas", env!("CARGO_MANIFEST_DIR"))).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "json") {
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            let schema: Value =
+                serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            walk(&schema, &name, false, &mut missing);
+        }
+    }
+    assert!(missing.is_empty(), "numbers without a unit: {missing:#?}");
+}
