@@ -32,6 +32,7 @@ pub mod integrate;
 pub mod model;
 pub mod output;
 pub mod plot;
+pub mod progress;
 pub mod quadrature;
 pub mod random;
 pub mod record;

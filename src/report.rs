@@ -181,7 +181,7 @@ pub struct MonteCarloSection {
 /// Run the stochastic analysis of a model and assemble its report.
 pub fn run(
     model: &Model,
-    progress: &(dyn Fn(usize) + Sync),
+    progress: crate::progress::Progress,
 ) -> Result<(StochasticResult, Report), crate::stochastic::StochasticError> {
     let deterministic = model.deterministic_response()?;
     let result = crate::stochastic::analyse(model, progress)?;

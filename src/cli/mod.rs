@@ -104,13 +104,8 @@ pub fn run_and_record(
     if let Some(dir) = &out.plot {
         check_plot_folder(dir)?;
     }
-    let total = model.scenario.montecarlo.samples
-        + match model.scenario.stats.mode {
-            elevib::config::StatsMode::Process => model.scenario.ride.samples,
-            elevib::config::StatsMode::Realization => 0,
-        };
-    let bar = out.progress(total as u64, "sampling");
-    let (result, report) = elevib::report::run(model, &|done| bar.set_position(done as u64))?;
+    let bar = out.progress(0, "");
+    let (result, report) = elevib::report::run(model, &|stage| follow(&bar, stage))?;
     bar.finish_and_clear();
     // Every output is written to a temporary first and all are renamed at
     // the end: they appear together or not at all.
@@ -158,15 +153,26 @@ pub fn run_and_record(
     Ok(report)
 }
 
+/// Point the bar at a stage: its label, its length, how far it is.
+pub fn follow(bar: &indicatif::ProgressBar, stage: elevib::progress::Stage) {
+    if bar.length() != Some(stage.total) {
+        bar.set_length(stage.total);
+        bar.reset_eta();
+    }
+    bar.set_message(stage.label);
+    bar.set_position(stage.done);
+}
+
 impl OutputArgs {
-    /// A progress bar on stderr, hidden with --quiet or when stderr is not a terminal.
+    /// A progress bar on stderr, hidden with --quiet or when stderr is not
+    /// a terminal; stages set its label and length as they come.
     pub fn progress(&self, total: u64, what: &str) -> indicatif::ProgressBar {
-        if self.quiet || !std::io::stderr().is_terminal() || total == 0 {
+        if self.quiet || !std::io::stderr().is_terminal() {
             return indicatif::ProgressBar::hidden();
         }
         let bar = indicatif::ProgressBar::new(total);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta})")
+            indicatif::ProgressStyle::with_template("{msg:>13} [{bar:40}] {pos}/{len} (eta {eta})")
                 .expect("valid template")
                 .progress_chars("=> "),
         );

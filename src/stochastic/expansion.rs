@@ -12,7 +12,7 @@
 use super::basis::{Basis, RandomVariable, basis_size};
 use super::galerkin::{
     Assembly, BlockLoad, CoefficientHistory, PceResponse, SolveError, SolverReport, TermMasks,
-    extended_system, recorded_terms, solve_with,
+    extended_system, recorded_terms, solve_with_reporting,
 };
 use super::process::parameter_rule;
 use crate::config::{
@@ -20,6 +20,7 @@ use crate::config::{
 };
 use crate::model::car::CarParameters;
 use crate::model::{Model, for_each_step};
+use crate::progress::{Progress, Stage};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -88,7 +89,34 @@ pub fn solve_order(
     moment: &[f64],
     order: usize,
 ) -> Result<(Basis, PceResponse, usize), SolveError> {
+    solve_order_reporting(
+        model,
+        vars,
+        force_x,
+        moment,
+        order,
+        &crate::progress::silent,
+    )
+}
+
+/// [`solve_order`], reporting its steps (Galerkin) or deterministic runs
+/// (collocation) as the stage "expansion".
+pub fn solve_order_reporting(
+    model: &Model,
+    vars: &[RandomVariable],
+    force_x: &[f64],
+    moment: &[f64],
+    order: usize,
+    progress: Progress,
+) -> Result<(Basis, PceResponse, usize), SolveError> {
     let s = &model.scenario;
+    let report = |(done, total): (usize, usize)| {
+        progress(Stage {
+            label: "expansion",
+            done: done as u64,
+            total: total as u64,
+        })
+    };
     match s.pce.method {
         PceMethod::Galerkin => {
             let system = extended_system(s.car.means(), vars, &s.pce, order);
@@ -105,13 +133,14 @@ pub fn solve_order(
                 )
             };
             let h = model.observation_height();
-            let mut r = solve_with(
+            let mut r = solve_with_reporting(
                 &system,
                 &loads,
                 h,
                 s.solver.dt,
                 model.scheme,
                 Assembly::Auto,
+                &report,
             )?;
             r.solver_report = Some(SolverReport {
                 path: if r.solver.solves > 0 { "pcg" } else { "dense" }.into(),
@@ -130,7 +159,7 @@ pub fn solve_order(
         }
         PceMethod::Collocation => {
             let basis = Basis::new(vars.iter().map(|v| v.family).collect(), order, s.pce.basis);
-            let (r, nodes) = collocate(model, vars, &basis, force_x, moment)?;
+            let (r, nodes) = collocate_reporting(model, vars, &basis, force_x, moment, &report)?;
             Ok((basis, r, nodes))
         }
     }
@@ -236,6 +265,18 @@ pub fn collocate(
     force_x: &[f64],
     moment: &[f64],
 ) -> Result<(PceResponse, usize), SolveError> {
+    collocate_reporting(model, vars, basis, force_x, moment, &|_| {})
+}
+
+/// [`collocate`], reporting `(runs done, runs)` after each batch of nodes.
+pub fn collocate_reporting(
+    model: &Model,
+    vars: &[RandomVariable],
+    basis: &Basis,
+    force_x: &[f64],
+    moment: &[f64],
+    runs_done: &(dyn Fn((usize, usize)) + Sync),
+) -> Result<(PceResponse, usize), SolveError> {
     let s = &model.scenario;
     let rule = collocation_rule(vars, basis);
     let steps = force_x.len();
@@ -243,7 +284,7 @@ pub fn collocate(
     let h = model.observation_height();
     // coefficient arrays [quantity][step * terms + α]: accel, x, θ, ẍ, θ̈
     let mut coeff = vec![vec![0.0; steps * terms]; 5];
-    for batch in rule.chunks(NODES_IN_FLIGHT) {
+    for (b, batch) in rule.chunks(NODES_IN_FLIGHT).enumerate() {
         let runs: Vec<Vec<[f64; 5]>> = batch
             .par_iter()
             .map(|(xi, _)| {
@@ -276,6 +317,7 @@ pub fn collocate(
                 }
             }
         }
+        runs_done(((b * NODES_IN_FLIGHT + batch.len()), rule.len()));
     }
     let recorded = recorded_terms(basis);
     let masks = TermMasks::new(basis, &recorded);
@@ -355,13 +397,25 @@ pub fn expand(
     force_x: &[f64],
     moment: &[f64],
 ) -> Result<Expansion, SolveError> {
+    expand_reporting(model, vars, force_x, moment, &crate::progress::silent)
+}
+
+/// [`expand`], reporting each order's solve as the stage "expansion".
+pub fn expand_reporting(
+    model: &Model,
+    vars: &[RandomVariable],
+    force_x: &[f64],
+    moment: &[f64],
+    progress: Progress,
+) -> Result<Expansion, SolveError> {
     let s = &model.scenario;
     let dt = s.solver.dt;
     let tol = s.pce.tolerance;
     let start = s.pce.first_order();
     let last = s.pce.order.at_most(s.pce.max_order);
     let mut tried = Vec::new();
-    let (mut basis, mut response, mut points) = solve_order(model, vars, force_x, moment, start)?;
+    let (mut basis, mut response, mut points) =
+        solve_order_reporting(model, vars, force_x, moment, start, progress)?;
     let mut order = start;
     let (estimate, at, estimator) = loop {
         if vars.is_empty() {
@@ -378,7 +432,7 @@ pub fn expand(
             tried.push(OrderTried { order, change: e });
             break (e, t, "highest_degree_share");
         }
-        let (b, r, pts) = solve_order(model, vars, force_x, moment, order + 1)?;
+        let (b, r, pts) = solve_order_reporting(model, vars, force_x, moment, order + 1, progress)?;
         let (e, t) = sd_change(&response.accel.sd, &r.accel.sd, dt);
         tried.push(OrderTried { order, change: e });
         if e <= tol || order >= last {

@@ -1070,6 +1070,19 @@ pub fn solve_with(
     scheme: Scheme,
     assembly: Assembly,
 ) -> Result<PceResponse, SolveError> {
+    solve_with_reporting(system, loads, h_obs, dt, scheme, assembly, &|_| {})
+}
+
+/// [`solve_with`], reporting the steps done to `steps_done(done, total)`.
+pub fn solve_with_reporting(
+    system: &ExtendedSystem,
+    loads: &[BlockLoad],
+    h_obs: f64,
+    dt: f64,
+    scheme: Scheme,
+    assembly: Assembly,
+    steps_done: &(dyn Fn((usize, usize)) + Sync),
+) -> Result<PceResponse, SolveError> {
     let map = |e: crate::integrate::IntegrateError| SolveError::Model(e.into());
     if assembly == Assembly::Dense {
         let it = Integrator::new(
@@ -1080,23 +1093,35 @@ pub fn solve_with(
             scheme,
         )
         .map_err(map)?;
-        return solve_on(it, &system.basis, loads, h_obs, dt);
+        return solve_on_reporting(it, &system.basis, loads, h_obs, dt, steps_done);
     }
     let structured =
         Structured::new(system.clone(), assembly == Assembly::Structured).map_err(map)?;
     let it = Integrator::with_system(structured, dt, scheme).map_err(map)?;
-    solve_on(it, &system.basis, loads, h_obs, dt)
+    solve_on_reporting(it, &system.basis, loads, h_obs, dt, steps_done)
 }
 
 /// Integrate an extended system held by any operator (dense or structured,
 /// with any solver settings) under `loads`, stopping at the first failed
 /// solve or non-finite state.
 pub fn solve_on<S: Operators<nalgebra::Dyn>>(
+    it: Integrator<nalgebra::Dyn, S>,
+    basis: &Basis,
+    loads: &[BlockLoad],
+    h_obs: f64,
+    dt: f64,
+) -> Result<PceResponse, SolveError> {
+    solve_on_reporting(it, basis, loads, h_obs, dt, &|_| {})
+}
+
+/// [`solve_on`], reporting `(steps done, steps)` every few hundred steps.
+pub fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
     mut it: Integrator<nalgebra::Dyn, S>,
     basis: &Basis,
     loads: &[BlockLoad],
     h_obs: f64,
     dt: f64,
+    steps_done: &(dyn Fn((usize, usize)) + Sync),
 ) -> Result<PceResponse, SolveError> {
     let p = basis.len();
     let recorded = recorded_terms(basis);
@@ -1146,6 +1171,9 @@ pub fn solve_on<S: Operators<nalgebra::Dyn>>(
         }
         record(&state);
         std::mem::swap(&mut r_now, &mut r_next);
+        if k % crate::progress::STEPS_PER_REPORT == 0 {
+            steps_done((k, steps));
+        }
     }
     out.check_finite(dt)?;
     out.solver = it.system().statistics().unwrap_or_default();

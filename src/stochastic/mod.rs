@@ -13,6 +13,7 @@ pub mod sensitivity;
 
 use crate::config::StatsMode;
 use crate::model::{Model, ModelError, observation_accel};
+use crate::progress::{Progress, Stage};
 use basis::{Basis, RandomVariable, random_variables};
 use expansion::{Expansion, ExpansionInfo};
 use galerkin::PceResponse;
@@ -58,12 +59,9 @@ pub struct StochasticResult {
     pub expansion: ExpansionInfo,
 }
 
-/// Run the stochastic analysis of a model. `progress(samples_done)` reports
-/// Monte Carlo progress.
-pub fn analyse(
-    model: &Model,
-    progress: &(dyn Fn(usize) + Sync),
-) -> Result<StochasticResult, StochasticError> {
+/// Run the stochastic analysis of a model, reporting the expansion's steps
+/// and the Monte Carlo samples to `progress`.
+pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, StochasticError> {
     let s = &model.scenario;
     let vars = random_variables(s);
     let (chaos, noise): (Option<ChaosLoads>, Option<NoiseGrid>) = match s.stats.mode {
@@ -88,7 +86,7 @@ pub fn analyse(
         basis,
         response: pce,
         info: expansion,
-    } = expansion::expand(model, &vars, fx, mt)?;
+    } = expansion::expand_reporting(model, &vars, fx, mt, progress)?;
     let mean = pce.accel.mean.clone();
     let sd_param = pce.accel.sd.clone();
     let sd_exc = match &chaos {
@@ -120,7 +118,13 @@ pub fn analyse(
             &vars,
             |i, p| sample_history(model, noise, i, p),
             |_, history| ctx.figures(history, &mut ride::Scratch::default()),
-            progress,
+            &|done| {
+                progress(Stage {
+                    label: "Monte Carlo",
+                    done: done as u64,
+                    total: s.montecarlo.samples as u64,
+                })
+            },
         )?;
         (Some(mc), Some(figures))
     } else {
@@ -224,13 +228,14 @@ pub struct Verdict {
 }
 
 /// Judge a run: `at_mean` is the acceleration at the mean parameters.
-/// `progress(done)` counts process mode's joint samples, after the Monte
+/// `progress` hears of the ride samples (process mode: the joint samples,
+/// each an integration).
 /// Carlo samples.
 pub fn judge(
     model: &Model,
     at_mean: &[f64],
     result: &StochasticResult,
-    progress: &(dyn Fn(usize) + Sync),
+    progress: Progress,
 ) -> Result<Verdict, StochasticError> {
     use ride::{RideContext, RideQuality, RideSource, Surrogate};
     let s = &model.scenario;
@@ -248,7 +253,14 @@ pub fn judge(
     let mut rated_a = None;
     let (sampled, p5, p95) = match s.stats.mode {
         StatsMode::Realization => {
+            let stage = |done| Stage {
+                label: "ride samples",
+                done,
+                total: n as u64,
+            };
+            progress(stage(0));
             let figures = surrogate.figures(&points[..n]);
+            progress(stage(n as u64));
             rated_a = Some(
                 figures[..base]
                     .iter()
@@ -266,7 +278,6 @@ pub fn judge(
                 means: s.parameter_means(),
             };
             let noise = Some((&grid, crate::random::Purpose::RideRailNoise, s.ride.seed));
-            let offset = s.montecarlo.samples;
             let (_, observed) = montecarlo::run_observed(
                 n,
                 result.mean.len(),
@@ -279,7 +290,13 @@ pub fn judge(
                         .then(|| history.iter().map(|&v| v as f32).collect::<Vec<f32>>());
                     (figures, trace)
                 },
-                &|done| progress(offset + done),
+                &|done| {
+                    progress(Stage {
+                        label: "joint samples",
+                        done: done as u64,
+                        total: n as u64,
+                    })
+                },
             )?;
             let (figures, traces): (Vec<_>, Vec<_>) = observed.into_iter().unzip();
             let traces: Vec<Vec<f32>> = traces.into_iter().flatten().collect();

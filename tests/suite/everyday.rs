@@ -413,3 +413,40 @@ fn plots_mark_the_joints_and_the_natural_frequencies() {
     let rail = std::fs::read_to_string(dir.path().join("p/rail-profile.svg")).unwrap();
     assert!(rail.contains(">joints<") || rail.contains("joints"));
 }
+
+/// Long steps say what they are and how far they are: the expansion's
+/// steps (each order solved), Monte Carlo, the ride samples.
+#[test]
+fn long_steps_report_labelled_progress() {
+    let s = elevib::config::Scenario::default()
+        .with_overrides(&[
+            "montecarlo.samples=64",
+            "motion.duration=2",
+            "ride.samples=100",
+        ])
+        .unwrap();
+    s.validate().unwrap();
+    let model = elevib::model::Model::build(&s, None).unwrap();
+    let seen = std::sync::Mutex::new(Vec::new());
+    elevib::report::run(&model, &|stage| seen.lock().unwrap().push(stage)).unwrap();
+    let seen = seen.into_inner().unwrap();
+    let labels: Vec<&str> = seen.iter().map(|s| s.label).collect();
+    for want in ["expansion", "Monte Carlo", "ride samples"] {
+        assert!(labels.contains(&want), "{labels:?}");
+    }
+    assert!(seen.iter().all(|s| s.done <= s.total), "{seen:?}");
+    let mc: Vec<u64> = seen
+        .iter()
+        .filter(|s| s.label == "Monte Carlo")
+        .map(|s| s.done)
+        .collect();
+    assert_eq!(mc.iter().max(), Some(&64));
+    // without a terminal the bar stays hidden: nothing on stderr
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(
+        &["simulate", "--no-record", "--set", "montecarlo.samples=64"],
+        dir.path(),
+    );
+    assert!(o.status.success());
+    assert_eq!(stderr(&o), "");
+}
