@@ -112,6 +112,34 @@ pub fn joint_passages(model: &Model) -> [Vec<f64>; 2] {
     [passages(&e.y_upper), passages(&e.y_lower)]
 }
 
+/// The car's height as a second scale along the top of a time plot: at
+/// round heights, the time the centroid passes them (any speed profile).
+fn height_scale(model: &Model) -> Vec<(f64, f64)> {
+    let s = &model.scenario;
+    let motion = crate::model::motion::Motion::from_config(&s.motion);
+    let t = &model.excitation.t;
+    let height: Vec<f64> = t.iter().map(|&x| motion.at(x).position).collect();
+    let (lo, hi) = (height[0], *height.last().unwrap_or(&height[0]));
+    let span = (hi - lo).max(1e-9);
+    // about six labels: steps of 1, 2 or 5 × 10^k m
+    let raw = span / 6.0;
+    let k = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * k)
+        .find(|&st| st >= raw)
+        .unwrap_or(10.0 * k);
+    let mut out = Vec::new();
+    let mut h = (lo / step).ceil() * step;
+    while h <= hi {
+        if let Some(i) = height.iter().position(|&y| y >= h) {
+            out.push((t[i], h));
+        }
+        h += step;
+    }
+    out
+}
+
 /// What a run's plots say it is: speed, shoe law, rail.
 fn run_label(model: &Model) -> String {
     let s = &model.scenario;
@@ -158,6 +186,27 @@ pub fn band(model: &Model, report: &Report) -> Result<String, PlotError> {
         SeriesLabelPosition::UpperRight,
         |chart| {
             joint_lines(chart, what, &upper_joints, &lower_joints, (y0, y1))?;
+            // the car's height along the bottom: where it is when
+            use plotters::style::text_anchor::{HPos, Pos, VPos};
+            let style = ("sans-serif", 13)
+                .into_font()
+                .color(&BLACK.mix(0.7))
+                .pos(Pos::new(HPos::Center, VPos::Bottom));
+            let label_y = y0 + 0.015 * (y1 - y0);
+            let marks: Vec<(f64, f64)> = height_scale(model)
+                .into_iter()
+                .filter(|(t, _)| *t > 0.04 * t_end && *t < 0.96 * t_end)
+                .collect();
+            chart
+                .draw_series(marks.iter().enumerate().map(|(i, &(t, h))| {
+                    let label = if i == 0 {
+                        format!("car at {} m", crate::text::num(h))
+                    } else {
+                        format!("{} m", crate::text::num(h))
+                    };
+                    Text::new(label, (t, label_y), style.clone())
+                }))
+                .map_err(err(what))?;
             let band: Vec<(f64, f64)> =
                 r.t.iter()
                     .zip(&upper)
@@ -619,31 +668,63 @@ pub fn compare(
         .fold(0.0, f64::max)
         .max(1e-9);
     let (y0, y1) = range(series.iter().flat_map(|s| s.2.iter().copied()));
-    // the legend above the data: one row per run
-    let y1 = y1 + (y1 - y0) * (0.08 * series.len() as f64 + 0.1);
+    // the legend right of the data (the time axis ends at the run's end;
+    // the space after it holds one legend row per run)
+    let longest = series
+        .iter()
+        .map(|s| s.0.chars().count())
+        .max()
+        .unwrap_or(0) as f64;
+    let x1 = t_end * (1.0 + (0.012 * longest + 0.08).min(1.2));
+    let height = (520 + 18 * series.len().saturating_sub(20)) as u32;
     chart(
         what,
-        SIZE,
+        (1200, height),
         title,
         ("time (s)", y_label),
-        0.0..t_end,
+        0.0..x1,
         y0..y1,
         SeriesLabelPosition::UpperRight,
         |chart| {
             for (i, (name, t, v)) in series.iter().enumerate() {
-                let color = Palette99::pick(i).to_rgba();
-                chart
-                    .draw_series(LineSeries::new(
-                        t.iter().copied().zip(v.iter().copied()),
-                        color,
-                    ))
-                    .map_err(err(what))?
-                    .label(name.clone())
-                    .legend(line_key(color));
+                let (color, dashed) = distinct(i);
+                let points = t.iter().copied().zip(v.iter().copied());
+                let drawn = if dashed {
+                    chart.draw_series(DashedLineSeries::new(points, 6, 3, color.stroke_width(1)))
+                } else {
+                    chart.draw_series(LineSeries::new(points, color.stroke_width(1)))
+                }
+                .map_err(err(what))?;
+                drawn.label(name.clone()).legend(line_key(color));
             }
             Ok(())
         },
     )
+}
+
+/// Line colour and dash of series i: ten well-separated colours, solid,
+/// then the same colours dashed, then again in other shades.
+pub fn distinct(i: usize) -> (RGBAColor, bool) {
+    const TEN: [(u8, u8, u8); 10] = [
+        (31, 119, 180),
+        (255, 127, 14),
+        (44, 160, 44),
+        (214, 39, 40),
+        (148, 103, 189),
+        (140, 86, 75),
+        (227, 119, 194),
+        (127, 127, 127),
+        (188, 189, 34),
+        (23, 190, 207),
+    ];
+    let (r, g, b) = TEN[i % 10];
+    let shade = 1.0 - 0.3 * ((i / 20) % 3) as f64;
+    let c = RGBColor(
+        (r as f64 * shade) as u8,
+        (g as f64 * shade) as u8,
+        (b as f64 * shade) as u8,
+    );
+    (c.to_rgba(), (i / 10) % 2 == 1)
 }
 
 /// P(exceed limit) against a swept value, with 95 % intervals as whiskers.
@@ -670,7 +751,7 @@ pub fn exceedance_against(
         SeriesLabelPosition::UpperLeft,
         |chart| {
             for (i, s) in series.iter().enumerate() {
-                let color = Palette99::pick(i).to_rgba();
+                let color = distinct(i).0;
                 let line: Vec<(f64, f64)> = s.points.iter().map(|p| (p.0, p.1)).collect();
                 chart
                     .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))

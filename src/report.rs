@@ -464,8 +464,14 @@ impl Report {
         let _ = writeln!(out);
         let _ = writeln!(
             out,
-            "peak |a| at mean parameters {:.5} m/s², RMS {:.5} m/s²; peak |mean| {:.5}, peak SD {:.5} m/s²",
-            p.max_abs_at_mean_parameters, p.rms_at_mean_parameters, p.max_abs_mean, p.max_sd
+            "peak |a| at mean parameters {:.5} m/s² ({:.1} mg), RMS {:.5} m/s² ({:.1} mg); peak |mean| {:.5} m/s², peak SD {:.5} m/s² ({:.2} mg)",
+            p.max_abs_at_mean_parameters,
+            p.max_abs_at_mean_parameters / crate::config::MILLI_G,
+            p.rms_at_mean_parameters,
+            p.rms_at_mean_parameters / crate::config::MILLI_G,
+            p.max_abs_mean,
+            p.max_sd,
+            p.max_sd / crate::config::MILLI_G
         );
         let e = &self.expansion;
         let tried: Vec<String> = e

@@ -450,3 +450,16 @@ fn long_steps_report_labelled_progress() {
     assert!(o.status.success());
     assert_eq!(stderr(&o), "");
 }
+
+#[test]
+fn stdout_gives_peaks_in_milli_g_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = elevib(
+        &["simulate", "--no-record", "--set", "ride.samples=100"],
+        dir.path(),
+    );
+    let out = stdout(&o);
+    let line = out.lines().find(|l| l.starts_with("peak |a|")).unwrap();
+    // 0.53486 m/s² / 9.80665e-3 = 54.5 mg
+    assert!(line.contains("0.53486 m/s² (54.5 mg)"), "{line}");
+}
