@@ -274,6 +274,23 @@ fn mcap_reader_never_panics_or_allocates_by_a_damaged_field() {
                     for p in &rec.problems {
                         short_message(&p.message)?;
                     }
+                    // export: refuses damage, and names files safely
+                    match elevib::export::csv_files(&rec, "fuzz.mcap") {
+                        Ok(files) => {
+                            for f in &files {
+                                prop_assert!(
+                                    f.name
+                                        .chars()
+                                        .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c))
+                                        && !f.name.starts_with('.')
+                                        && f.name.len() <= 120,
+                                    "unsafe CSV name {:?}",
+                                    f.name
+                                );
+                            }
+                        }
+                        Err(e) => short_message(&e)?,
+                    }
                 }
                 Err(e) => short_message(&e)?,
             }
