@@ -52,7 +52,14 @@ impl Footprint {
             let d = s.stats.noise_chaos_degree as f64;
             // features active at a step: two stations, each with Σ_{r ≤ d} (r + 1) terms
             per_step += 2.0 * d * (d + 3.0) / 2.0 * 24.0 + 48.0;
+            // the ride band keeps its first samples' traces (f32)
+            per_step += (s.ride.samples.min(crate::stochastic::ride::BAND_SAMPLES) as f64) * 4.0;
         }
+        // the ride surrogate: the kept coefficient traces twice (raw and
+        // weighted), a filtered copy, P5/P95, and the Sobol sums and indices
+        let variables = s.random_variable_count() as f64;
+        per_step +=
+            2.0 * kept * 8.0 + 4.0 * 8.0 + 3.0 * 2.0 * variables * 8.0 + 2.0 * variables * 25.0;
         let bytes = steps * per_step + rail_points * 48.0;
         Footprint {
             reach,
@@ -144,7 +151,8 @@ pub fn check(s: &Scenario) -> Result<(), ConfigError> {
                 num((f.bytes / (1u64 << 30) as f64 * 10.0).round() / 10.0),
                 num(MAX_BYTES / (1u64 << 30) as f64),
                 match s.stats.mode {
-                    StatsMode::Process => ", or lower stats.noise_chaos_degree",
+                    StatsMode::Process =>
+                        ", or lower stats.noise_chaos_degree or ride.samples; the ride band keeps up to 1000 sample traces",
                     StatsMode::Realization => "",
                 }
             ),
