@@ -460,3 +460,30 @@ fn a_campaign_carries_ride_figures_and_plots_exceedance_against_speed() {
     );
     assert!(summary.contains("max pk-pk P50 [P5, P95] (mg)") && summary.contains("(> 20 mg)"));
 }
+
+/// The verdict is the same at any thread count: samples in fixed blocks,
+/// the band per step, Monte Carlo and joint samples in sample order.
+#[test]
+fn the_verdict_is_the_same_at_one_and_three_threads() {
+    let at = |threads: usize, mode: &str| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                report(&[
+                    "montecarlo.samples=100",
+                    "ride.samples=300",
+                    "motion.duration=2",
+                    mode,
+                ])
+            })
+    };
+    for mode in ["stats.mode=realization", "stats.mode=process"] {
+        let (a, b) = (at(1, mode), at(3, mode));
+        assert_eq!(a.ride, b.ride, "{mode}");
+        assert_eq!(a.sensitivity, b.sensitivity, "{mode}");
+        assert_eq!(a.response.p5, b.response.p5, "{mode}");
+        assert_eq!(a.response.p95, b.response.p95, "{mode}");
+    }
+}
