@@ -97,12 +97,28 @@ pub struct ShoeSummary {
     pub z_fit_mm: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+/// A random variable as the report and `/run/config` describe it.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct VariableSummary {
     pub name: String,
     pub distribution: String,
     pub mean: f64,
     pub sd: f64,
+}
+
+/// The summaries of a run's random variables.
+pub fn variable_summaries(
+    s: &Scenario,
+    vars: &[crate::stochastic::basis::RandomVariable],
+) -> Vec<VariableSummary> {
+    vars.iter()
+        .map(|v| VariableSummary {
+            name: v.name().to_string(),
+            distribution: value_name(&s.random.by_index()[v.parameter].dist),
+            mean: v.mean,
+            sd: v.sd,
+        })
+        .collect()
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -240,16 +256,7 @@ impl Report {
                 z_fit_mm: model.law.z_fit * 1e3,
             },
             natural_frequencies_hz: model.car.natural_frequencies_hz(),
-            random_variables: result
-                .variables
-                .iter()
-                .map(|v| VariableSummary {
-                    name: v.name().to_string(),
-                    distribution: value_name(&s.random.by_index()[v.parameter].dist),
-                    mean: v.mean,
-                    sd: v.sd,
-                })
-                .collect(),
+            random_variables: variable_summaries(s, &result.variables),
             basis: BasisSummary {
                 kind: value_name(&result.basis.kind),
                 order: result.basis.order,

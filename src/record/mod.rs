@@ -84,14 +84,6 @@ pub const TOPICS: [Topic; 9] = [
 pub const METADATA_NAME: &str = "elevib";
 pub const SCENARIO_ATTACHMENT: &str = "scenario.json";
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct VariableMsg {
-    pub name: String,
-    pub distribution: String,
-    pub mean: f64,
-    pub sd: f64,
-}
-
 /// `/run/config`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -107,7 +99,7 @@ pub struct RunConfigMsg {
     pub rail_seed: u64,
     pub montecarlo_seed: u64,
     pub montecarlo_samples: u64,
-    pub random_variables: Vec<VariableMsg>,
+    pub random_variables: Vec<crate::report::VariableSummary>,
     pub basis_kind: String,
     pub basis_order: u64,
     pub basis_terms: u64,

@@ -113,16 +113,7 @@ pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions
         rail_seed: s.rail.seed,
         montecarlo_seed: s.montecarlo.seed,
         montecarlo_samples: s.montecarlo.samples as u64,
-        random_variables: result
-            .variables
-            .iter()
-            .map(|v| VariableMsg {
-                name: v.name().to_string(),
-                distribution: value_name(&s.random.by_index()[v.parameter].dist),
-                mean: v.mean,
-                sd: v.sd,
-            })
-            .collect(),
+        random_variables: crate::report::variable_summaries(s, &result.variables),
         basis_kind: value_name(&result.basis.kind),
         basis_order: result.basis.order as u64,
         basis_terms: result.basis.len() as u64,
