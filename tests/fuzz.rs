@@ -9,6 +9,9 @@
 //! Seeded: the same cases every run. `ELEVIB_FUZZ_CASES=100000` multiplies
 //! the default counts (a few thousand in all) for a long hunt.
 
+#[path = "common/lz4.rs"]
+mod common;
+
 use elevib::config::Scenario;
 use elevib::record::reader;
 use proptest::prelude::*;
@@ -120,31 +123,13 @@ fn seed_files() -> Vec<Vec<u8>> {
     )
     .unwrap()
     .into_inner();
-    let mut w = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Lz4))
-        .chunk_size(Some(256))
-        .create(std::io::Cursor::new(Vec::new()))
-        .unwrap();
-    let schema = w
-        .add_schema("s", "jsonschema", b"{\"type\":\"object\"}")
-        .unwrap();
-    let channel = w
-        .add_channel(schema, "/rail/profile", "json", &Default::default())
-        .unwrap();
-    for i in 0..40u32 {
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: channel,
-                sequence: i,
-                log_time: i as u64,
-                publish_time: i as u64,
-            },
-            b"{\"position_m\": [0, 1], \"deviation_mm\": [0, 0]}",
-        )
-        .unwrap();
-    }
-    w.finish().unwrap();
-    vec![run, w.into_inner().into_inner()]
+    let lz4 = common::lz4_file(
+        Some(256),
+        40,
+        b"{\"type\":\"object\"}",
+        b"{\"position_m\": [0, 1], \"deviation_mm\": [0, 0]}",
+    );
+    vec![run, lz4]
 }
 
 #[derive(Debug, Clone)]

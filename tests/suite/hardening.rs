@@ -115,28 +115,7 @@ fn top_records(buf: &[u8]) -> Vec<(u8, usize)> {
 
 /// A small MCAP file with lz4 chunks, written by the mcap crate.
 fn lz4_file() -> Vec<u8> {
-    let mut w = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Lz4))
-        .create(std::io::Cursor::new(Vec::new()))
-        .unwrap();
-    let schema = w.add_schema("s", "jsonschema", b"{}").unwrap();
-    let channel = w
-        .add_channel(schema, "/rail/profile", "json", &Default::default())
-        .unwrap();
-    for i in 0..10u32 {
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: channel,
-                sequence: i,
-                log_time: i as u64,
-                publish_time: i as u64,
-            },
-            b"{\"x\": 1}",
-        )
-        .unwrap();
-    }
-    w.finish().unwrap();
-    w.into_inner().into_inner()
+    crate::common::lz4_file(None, 10, b"{}", b"{\"x\": 1}")
 }
 
 #[test]

@@ -12,3 +12,6 @@ mod ride;
 mod schemas;
 mod stochastic;
 mod util;
+
+#[path = "../common/lz4.rs"]
+mod common;

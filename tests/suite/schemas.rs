@@ -78,18 +78,19 @@ fn schema_and_scenario_have_the_same_paths_and_defaults() {
     }
 }
 
+fn foxglove_layout() -> Value {
+    let path = format!(
+        "{}/samples/foxglove-layout.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 /// Every message path of the Foxglove layout names a channel elevib writes
 /// and a field of its schema.
 #[test]
 fn foxglove_layout_paths_exist() {
-    let layout: Value = serde_json::from_str(
-        &std::fs::read_to_string(format!(
-            "{}/samples/foxglove-layout.json",
-            env!("CARGO_MANIFEST_DIR")
-        ))
-        .unwrap(),
-    )
-    .unwrap();
+    let layout = foxglove_layout();
     let mut paths = Vec::new();
     for (id, panel) in layout["configById"].as_object().unwrap() {
         if let Some(list) = panel["paths"].as_array() {
@@ -168,14 +169,7 @@ fn sample_campaigns_validate_and_expand() {
 /// top of the expansion's, thinner, so both show where they agree.
 #[test]
 fn foxglove_layout_draws_arrays_and_overlapping_series() {
-    let layout: Value = serde_json::from_str(
-        &std::fs::read_to_string(format!(
-            "{}/samples/foxglove-layout.json",
-            env!("CARGO_MANIFEST_DIR")
-        ))
-        .unwrap(),
-    )
-    .unwrap();
+    let layout = foxglove_layout();
     for (id, panel) in layout["configById"].as_object().unwrap() {
         let paths: Vec<&Value> = panel["paths"]
             .as_array()
