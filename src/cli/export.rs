@@ -25,8 +25,7 @@ pub fn run(args: ExportArgs) -> Result<()> {
     let bytes = std::fs::read(&args.file).with_context(|| format!("cannot read {name}"))?;
     let rec = elevib::record::reader::read(&bytes).with_context(|| name.clone())?;
     let files = elevib::export::csv_files(&rec, &name)?;
-    super::check_plot_folder(&args.csv)
-        .map_err(|e| anyhow::anyhow!(e.to_string().replace("plots", "CSV files")))?;
+    super::check_output_folder(&args.csv, "CSV files")?;
     let replace = elevib::output::Replace::from_force(args.force);
     let staging = super::folder_of(&args.csv);
     let mut staged = Vec::new();

@@ -102,9 +102,9 @@ pub fn run_and_record(
         check_overwrite(path, out.force)?;
     }
     if let Some(dir) = &out.plot {
-        check_plot_folder(dir)?;
+        check_output_folder(dir, "plots")?;
     }
-    let bar = out.progress(0, "");
+    let bar = out.progress();
     let (result, report) = elevib::report::run(model, &|stage| follow(&bar, stage))?;
     bar.finish_and_clear();
     // Every output is written to a temporary first and all are renamed at
@@ -166,17 +166,16 @@ pub fn follow(bar: &indicatif::ProgressBar, stage: elevib::progress::Stage) {
 impl OutputArgs {
     /// A progress bar on stderr, hidden with --quiet or when stderr is not
     /// a terminal; stages set its label and length as they come.
-    pub fn progress(&self, total: u64, what: &str) -> indicatif::ProgressBar {
+    pub fn progress(&self) -> indicatif::ProgressBar {
         if self.quiet || !std::io::stderr().is_terminal() {
             return indicatif::ProgressBar::hidden();
         }
-        let bar = indicatif::ProgressBar::new(total);
+        let bar = indicatif::ProgressBar::new(0);
         bar.set_style(
             indicatif::ProgressStyle::with_template("{msg:>13} [{bar:40}] {pos}/{len} (eta {eta})")
                 .expect("valid template")
                 .progress_chars("=> "),
         );
-        bar.set_message(what.to_string());
         bar
     }
 }
@@ -192,19 +191,19 @@ fn at_least_one(text: &str) -> Result<u64, String> {
     }
 }
 
-/// A plot folder can be written: it is a folder or does not exist yet, in
-/// a folder that does.
-pub fn check_plot_folder(dir: &Path) -> Result<()> {
+/// An output folder (of `what`: "plots", "CSV files") can be written: it
+/// is a folder or does not exist yet, in a folder that does.
+pub fn check_output_folder(dir: &Path, what: &str) -> Result<()> {
     if dir.exists() && !dir.is_dir() {
         anyhow::bail!(
-            "cannot write plots into {}: it is a file, not a folder",
+            "cannot write {what} into {}: it is a file, not a folder",
             dir.display()
         );
     }
     let parent = folder_of(dir);
     if !parent.is_dir() {
         anyhow::bail!(
-            "cannot write plots into {}: the folder {} does not exist",
+            "cannot write {what} into {}: the folder {} does not exist",
             dir.display(),
             parent.display()
         );

@@ -203,13 +203,10 @@ impl RideContext {
         // the steps inside [t0, t1], with rounding slack of 1e-9 of a step
         let first = ((window[0] / dt) - 1e-9).ceil().max(0.0) as usize;
         let last = (((window[1] / dt) + 1e-9).floor() as usize).min(steps);
-        let filter = match s.ride.weighting {
-            // Unweighted figures are asked for too, so Wd is always built;
-            // `weighting` only says which one the limit applies to.
-            RideWeighting::Wd | RideWeighting::None => Filter::wd(dt),
-        };
         Self {
-            filter,
+            // the weighted figures are reported whatever `weighting` says;
+            // it only chooses the one the limit applies to
+            filter: Filter::wd(dt),
             first,
             last: last.max(first),
             window,
@@ -248,43 +245,42 @@ impl RideContext {
     pub fn at_mean(&self, accel: &[f64]) -> Result<(RideFigures, Option<String>), RideError> {
         let weighted = self.filter.apply(accel);
         let mut short = None;
-        for (signal, x) in [
+        let mut s = Scratch::default();
+        let mut figures = [PeakToPeak {
+            max: 0.0,
+            a95: 0.0,
+            values: 0,
+        }; 2];
+        for (k, (signal, x)) in [
             ("Wd-weighted", self.slice(&weighted)),
             ("unweighted", self.slice(accel)),
-        ] {
-            if x.iter().all(|v| *v == 0.0) {
-                continue;
-            }
-            let mut peaks = Vec::new();
-            crate::signal::half_cycle_peaks_into(x, &mut peaks);
-            if peaks.len() < 2 {
-                let error = RideError::NoHalfCycles {
-                    t0: crate::text::num(self.window[0]),
-                    t1: crate::text::num(self.window[1]),
-                    found: crate::text::plural(
-                        peaks.len(),
-                        "complete half-cycle",
-                        "complete half-cycles",
-                    ),
-                    signal,
-                };
-                if self.explicit_window {
-                    return Err(error);
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            match peak_to_peak_with(x, &mut s.peaks, &mut s.values) {
+                Some(pp) => figures[k] = pp,
+                // a signal identically 0 has figures 0 and nothing to say
+                None if x.iter().all(|v| *v == 0.0) => {}
+                None => {
+                    let error = RideError::NoHalfCycles {
+                        t0: crate::text::num(self.window[0]),
+                        t1: crate::text::num(self.window[1]),
+                        found: crate::text::plural(
+                            s.peaks.len(),
+                            "complete half-cycle",
+                            "complete half-cycles",
+                        ),
+                        signal,
+                    };
+                    if self.explicit_window {
+                        return Err(error);
+                    }
+                    short.get_or_insert(format!("{error} (the figures are 0)"));
                 }
-                short = Some(format!("{error} (the figures are 0)"));
-                break;
             }
         }
-        let mut s = Scratch::default();
-        let pp = |x: &[f64], s: &mut Scratch| {
-            peak_to_peak_with(x, &mut s.peaks, &mut s.values).unwrap_or(PeakToPeak {
-                max: 0.0,
-                a95: 0.0,
-                values: 0,
-            })
-        };
-        let w = pp(self.slice(&weighted), &mut s);
-        let u = pp(self.slice(accel), &mut s);
+        let [w, u] = figures;
         let figures = RideFigures {
             max_pkpk: w.max,
             a95_pkpk: w.a95,

@@ -411,7 +411,10 @@ fn plots_mark_the_joints_and_the_natural_frequencies() {
         &spectrum[..500]
     );
     let rail = std::fs::read_to_string(dir.path().join("p/rail-profile.svg")).unwrap();
-    assert!(rail.contains(">joints<") || rail.contains("joints"));
+    assert!(
+        rail.contains("joints"),
+        "the rail plot's joints have no legend entry"
+    );
 }
 
 /// Long steps say what they are and how far they are: the expansion's

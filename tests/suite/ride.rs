@@ -444,12 +444,12 @@ fn a_campaign_carries_ride_figures_and_plots_exceedance_against_speed() {
         let p = ride["p_exceed"].as_f64().unwrap();
         let ci = ride["p_exceed_ci95"].as_array().unwrap();
         assert!(ci[0].as_f64().unwrap() <= p && p <= ci[1].as_f64().unwrap());
-        assert!(ride["max_pkpk_p5"].as_f64() <= ride["max_pkpk_p95"].as_f64());
+        assert!(ride["max_pkpk_p5"].as_f64().unwrap() <= ride["max_pkpk_p95"].as_f64().unwrap());
     }
     let svg = std::fs::read_to_string(out.join("exceedance-vs-motion-speed.svg")).unwrap();
     assert!(
-        svg.contains("P(max pk-pk &gt; 20 mg) against motion.speed")
-            || svg.contains("P(max pk-pk > 20 mg) against motion.speed"),
+        // SVG text escapes ">"
+        svg.contains("P(max pk-pk &gt; 20 mg) against motion.speed"),
         "{}",
         &svg[..svg.len().min(2000)]
     );
