@@ -87,7 +87,7 @@ fn pce() {
     println!("\n## Default PCE solve (order 3 tensor, 16 terms, 32 DOF, 6 251 steps)\n");
     println!("| case | min (ms) | median (ms) |\n|---|---|---|");
     let s = Scenario::default();
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let (a, b) = time(20, || {
         extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order())
@@ -99,7 +99,7 @@ fn pce() {
         solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap()
     });
     println!("| integrate (Wilson-θ) | {} | {} |", ms(a), ms(b));
-    let (a, b) = time(20, || Model::build(&s, None).unwrap());
+    let (a, b) = time(20, || Model::build(&s.validate().unwrap(), None).unwrap());
     println!(
         "| model: rail, shoe law, excitation | {} | {} |",
         ms(a),
@@ -113,7 +113,7 @@ fn expansion() {
     println!("\n## The expansion of the default scenario (6 251 steps)\n");
     println!("| case | min (ms) | median (ms) |\n|---|---|---|");
     let s = Scenario::default();
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let e = &model.excitation;
     let order = |p| solve_order(&model, &vars, &e.force_x, &e.moment, p).unwrap();
@@ -134,7 +134,7 @@ fn expansion() {
         ),
     ] {
         let s = scenario(&sets);
-        let model = Model::build(&s, None).unwrap();
+        let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let (a, b) = time(20, || {
             expand(
                 &model,
@@ -165,7 +165,7 @@ fn montecarlo() {
     println!("\n## Monte Carlo (default scenario, 6 251 steps per sample)\n");
     println!("| case | min (ms) | median (ms) |\n|---|---|---|");
     let s = Scenario::default();
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let e = &model.excitation;
     let (a, b) = time(50, || {
         observation_accel(&model.car, &e.force_x, &e.moment, -1.2, model.scheme, 1e-3).unwrap()
@@ -177,7 +177,7 @@ fn montecarlo() {
             .build()
             .unwrap();
         let s = scenario(&["montecarlo.samples=10000".into()]);
-        let model = Model::build(&s, None).unwrap();
+        let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let (a, b) = time(3, || {
             pool.install(|| stochastic::analyse(&model, &|_| {}).unwrap())
         });
@@ -193,7 +193,7 @@ fn process_mode() {
     println!("\n## Process mode (SD under the random rail excitation)\n");
     println!("| case | min (ms) | median (ms) |\n|---|---|---|");
     let s = scenario(&["stats.mode=process".into()]);
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let noise = process::NoiseGrid::of(&model);
     let (a, b) = time(10, || process::chaos_loads(&model, &noise, 3));
     println!(
@@ -231,11 +231,11 @@ fn simulate() {
         let s = scenario(&over);
         let mut size = 0;
         let (a, b) = time(if over.is_empty() { 10 } else { 3 }, || {
-            size = record(&Model::build(&s, None).unwrap()).len();
+            size = record(&Model::build(&s.validate().unwrap(), None).unwrap()).len();
         });
         println!("| {label} | {} | {} | {size} |", ms(a), ms(b));
     }
-    let model = Model::build(&Scenario::default(), None).unwrap();
+    let model = Model::build(&Scenario::default().validate().unwrap(), None).unwrap();
     let (result, report) = elevib::report::run(&model, &|_| {}).unwrap();
     let (a, b) = time(10, || {
         write_run(
@@ -291,7 +291,7 @@ fn scaling() {
                     }
                 ));
                 let s = scenario(&over);
-                let model = Model::build(&s, None).unwrap();
+                let model = Model::build(&s.validate().unwrap(), None).unwrap();
                 let vars = random_variables(&s);
                 let start = Instant::now();
                 let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
@@ -351,7 +351,7 @@ fn steps() {
             format!("motion.duration={duration}"),
             format!("solver.dt={dt}"),
         ]);
-        let model = Model::build(&s, None).unwrap();
+        let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let vars = random_variables(&s);
         let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
         let e = &model.excitation;
@@ -373,7 +373,7 @@ fn ride() {
     println!("| case | min (ms) | median (ms) |\n|---|---|---|");
     use elevib::stochastic::ride::{RideContext, Surrogate};
     let s = Scenario::default();
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let at_mean = model.deterministic_response().unwrap().accel;
     let result = stochastic::analyse(&model, &|_| {}).unwrap();
     let ctx = RideContext::of(&s);

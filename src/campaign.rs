@@ -138,7 +138,7 @@ pub struct CampaignFile {
 pub struct PlannedRun {
     pub name: String,
     pub overrides: BTreeMap<String, Value>,
-    pub scenario: Scenario,
+    pub scenario: crate::config::Validated,
 }
 
 impl PlannedRun {
@@ -149,7 +149,7 @@ impl PlannedRun {
     /// SHA-256 of the resolved scenario, as recorded in the run's `/run/config`.
     pub fn scenario_sha256(&self) -> String {
         crate::record::sha256_hex(
-            serde_json::to_string_pretty(&self.scenario)
+            serde_json::to_string_pretty(self.scenario.scenario())
                 .expect("serializes")
                 .as_bytes(),
         )
@@ -351,8 +351,11 @@ impl CampaignFile {
                     run: name.clone(),
                     cause: Box::new(cause),
                 };
-                let scenario = base.with_overrides(&texts).map_err(run_err)?;
-                scenario.validate().map_err(run_err)?;
+                let scenario = base
+                    .with_overrides(&texts)
+                    .map_err(run_err)?
+                    .validate()
+                    .map_err(run_err)?;
                 if out.iter().any(|r| r.name == name) {
                     return Err(CampaignError::DuplicateName {
                         file: file.to_string(),

@@ -16,8 +16,7 @@
 //! ```
 //! use elevib::{config::Scenario, model::Model, stochastic};
 //! let scenario = Scenario::default().with_overrides(&["motion.duration=1.0"]).unwrap();
-//! scenario.validate().unwrap();
-//! let model = Model::build(&scenario, None).unwrap();
+//! let model = Model::build(&scenario.validate().unwrap(), None).unwrap();
 //! let result = stochastic::analyse(&model, &|_| {}).unwrap();
 //! assert_eq!(result.mean.len(), 1001);
 //! assert!(result.sd.iter().all(|s| *s >= 0.0));
@@ -29,6 +28,7 @@ pub mod config;
 pub mod export;
 pub mod footprint;
 pub mod integrate;
+pub mod kinematics;
 pub mod model;
 pub mod output;
 pub mod plot;
@@ -41,6 +41,7 @@ pub mod signal;
 pub mod stochastic;
 pub mod survey;
 pub mod text;
+pub mod validate;
 
 /// The version written into every output.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -108,7 +108,7 @@ fn seed_files() -> Vec<Vec<u8>> {
         .with_overrides(&["motion.duration=0.05", "montecarlo.samples=4"])
         .unwrap();
     s.validate().unwrap();
-    let model = elevib::model::Model::build(&s, None).unwrap();
+    let model = elevib::model::Model::build(&s.validate().unwrap(), None).unwrap();
     let (result, report) = elevib::report::run(&model, &|_| {}).unwrap();
     let options = elevib::record::writer::RecordOptions {
         record_every: 1,
@@ -348,7 +348,7 @@ fn scenario_overrides_and_files_never_panic() {
                 && f.rail_points <= 1e6
                 && f.basis_terms <= 64
                 && scenario.montecarlo.samples <= 64;
-            match elevib::model::Model::build(&scenario, None) {
+            match elevib::model::Model::build(&scenario.validate().unwrap(), None) {
                 Ok(model) if affordable => {
                     if let Err(e) = elevib::report::run(&model, &|_| {}) {
                         short_message(&e)?;

@@ -4,7 +4,7 @@ use super::{OutputArgs, ScenarioArgs, run_and_record};
 use anyhow::{Context, Result};
 use clap::Args;
 use elevib::analyse::{compare, load};
-use elevib::config::Scenario;
+use elevib::config::{Scenario, Validated};
 use elevib::model::Model;
 use elevib::record::sha256_hex;
 use elevib::record::writer::RecordOptions;
@@ -47,7 +47,7 @@ pub struct AnalyseArgs {
 
 /// The scenario of the re-run: the recorded one (defaults for a survey),
 /// then the keys of `--config` over it, then `--set`.
-fn resolve(recorded: Option<Scenario>, args: &ScenarioArgs) -> Result<Scenario> {
+fn resolve(recorded: Option<Scenario>, args: &ScenarioArgs) -> Result<Validated> {
     let mut tree = serde_json::to_value(recorded.unwrap_or_default())?;
     if let Some(path) = &args.config {
         let text = std::fs::read_to_string(path)
@@ -58,8 +58,7 @@ fn resolve(recorded: Option<Scenario>, args: &ScenarioArgs) -> Result<Scenario> 
         merge(&mut tree, overlay);
     }
     let scenario = Scenario::from_value(tree, "scenario")?.with_overrides(&args.overrides)?;
-    scenario.validate()?;
-    Ok(scenario)
+    Ok(scenario.validate()?)
 }
 
 fn merge(base: &mut serde_json::Value, overlay: serde_json::Value) {
@@ -93,7 +92,7 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
     let recorded = input.scenario.clone();
     let scenario = resolve(recorded.clone(), &args.scenario)?;
     if args.print_config {
-        println!("{scenario}");
+        println!("{}", scenario.scenario());
         return Ok(());
     }
     let model = Model::build(&scenario, Some(&input.rail))

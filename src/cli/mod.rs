@@ -9,7 +9,7 @@ mod simulate;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
-use elevib::config::Scenario;
+use elevib::config::{Scenario, Validated};
 use std::io::{IsTerminal, Write};
 use std::path::Path;
 
@@ -55,7 +55,7 @@ pub struct ScenarioArgs {
 
 impl ScenarioArgs {
     /// The validated scenario.
-    pub fn resolve(&self) -> Result<Scenario> {
+    pub fn resolve(&self) -> Result<Validated> {
         let base = match &self.config {
             Some(path) => {
                 let text = std::fs::read_to_string(path)
@@ -64,9 +64,7 @@ impl ScenarioArgs {
             }
             None => Scenario::default(),
         };
-        let scenario = base.with_overrides(&self.overrides)?;
-        scenario.validate()?;
-        Ok(scenario)
+        Ok(base.with_overrides(&self.overrides)?.validate()?)
     }
 }
 

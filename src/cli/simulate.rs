@@ -55,7 +55,7 @@ pub fn recorded_command(name: &str, scenario: &ScenarioArgs, output: &OutputArgs
 pub fn run(args: SimulateArgs) -> Result<()> {
     let scenario = args.scenario.resolve()?;
     if args.print_config {
-        println!("{scenario}");
+        println!("{}", scenario.scenario());
         return Ok(());
     }
     let model = Model::build(&scenario, None).context("cannot set up the run")?;

@@ -4,7 +4,8 @@
 //! checks of validation. A test keeps it, the code's defaults and
 //! `schemas/scenario.schema.json` in step.
 
-use super::{ConfigError, Scenario};
+use super::error::ConfigError;
+use super::scenario::Scenario;
 use crate::text::{clip, num};
 use serde_json::Value;
 
@@ -338,7 +339,7 @@ pub fn shown(v: &Value) -> String {
 impl Scenario {
     /// The simple range checks of the table (the ones marked `Checked`
     /// are done in code, with the paths they depend on).
-    pub(super) fn check_table_ranges(&self) -> Result<(), ConfigError> {
+    pub(crate) fn check_table_ranges(&self) -> Result<(), ConfigError> {
         let tree = serde_json::to_value(self).expect("a scenario always serializes");
         for p in all() {
             // a NaN or infinity serializes as null: a number kind must not be null

@@ -2,8 +2,6 @@
 //! the frequency weighting, the contract's limit and the sampling of the
 //! figures' distribution (docs/model.md §12).
 
-use super::{ConfigError, MotionProfileKind, Scenario, range};
-use crate::text::num;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -110,72 +108,5 @@ impl Default for RideConfig {
             samples: 10_000,
             seed: 3,
         }
-    }
-}
-
-impl Scenario {
-    /// The ride window `[t0, t1]` (s) this scenario resolves to.
-    pub fn ride_window(&self) -> [f64; 2] {
-        let m = &self.motion;
-        match self.ride.window {
-            RideWindow::Span(span) => span,
-            RideWindow::Cruise => match m.profile {
-                MotionProfileKind::Constant => [0.0, m.duration],
-                MotionProfileKind::Trapezoid => {
-                    let ramp = crate::model::motion::ramp_time(m.speed, m.acceleration, m.jerk);
-                    [ramp, m.duration - ramp]
-                }
-            },
-        }
-    }
-
-    pub(super) fn validate_ride(&self) -> Result<(), ConfigError> {
-        let ride = &self.ride;
-        if !(ride.limit_mg.is_finite() && ride.limit_mg > 0.0) {
-            return Err(range(
-                "ride.limit_mg",
-                ride.limit_mg,
-                "must be a finite number > 0 (mg peak-to-peak, e.g. 15)",
-            ));
-        }
-        if !(MIN_RIDE_SAMPLES..=MAX_RIDE_SAMPLES).contains(&ride.samples) {
-            return Err(range(
-                "ride.samples",
-                ride.samples as f64,
-                &format!(
-                    "must be between {MIN_RIDE_SAMPLES} and {MAX_RIDE_SAMPLES} \
-                     (P5 and P95 need at least five samples beyond them)"
-                ),
-            ));
-        }
-        let duration = self.motion.duration;
-        let [t0, t1] = self.ride_window();
-        let shown = || format!("[{}, {}]", num(t0), num(t1));
-        let fail = |requirement: String| ConfigError::Range {
-            path: "ride.window".into(),
-            value: shown(),
-            requirement,
-        };
-        if !(t0.is_finite() && t1.is_finite()) {
-            return Err(fail("both ends must be finite times in s".into()));
-        }
-        if self.ride.window == RideWindow::Cruise && t1 - t0 < 2.0 * self.solver.dt {
-            return Err(fail(
-                "the trapezoid has no cruise phase to judge; give ride.window=[t0, t1] in s".into(),
-            ));
-        }
-        if t0 < 0.0 || t1 > duration * (1.0 + 1e-12) {
-            return Err(fail(format!(
-                "must lie inside the run, [0, {}] s (motion.duration)",
-                num(duration)
-            )));
-        }
-        if t1 - t0 < 2.0 * self.solver.dt {
-            return Err(fail(format!(
-                "must span t0 < t1 with at least two time steps ({} s each)",
-                num(self.solver.dt)
-            )));
-        }
-        Ok(())
     }
 }

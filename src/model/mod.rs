@@ -7,7 +7,7 @@ pub mod motion;
 pub mod rail;
 pub mod shoe;
 
-use crate::config::{Scenario, SolverMethod, StatsMode};
+use crate::config::{Scenario, SolverMethod, StatsMode, Validated};
 use crate::integrate::{IntegrateError, Integrator, Scheme};
 use car::CarParameters;
 use excitation::{Excitation, Stations, time_grid};
@@ -95,7 +95,8 @@ pub struct Model {
 
 impl Model {
     /// Resolve a validated scenario. `survey` replaces the generated rail.
-    pub fn build(scenario: &Scenario, survey: Option<&RailProfile>) -> Result<Self, ModelError> {
+    pub fn build(scenario: &Validated, survey: Option<&RailProfile>) -> Result<Self, ModelError> {
+        let scenario = scenario.scenario();
         let motion = Motion::from_config(&scenario.motion);
         let stations = Stations {
             l1: scenario.car.l1,
@@ -253,7 +254,7 @@ pub fn observation_accel(
 #[test]
 fn the_transition_form_equals_the_stepped_scheme() {
     let s = Scenario::default();
-    let m = Model::build(&s, None).unwrap();
+    let m = Model::build(&s.validate().unwrap(), None).unwrap();
     let fast = observation_accel(
         &m.car,
         &m.excitation.force_x,
@@ -383,7 +384,9 @@ mod tests {
     fn a_short_survey_names_the_uncovered_heights_and_a_fitting_run() {
         let s = Scenario::default();
         let survey = RailProfile::survey(vec![0.0, 30.0], vec![0.0, 0.0]).unwrap();
-        let e = Model::build(&s, Some(&survey)).unwrap_err().to_string();
+        let e = Model::build(&s.validate().unwrap(), Some(&survey))
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("[-1.400, 0.000) m") && e.contains("(30.000, 51.600] m"),
             "{e}"
@@ -396,7 +399,7 @@ mod tests {
         let fit = s
             .with_overrides(&["motion.start=1.4", "motion.duration=3.375"])
             .unwrap();
-        Model::build(&fit, Some(&survey)).unwrap();
+        Model::build(&fit.validate().unwrap(), Some(&survey)).unwrap();
     }
 
     #[test]
@@ -404,7 +407,11 @@ mod tests {
         let s = Scenario::default();
         let y: Vec<f64> = (0..=1000).map(|i| -10.0 + 0.1 * i as f64).collect();
         let d: Vec<f64> = y.iter().map(|v| (v * 0.7).sin()).collect();
-        let m = Model::build(&s, Some(&RailProfile::survey(y, d).unwrap())).unwrap();
+        let m = Model::build(
+            &s.validate().unwrap(),
+            Some(&RailProfile::survey(y, d).unwrap()),
+        )
+        .unwrap();
         let (a, b) = m.rail.range();
         assert!(
             (-1.7..=-1.4).contains(&a) && (51.6..51.9).contains(&b),
@@ -415,7 +422,7 @@ mod tests {
     #[test]
     fn default_model_resolves() {
         let s = Scenario::default();
-        let m = Model::build(&s, None).unwrap();
+        let m = Model::build(&s.validate().unwrap(), None).unwrap();
         assert_eq!(m.excitation.t.len(), 6251);
         // z_fit defaults to the largest |deviation| of the rail in use
         assert!((m.law.z_fit * 1e3 - m.rail.max_abs_mm()).abs() < 1e-15);

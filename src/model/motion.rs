@@ -15,17 +15,7 @@ pub struct Kinematics {
     pub acceleration: f64,
 }
 
-/// Time to ramp from rest to `speed` under an acceleration limit and an
-/// optional jerk limit (s).
-pub fn ramp_time(speed: f64, acceleration: f64, jerk: Option<f64>) -> f64 {
-    match jerk {
-        None => speed / acceleration,
-        Some(j) => {
-            let peak = acceleration.min((speed * j).sqrt());
-            speed / peak + peak / j
-        }
-    }
-}
+pub use crate::kinematics::ramp_time;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Motion {

@@ -93,7 +93,7 @@ mod tests {
         let s = Scenario::default()
             .with_overrides(sets)
             .map_err(|e| e.to_string())?;
-        s.validate().map_err(|e| e.to_string())
+        s.validate().map(drop).map_err(|e| e.to_string())
     }
 
     /// At the boundary of each family: just inside passes, just outside is

@@ -390,7 +390,7 @@ mod tests {
     fn model(overrides: &[&str]) -> Model {
         let s = Scenario::default().with_overrides(overrides).unwrap();
         s.validate().unwrap();
-        Model::build(&s, None).unwrap()
+        Model::build(&s.validate().unwrap(), None).unwrap()
     }
 
     /// Feature tracking with folding into one covariance equals the sum of

@@ -429,7 +429,7 @@ fn long_steps_report_labelled_progress() {
         ])
         .unwrap();
     s.validate().unwrap();
-    let model = elevib::model::Model::build(&s, None).unwrap();
+    let model = elevib::model::Model::build(&s.validate().unwrap(), None).unwrap();
     let seen = std::sync::Mutex::new(Vec::new());
     elevib::report::run(&model, &|stage| seen.lock().unwrap().push(stage)).unwrap();
     let seen = seen.into_inner().unwrap();

@@ -21,7 +21,7 @@ fn scenario(overrides: &[&str]) -> Scenario {
 }
 
 fn run(overrides: &[&str]) -> StochasticResult {
-    let model = Model::build(&scenario(overrides), None).unwrap();
+    let model = Model::build(&scenario(overrides).validate().unwrap(), None).unwrap();
     stochastic::analyse(&model, &|_| {}).unwrap()
 }
 
@@ -44,7 +44,7 @@ fn the_default_estimate_is_small_and_random_stiffness_is_flagged() {
     assert!(e.warning.is_none());
     // the estimate is what an independent solve at order 4 says
     let s = scenario(&[]);
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let ex = &model.excitation;
     let four = solve_order(&model, &vars, &ex.force_x, &ex.moment, 4)
@@ -91,7 +91,7 @@ fn the_indicator_flags_what_one_more_order_flags() {
         &["random.m.cv=0.1", "random.l1.cv=0", "random.l2.cv=0"][..],
     ] {
         let s = scenario(sets);
-        let model = Model::build(&s, None).unwrap();
+        let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let vars = random_variables(&s);
         let ex = &model.excitation;
         let sols: Vec<_> = (2..=6)
@@ -171,7 +171,7 @@ fn collocation_equals_galerkin_for_affinely_entering_parameters() {
             "random.l2.cv=0",
             "motion.duration=2",
         ]);
-        let model = Model::build(&s, None).unwrap();
+        let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let vars = random_variables(&s);
         let ex = &model.excitation;
         let system = extended_system(s.car.means(), &vars, &s.pce, order);
@@ -244,7 +244,7 @@ fn collocation_projects_a_polynomial_of_degree_p_exactly() {
 #[test]
 fn collocation_and_galerkin_converge_together_on_the_default() {
     let s = scenario(&[]);
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let ex = &model.excitation;
     let mut diffs = Vec::new();
@@ -319,7 +319,7 @@ fn a_pcg_that_does_not_converge_is_an_error_not_numbers() {
         "pce.order=2",
         "motion.duration=0.1",
     ]);
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let system = extended_system(s.car.means(), &vars, &s.pce, 2);
     let mut structured = Structured::new(system.clone(), true).unwrap();

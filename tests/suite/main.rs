@@ -1,5 +1,6 @@
 //! All integration tests in one binary (one link, shared helpers).
 
+mod architecture;
 mod campaign;
 mod cli;
 mod everyday;

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 fn record(overrides: &[&str]) -> (Vec<u8>, Report) {
     let s = Scenario::default().with_overrides(overrides).unwrap();
     s.validate().unwrap();
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let (result, report) = elevib::report::run(&model, &|_| {}).unwrap();
     let opts = RecordOptions {
         record_every: 1,

@@ -17,7 +17,7 @@ fn scenario(overrides: &[&str]) -> Scenario {
 }
 
 fn report(overrides: &[&str]) -> Report {
-    let model = Model::build(&scenario(overrides), None).unwrap();
+    let model = Model::build(&scenario(overrides).validate().unwrap(), None).unwrap();
     elevib::report::run(&model, &|_| {}).unwrap().1
 }
 
@@ -53,7 +53,7 @@ fn brute_force_max_pkpk(x: &[f64]) -> f64 {
 #[test]
 fn the_default_runs_figures_at_the_mean_agree_with_a_brute_force_scan() {
     let s = Scenario::default();
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let accel = model.deterministic_response().unwrap().accel;
     let r = report(&[]);
     let at = r.ride.at_mean_parameters;
@@ -174,7 +174,7 @@ fn a_response_of_one_variable_has_indices_one() {
 #[test]
 fn window_averaged_indices_match_pick_freeze_on_the_model() {
     let s = Scenario::default();
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let result = stochastic::analyse(&model, &|_| {}).unwrap();
     let vars = &result.variables;
     let r = vars.len();

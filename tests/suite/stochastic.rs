@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, DVector, Matrix1, Matrix2, Vector1};
 fn run(overrides: &[&str]) -> StochasticResult {
     let s = Scenario::default().with_overrides(overrides).unwrap();
     s.validate().unwrap();
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     stochastic::analyse(&model, &|_| {}).unwrap()
 }
 
@@ -245,7 +245,7 @@ fn structured_and_dense_extended_systems_agree() {
         ])
         .unwrap();
     s.validate().unwrap();
-    let model = Model::build(&s, None).unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
     assert_eq!(system.basis.len(), 35);

@@ -1,0 +1,409 @@
+//! The single validation pass over a scenario: every value against its
+//! physical and numerical range (the plain ones from the path table in
+//! `config::paths`, the rest here with the paths they depend on), the
+//! expansion's admissibility and size, and the run's memory footprint.
+//! Its result, [`Validated`], is the only scenario the model builds from.
+
+use crate::config::{
+    ConfigError, MAX_BASIS_TERMS, MAX_ORDER, MAX_RIDE_SAMPLES, MAX_STEPS, MIN_RIDE_SAMPLES,
+    MotionProfileKind, PARAMETER_NAMES, PceMethod, RideWindow, Scenario, SolverMethod, StatsMode,
+    Validated, value_name,
+};
+use crate::text::{num, plural};
+
+impl Scenario {
+    /// Check every value against its physical and numerical range.
+    /// Length: one pass in the order a user meets the fields; each check
+    /// is a few lines and names its path, so splitting it would only scatter them.
+    pub fn validate(&self) -> Result<Validated, ConfigError> {
+        // every plain range of the path table; what depends on other paths follows
+        self.check_table_ranges()?;
+
+        for (name, param) in PARAMETER_NAMES.iter().zip(self.random.by_index()) {
+            let path = format!("random.{name}.cv");
+            non_negative(&path, param.cv)?;
+            let max = param.dist.max_cv();
+            if param.cv >= max {
+                return Err(range(
+                    &path,
+                    param.cv,
+                    &format!(
+                        "must be below {max:.4} for a {} parameter, or the parameter can become non-positive",
+                        value_name(&param.dist)
+                    ),
+                ));
+            }
+        }
+
+        let rail = &self.rail;
+        positive("rail.pulse.width", rail.pulse.width)?;
+        if rail.pulse.width > rail.length {
+            return Err(range(
+                "rail.pulse.width",
+                rail.pulse.width,
+                &format!(
+                    "must not exceed rail.length = {} (pulses would overlap)",
+                    num(rail.length)
+                ),
+            ));
+        }
+
+        let motion = &self.motion;
+        if motion.profile == MotionProfileKind::Trapezoid {
+            let ramp = crate::kinematics::ramp_time(motion.speed, motion.acceleration, motion.jerk);
+            if motion.duration < 2.0 * ramp {
+                return Err(range(
+                    "motion.duration",
+                    motion.duration,
+                    &format!(
+                        "a trapezoid to {} m/s needs at least {:.4} s (two ramps of {:.4} s); \
+                         raise motion.duration or motion.acceleration, lower motion.speed, \
+                         or give the distance instead (motion.travel in m) and the duration \
+                         follows from it",
+                        num(motion.speed),
+                        2.0 * ramp,
+                        ramp
+                    ),
+                ));
+            }
+        }
+
+        let solver = &self.solver;
+        positive("solver.dt", solver.dt)?;
+        if solver.method == SolverMethod::Wilson {
+            let min_theta = (1.0 + 3f64.sqrt()) / 2.0;
+            if !(solver.theta >= min_theta && solver.theta <= 3.0) {
+                return Err(range(
+                    "solver.theta",
+                    solver.theta,
+                    &format!("Wilson-θ is unconditionally stable for θ in [{min_theta:.4}, 3]"),
+                ));
+            }
+        }
+        if solver.dt > motion.duration {
+            return Err(range(
+                "solver.dt",
+                solver.dt,
+                "must not exceed motion.duration",
+            ));
+        }
+        let steps = (motion.duration / solver.dt).round();
+        // a dt that does not divide the run would end it a fraction of a
+        // step late (and ask the rail for heights beyond it)
+        if (steps * solver.dt - motion.duration).abs() > 1e-9 * motion.duration
+            && steps <= MAX_STEPS as f64
+        {
+            let whole = (motion.duration / solver.dt).floor().max(1.0);
+            return Err(range(
+                "solver.dt",
+                solver.dt,
+                &format!(
+                    "does not divide motion.duration = {} s into whole steps ({:.2} of them); \
+                     use solver.dt = {}{} or motion.duration = {} s ({} steps)",
+                    num(motion.duration),
+                    motion.duration / solver.dt,
+                    num(dividing_dt(motion.duration, solver.dt)),
+                    format_args!(
+                        " ({} steps)",
+                        num((motion.duration / dividing_dt(motion.duration, solver.dt)).round())
+                    ),
+                    num(whole * solver.dt),
+                    num(whole),
+                ),
+            ));
+        }
+        if steps > MAX_STEPS as f64 {
+            return Err(range(
+                "solver.dt",
+                solver.dt,
+                &format!(
+                    "gives {} steps over motion.duration; at most {MAX_STEPS} are accepted",
+                    num(steps)
+                ),
+            ));
+        }
+
+        if self.pce.max_order > MAX_ORDER || self.pce.max_order < 1 {
+            return Err(range(
+                "pce.max_order",
+                self.pce.max_order as f64,
+                &format!("must be between 1 and {MAX_ORDER}"),
+            ));
+        }
+        if !(self.pce.tolerance > 0.0 && self.pce.tolerance < 1.0) {
+            return Err(range(
+                "pce.tolerance",
+                self.pce.tolerance,
+                "must be above 0 and below 1 (a fraction of the peak SD, e.g. 0.01)",
+            ));
+        }
+        let order = self.pce.first_order();
+        if order > MAX_ORDER {
+            return Err(range(
+                "pce.order",
+                order as f64,
+                &format!("at most {MAX_ORDER}"),
+            ));
+        }
+        if self.random.shoe_is_random() && self.stats.mode == StatsMode::Process {
+            return Err(ConfigError::Range {
+                path: "stats.mode".into(),
+                value: "process".into(),
+                requirement: "process mode takes the shoe law as deterministic; with random shoe \
+                              parameters (random.shoe_E, random.shoe_k) use stats.mode=realization"
+                    .into(),
+            });
+        }
+        crate::stochastic::checks::definite_at(self, order)?;
+        let terms = crate::stochastic::basis::basis_size(
+            self.random_variable_count(),
+            order,
+            self.pce.basis,
+        );
+        if terms > MAX_BASIS_TERMS {
+            return Err(range(
+                "pce.order",
+                order as f64,
+                &format!(
+                    "gives {terms} basis terms with {} and a {} basis; \
+                     at most {MAX_BASIS_TERMS} are accepted (lower pce.order or use pce.basis=total)",
+                    plural(
+                        self.random_variable_count(),
+                        "random variable",
+                        "random variables"
+                    ),
+                    value_name(&self.pce.basis)
+                ),
+            ));
+        }
+        if self.pce.method == PceMethod::Collocation {
+            let nodes = crate::stochastic::expansion::collocation_nodes(
+                self.random_variable_count(),
+                order,
+            );
+            let limit = crate::stochastic::expansion::MAX_COLLOCATION_NODES;
+            if nodes > limit {
+                return Err(range(
+                    "pce.order",
+                    order as f64,
+                    &format!(
+                        "collocation with {} needs {} deterministic runs ({} points per variable); \
+                         at most {limit} are accepted: lower pce.order, or use pce.method=galerkin",
+                        plural(
+                            self.random_variable_count(),
+                            "random variable",
+                            "random variables"
+                        ),
+                        num(nodes as f64),
+                        order + 1
+                    ),
+                ));
+            }
+        }
+        if !(1..=8).contains(&self.stats.noise_chaos_degree) {
+            return Err(range(
+                "stats.noise_chaos_degree",
+                self.stats.noise_chaos_degree as f64,
+                "must be between 1 and 8",
+            ));
+        }
+        if self.montecarlo.samples > 10_000_000 {
+            return Err(range(
+                "montecarlo.samples",
+                self.montecarlo.samples as f64,
+                "at most 10 000 000",
+            ));
+        }
+        self.validate_ride()?;
+        crate::footprint::check(self)?;
+        Ok(Validated::vouched(self.clone()))
+    }
+
+    fn validate_ride(&self) -> Result<(), ConfigError> {
+        let ride = &self.ride;
+        if !(ride.limit_mg.is_finite() && ride.limit_mg > 0.0) {
+            return Err(range(
+                "ride.limit_mg",
+                ride.limit_mg,
+                "must be a finite number > 0 (mg peak-to-peak, e.g. 15)",
+            ));
+        }
+        if !(MIN_RIDE_SAMPLES..=MAX_RIDE_SAMPLES).contains(&ride.samples) {
+            return Err(range(
+                "ride.samples",
+                ride.samples as f64,
+                &format!(
+                    "must be between {MIN_RIDE_SAMPLES} and {MAX_RIDE_SAMPLES} \
+                     (P5 and P95 need at least five samples beyond them)"
+                ),
+            ));
+        }
+        let duration = self.motion.duration;
+        let [t0, t1] = self.ride_window();
+        let shown = || format!("[{}, {}]", num(t0), num(t1));
+        let fail = |requirement: String| ConfigError::Range {
+            path: "ride.window".into(),
+            value: shown(),
+            requirement,
+        };
+        if !(t0.is_finite() && t1.is_finite()) {
+            return Err(fail("both ends must be finite times in s".into()));
+        }
+        if self.ride.window == RideWindow::Cruise && t1 - t0 < 2.0 * self.solver.dt {
+            return Err(fail(
+                "the trapezoid has no cruise phase to judge; give ride.window=[t0, t1] in s".into(),
+            ));
+        }
+        if t0 < 0.0 || t1 > duration * (1.0 + 1e-12) {
+            return Err(fail(format!(
+                "must lie inside the run, [0, {}] s (motion.duration)",
+                num(duration)
+            )));
+        }
+        if t1 - t0 < 2.0 * self.solver.dt {
+            return Err(fail(format!(
+                "must span t0 < t1 with at least two time steps ({} s each)",
+                num(self.solver.dt)
+            )));
+        }
+        Ok(())
+    }
+}
+
+fn range(path: &str, value: f64, requirement: &str) -> ConfigError {
+    ConfigError::Range {
+        path: path.to_string(),
+        value: num(value),
+        requirement: requirement.to_string(),
+    }
+}
+
+/// The largest "round" step (1, 2, 2.5 or 5 × 10^k) at most `dt` that
+/// divides `duration` into whole steps.
+fn dividing_dt(duration: f64, dt: f64) -> f64 {
+    let mut k = dt.log10().floor() as i32 + 1;
+    for _ in 0..12 {
+        for m in [5.0, 2.5, 2.0, 1.0] {
+            let c = m * 10f64.powi(k);
+            let n = (duration / c).round();
+            if c <= dt && n >= 1.0 && (n * c - duration).abs() <= 1e-9 * duration {
+                return c;
+            }
+        }
+        k -= 1;
+    }
+    duration / (duration / dt).ceil()
+}
+
+fn positive(path: &str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(range(path, value, "must be a finite number > 0"))
+    }
+}
+
+fn non_negative(path: &str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(range(path, value, "must be a finite number ≥ 0"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_object_is_the_papers_case() {
+        let s = Scenario::from_json("{}", "test").unwrap();
+        assert_eq!(s, Scenario::default());
+        assert_eq!(s.car.m, 1000.0);
+        assert_eq!(s.random.l1.cv, 0.05);
+        assert_eq!(s.steps(), 6250);
+        s.validate().unwrap();
+    }
+
+    #[test]
+    fn negative_mass_names_the_path_and_range() {
+        let s = Scenario::default().with_overrides(&["car.m=-1"]).unwrap();
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("car.m") && e.contains("> 0"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_path_and_expected_type() {
+        let e = Scenario::default()
+            .with_overrides(&["car.m=heavy"])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "car.m expects a number in kg (> 0), got 'heavy'");
+        let e = Scenario::from_json(r#"{"pce": {"order": "three"}}"#, "f.json")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "f.json: pce.order expects a whole number or auto (0 to 10), got 'three'"
+        );
+        // a huge value is echoed as a line, not a page
+        let long = format!("car.m={}", "9".repeat(40_000) + "x");
+        let e = Scenario::default()
+            .with_overrides(&[long])
+            .unwrap_err()
+            .to_string();
+        assert!(e.len() < 300 && e.contains("40001 characters"), "{e}");
+        // tiny numbers print in exponent form
+        let s = Scenario::default()
+            .with_overrides(&["rail.length=1e-300"])
+            .unwrap();
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("1e-300") && e.len() < 200, "{e}");
+    }
+
+    #[test]
+    fn bad_distribution_and_cv_are_named() {
+        let e = Scenario::default()
+            .with_overrides(&["random.l1.dist=cauchy"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("random.l1.dist") && e.contains("normal"), "{e}");
+        let s = Scenario::default()
+            .with_overrides(&["random.l2.cv=-0.1"])
+            .unwrap();
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("random.l2.cv"), "{e}");
+        let s = Scenario::default()
+            .with_overrides(&["random.k.dist=exponential", "random.k.cv=1.0"])
+            .unwrap();
+        let e = s.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("random.k.cv") && e.contains("non-positive"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn basis_size_limit_is_enforced() {
+        let s = Scenario::default()
+            .with_overrides(&[
+                "random.m.cv=0.05",
+                "random.J.cv=0.05",
+                "random.k.cv=0.05",
+                "random.c.cv=0.05",
+                "pce.order=10",
+            ])
+            .unwrap();
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("pce.order") && e.contains("basis terms"), "{e}");
+    }
+
+    #[test]
+    fn trapezoid_too_short_names_duration() {
+        let s = Scenario::default()
+            .with_overrides(&["motion.profile=trapezoid"])
+            .unwrap();
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("motion.duration"), "{e}");
+    }
+}
