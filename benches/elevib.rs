@@ -12,7 +12,8 @@ use elevib::model::{Model, observation_accel};
 use elevib::record::writer::{RecordOptions, write_run};
 use elevib::stochastic::basis::random_variables;
 use elevib::stochastic::expansion::{collocate, expand, solve_order};
-use elevib::stochastic::galerkin::{extended_system, solve};
+use elevib::stochastic::galerkin::extended_system;
+use elevib::stochastic::solve::solve;
 use elevib::stochastic::{self, process};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -318,10 +319,16 @@ fn scaling() {
                 } else {
                     String::new()
                 };
-                let mut all = system.stiffness.clone();
-                all.extend(system.mass.iter().chain(&system.damping).cloned());
-                let blocks =
-                    elevib::stochastic::galerkin::BlockCsr::new(&system, &all).nonzero_blocks();
+                let mut all = system.operator.stiffness.clone();
+                all.extend(
+                    system
+                        .operator
+                        .mass
+                        .iter()
+                        .chain(&system.operator.damping)
+                        .cloned(),
+                );
+                let blocks = elevib::sparse::BlockCsr::new(&system.operator, &all).nonzero_blocks();
                 println!(
                     "| {kind:?} | {r} | {p} | {terms} | {dofs} | {solver} | {} / {blocks} | {} | {} | {:.1} | {mcap} | {:.0} |",
                     system.nonzeros(),

@@ -40,7 +40,7 @@ impl Footprint {
             s.pce.order.at_most(s.pce.max_order),
             s.pce.basis,
         );
-        let kept = basis_terms.min(crate::stochastic::galerkin::MAX_RECORDED_TERMS) as f64;
+        let kept = basis_terms.min(crate::stochastic::recorded::MAX_RECORDED_TERMS) as f64;
         // Per step: three coefficient histories, the excitation and result
         // vectors, the run file's JSON (≈ 25 bytes a number) and the Monte
         // Carlo accumulators of the chunks merged together.

@@ -8,6 +8,7 @@
 //! - [`config`]: the scenario (defaults = the paper's case), overrides, validation;
 //! - [`model`]: shoe, rail, motion, car, excitation;
 //! - [`integrate`]: Wilson-θ and Newmark for any linear second-order system;
+//! - [`sparse`]: block-CSR Kronecker sums, preconditioners, PCG;
 //! - [`stochastic`]: bases, Galerkin system, Monte Carlo, excitation variance;
 //! - [`report`]: the run summary and the machine-readable report;
 //! - [`output`]: atomic writes, stale temporaries, folder locks;
@@ -38,6 +39,7 @@ pub mod random;
 pub mod record;
 pub mod report;
 pub mod signal;
+pub mod sparse;
 pub mod stochastic;
 pub mod survey;
 pub mod text;

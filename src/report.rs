@@ -35,7 +35,7 @@ pub struct Report {
     /// The order kept, the method and the truncation estimate.
     pub expansion: crate::stochastic::expansion::ExpansionInfo,
     /// How the expansion's linear systems were solved.
-    pub solver: crate::stochastic::galerkin::SolverReport,
+    pub solver: crate::stochastic::solve::SolverReport,
     /// Ride-quality figures at the mean parameters and their distribution.
     pub ride: RideQuality,
     /// Sobol indices per step, averaged over the ride window, of the ride figures.

@@ -94,6 +94,41 @@ where
     }
 }
 
+/// Operators chosen at run time (dense or structured) behind one type, so
+/// one integration path serves every storage.
+impl<D: Dim, S: Operators<D> + ?Sized> Operators<D> for Box<S>
+where
+    DefaultAllocator: Allocator<D>,
+{
+    fn shape(&self) -> D {
+        (**self).shape()
+    }
+    fn mul_m(&self, alpha: f64, x: &OVector<f64, D>, out: &mut OVector<f64, D>) {
+        (**self).mul_m(alpha, x, out)
+    }
+    fn mul_c(&self, alpha: f64, x: &OVector<f64, D>, out: &mut OVector<f64, D>) {
+        (**self).mul_c(alpha, x, out)
+    }
+    fn mul_k(&self, alpha: f64, x: &OVector<f64, D>, out: &mut OVector<f64, D>) {
+        (**self).mul_k(alpha, x, out)
+    }
+    fn prepare_effective(&mut self, c0: f64, c1: f64, dt: f64) -> Result<(), IntegrateError> {
+        (**self).prepare_effective(c0, c1, dt)
+    }
+    fn solve_effective(&mut self, b: &mut OVector<f64, D>) {
+        (**self).solve_effective(b)
+    }
+    fn solve_mass(&self, b: &mut OVector<f64, D>) {
+        (**self).solve_mass(b)
+    }
+    fn statistics(&self) -> Option<SolverStats> {
+        (**self).statistics()
+    }
+    fn failure(&self) -> Option<String> {
+        (**self).failure()
+    }
+}
+
 /// A system stored as dense matrices, solved by Cholesky factorisation.
 pub struct Dense<D: Dim>
 where

@@ -219,7 +219,7 @@ pub struct SummaryMsg {
     pub sd_relative: f64,
     pub noise_chaos_capture: f64,
     pub expansion: ExpansionMsg,
-    pub solver: crate::stochastic::galerkin::SolverReport,
+    pub solver: crate::stochastic::solve::SolverReport,
 }
 
 /// The expansion's order, method and truncation estimate on the MCAP

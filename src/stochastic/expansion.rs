@@ -10,11 +10,12 @@
 //! highest-degree terms, `max_t √(Σ_top a_α²) / max_t SD_p`.
 
 use super::basis::{Basis, RandomVariable, basis_size};
-use super::galerkin::{
-    Assembly, BlockLoad, CoefficientHistory, PceResponse, SolveError, SolverReport, TermMasks,
-    extended_system, recorded_terms, solve_with_reporting,
-};
+use super::galerkin::extended_system;
 use super::process::parameter_rule;
+use super::recorded::{CoefficientHistory, TermMasks, recorded_terms};
+use super::solve::{
+    Assembly, BlockLoad, PceResponse, SolveError, SolverReport, solve_with_reporting,
+};
 use crate::config::{
     FIRST_SHOE_PARAMETER, MAX_BASIS_TERMS, MAX_ORDER, PARAMETERS, PceMethod, PceOrder,
 };

@@ -7,18 +7,21 @@ pub mod checks;
 pub mod expansion;
 pub mod galerkin;
 pub mod montecarlo;
+pub mod poly;
 pub mod process;
+pub mod recorded;
 pub mod ride;
 pub mod sensitivity;
+pub mod solve;
 
 use crate::config::StatsMode;
 use crate::model::{Model, ModelError, observation_accel};
 use crate::progress::{Progress, Stage};
 use basis::{Basis, RandomVariable, random_variables};
 use expansion::{Expansion, ExpansionInfo};
-use galerkin::PceResponse;
 use montecarlo::{McResult, MonteCarloError};
 use process::{ChaosLoads, NoiseGrid};
+use solve::PceResponse;
 
 #[derive(Debug, thiserror::Error)]
 pub enum StochasticError {
@@ -27,7 +30,7 @@ pub enum StochasticError {
     #[error(transparent)]
     MonteCarlo(#[from] MonteCarloError),
     #[error(transparent)]
-    Solve(#[from] galerkin::SolveError),
+    Solve(#[from] solve::SolveError),
     #[error(transparent)]
     Ride(#[from] ride::RideError),
 }

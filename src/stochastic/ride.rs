@@ -12,7 +12,7 @@
 //! filter and one block layout; split, each part would re-derive them.
 
 use super::basis::{Basis, RandomVariable};
-use super::galerkin::PceResponse;
+use super::solve::PceResponse;
 use crate::config::{MILLI_G, RideWeighting, Scenario};
 use crate::random::Purpose;
 use crate::signal::{

@@ -3,7 +3,7 @@
 //! their window averages, the rail noise's share in process mode, and the
 //! pick-freeze indices of the ride figures.
 
-use super::galerkin::CoefficientHistory;
+use super::recorded::CoefficientHistory;
 use super::ride::FigureSensitivity;
 use serde::{Deserialize, Serialize};
 

@@ -5,13 +5,13 @@
 use elevib::config::Scenario;
 use elevib::integrate::Integrator;
 use elevib::model::Model;
+use elevib::sparse::Structured;
 use elevib::stochastic::basis::{Basis, random_variables};
 use elevib::stochastic::expansion::{
     collocate, collocation_rule, highest_degree_share, projection_weights, sd_change, solve_order,
 };
-use elevib::stochastic::galerkin::{
-    Assembly, BlockLoad, Structured, extended_system, solve_on, solve_with,
-};
+use elevib::stochastic::galerkin::extended_system;
+use elevib::stochastic::solve::{Assembly, BlockLoad, solve_on, solve_with};
 use elevib::stochastic::{self, StochasticResult};
 
 fn scenario(overrides: &[&str]) -> Scenario {
@@ -322,7 +322,7 @@ fn a_pcg_that_does_not_converge_is_an_error_not_numbers() {
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let system = extended_system(s.car.means(), &vars, &s.pce, 2);
-    let mut structured = Structured::new(system.clone(), true).unwrap();
+    let mut structured = Structured::new(system.operator.clone(), true).unwrap();
     structured.tolerance = 0.0;
     structured.max_iterations = Some(1);
     let it = Integrator::with_system(structured, 1e-3, model.scheme).unwrap();

@@ -234,7 +234,8 @@ fn other_families_against_monte_carlo() {
 /// as the dense factorisation: 4 random variables, total degree 3 (35 terms).
 #[test]
 fn structured_and_dense_extended_systems_agree() {
-    use elevib::stochastic::galerkin::{Assembly, extended_system, solve_with};
+    use elevib::stochastic::galerkin::extended_system;
+    use elevib::stochastic::solve::{Assembly, solve_with};
     let s = Scenario::default()
         .with_overrides(&[
             "random.m.cv=0.05",
@@ -251,7 +252,7 @@ fn structured_and_dense_extended_systems_agree() {
     assert_eq!(system.basis.len(), 35);
     // the Kronecker patterns reproduce the dense Galerkin matrices exactly
     let e = &model.excitation;
-    let load = elevib::stochastic::galerkin::BlockLoad {
+    let load = elevib::stochastic::solve::BlockLoad {
         block: 0,
         force_x: e.force_x.clone(),
         moment: e.moment.clone(),
@@ -303,7 +304,7 @@ fn sparse_galerkin_patterns_match_brute_force_quadrature() {
         .unwrap();
     let vars = random_variables(&s);
     let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
-    let k = system.dense(&system.stiffness);
+    let k = system.dense(&system.operator.stiffness);
     // brute force: E[ψ_α K(ξ) ψ_β] by a 6-point rule per variable
     let rules: Vec<_> = vars.iter().map(|v| v.family.gauss(6)).collect();
     let n = system.basis.len();

@@ -1,0 +1,296 @@
+//! The second-order operators of a [`KroneckerSystem`] kept in its
+//! structure, for `integrate::Integrator`: products by merged block-CSR
+//! matrices, the effective stiffness solved densely when small and by
+//! preconditioned conjugate gradients when large.
+
+use super::block::{BlockCsr, KroneckerSystem};
+use super::precond::Preconditioner;
+use crate::integrate::{Operators, SolverStats};
+use nalgebra::{DMatrix, DVector, Matrix2};
+use std::collections::BTreeMap;
+
+/// Above this many DOF the effective stiffness is solved by PCG; below it one
+/// product with its dense inverse is faster (measured crossover ≈ 150 DOF on
+/// the benchmark machine, docs/performance.md).
+pub const DENSE_MAX_DOFS: usize = 160;
+
+/// The extended system kept in its structure: `Σ G_e ⊗ B_e` applied as
+/// merged sparse block matrices; the effective stiffness solved with its
+/// dense inverse up to `DENSE_MAX_DOFS` (faster there) and above it by
+/// preconditioned conjugate gradients (block-Jacobi preconditioner, warm
+/// start from the previous step), never forming an (nP)² matrix.
+pub struct Structured {
+    system: KroneckerSystem,
+    mass: BlockCsr,
+    damping: BlockCsr,
+    stiffness: BlockCsr,
+    effective: Option<BlockCsr>,
+    /// Inverse of the effective stiffness (from its Cholesky factor), for
+    /// small systems: one matrix-vector product per step vectorises better
+    /// than two dependent triangular solves.
+    inverse: Option<DMatrix<f64>>,
+    iterative: bool,
+    effective_precond: Option<Preconditioner>,
+    mass_precond: Preconditioner,
+    /// The last two solutions: the next solve starts from their linear
+    /// extrapolation (u(t + θdt) moves smoothly from step to step).
+    previous: [DVector<f64>; 2],
+    guess: DVector<f64>,
+    work: [DVector<f64>; 4],
+    /// Relative residual at which PCG stops: 1e-11 keeps the accelerations
+    /// (u_θ amplified by 6/(θ³dt²) ≈ 2e6) to ~1e-8 of their size.
+    pub tolerance: f64,
+    /// Iterations a PCG solve may take (default 10 per DOF): one that needs
+    /// more is a failure, never a silent answer.
+    pub max_iterations: Option<usize>,
+    pub stats: SolverStats,
+    total_iterations: usize,
+    failure: Option<String>,
+}
+
+impl Structured {
+    /// `iterative`: solve by PCG whatever the size (otherwise only above `DENSE_MAX_DOFS`).
+    pub fn new(
+        system: KroneckerSystem,
+        iterative: bool,
+    ) -> Result<Self, crate::integrate::IntegrateError> {
+        let n = system.dofs();
+        let mass = BlockCsr::new(&system, &system.mass);
+        let coupled = mass.couples_terms();
+        let (mass_precond, mass_fallback) = match Preconditioner::mass_groups(&mass, 1.0) {
+            Some(groups) => (groups, 0),
+            None => (
+                Preconditioner::BlockJacobi(
+                    mass.diagonal_inverses()
+                        .ok_or(crate::integrate::IntegrateError::SingularMass)?,
+                ),
+                // a coupled mass whose exact inverse could not be built
+                usize::from(coupled),
+            ),
+        };
+        Ok(Self {
+            damping: BlockCsr::new(&system, &system.damping),
+            stiffness: BlockCsr::new(&system, &system.stiffness),
+            mass,
+            effective: None,
+            inverse: None,
+            iterative: iterative || n > DENSE_MAX_DOFS,
+            effective_precond: None,
+            mass_precond,
+            previous: [DVector::zeros(n), DVector::zeros(n)],
+            guess: DVector::zeros(n),
+            work: std::array::from_fn(|_| DVector::zeros(n)),
+            tolerance: 1e-11,
+            max_iterations: None,
+            stats: SolverStats {
+                fallbacks: mass_fallback,
+                ..SolverStats::default()
+            },
+            total_iterations: 0,
+            failure: None,
+            system,
+        })
+    }
+
+    /// Solve `A x = b` by PCG from `x` with at most `limit` iterations;
+    /// returns the iterations taken, the relative residual reached and
+    /// whether it met `tolerance`.
+    fn pcg(
+        a: &BlockCsr,
+        precond: &Preconditioner,
+        b: &DVector<f64>,
+        x: &mut DVector<f64>,
+        work: &mut [DVector<f64>; 4],
+        tolerance: f64,
+        limit: usize,
+    ) -> PcgOutcome {
+        let [r, z, p, ap] = work;
+        let precondition = |r: &DVector<f64>, z: &mut DVector<f64>| precond.apply(r, z);
+        r.copy_from(b);
+        a.apply(-1.0, x, r);
+        let b_norm = b.norm().max(f64::MIN_POSITIVE);
+        let mut residual = r.norm() / b_norm;
+        if residual <= tolerance {
+            return PcgOutcome {
+                iterations: 0,
+                residual,
+                converged: true,
+            };
+        }
+        precondition(r, z);
+        p.copy_from(z);
+        let mut rz = r.dot(z);
+        for it in 1..=limit {
+            ap.fill(0.0);
+            a.apply(1.0, p, ap);
+            let step = rz / p.dot(ap);
+            x.axpy(step, p, 1.0);
+            r.axpy(-step, ap, 1.0);
+            residual = r.norm() / b_norm;
+            if residual <= tolerance {
+                return PcgOutcome {
+                    iterations: it,
+                    residual,
+                    converged: true,
+                };
+            }
+            precondition(r, z);
+            let rz_next = r.dot(z);
+            p.axpy(1.0, z, rz_next / rz);
+            rz = rz_next;
+        }
+        PcgOutcome {
+            iterations: limit,
+            residual,
+            converged: false,
+        }
+    }
+
+    /// The iteration limit of one PCG solve.
+    fn limit(&self, n: usize) -> usize {
+        self.max_iterations.unwrap_or(10 * n.max(10))
+    }
+}
+
+/// How one PCG solve ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PcgOutcome {
+    iterations: usize,
+    residual: f64,
+    converged: bool,
+}
+
+impl Structured {
+    /// The preconditioner used for the effective stiffness, by name.
+    pub fn preconditioner(&self) -> &'static str {
+        match &self.effective_precond {
+            Some(Preconditioner::MassGroups { .. }) => "mass_inverse",
+            Some(Preconditioner::BlockJacobi(_)) => "block_jacobi",
+            None => "none",
+        }
+    }
+}
+
+impl Operators<nalgebra::Dyn> for Structured {
+    fn shape(&self) -> nalgebra::Dyn {
+        nalgebra::Dyn(self.system.dofs())
+    }
+    fn mul_m(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
+        self.mass.apply(alpha, x, out);
+    }
+    fn mul_c(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
+        self.damping.apply(alpha, x, out);
+    }
+    fn mul_k(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
+        self.stiffness.apply(alpha, x, out);
+    }
+    fn prepare_effective(
+        &mut self,
+        c0: f64,
+        c1: f64,
+        dt: f64,
+    ) -> Result<(), crate::integrate::IntegrateError> {
+        let mut blocks: BTreeMap<usize, Matrix2<f64>> = BTreeMap::new();
+        for (terms, scale) in [
+            (&self.system.stiffness, 1.0),
+            (&self.system.mass, c0),
+            (&self.system.damping, c1),
+        ] {
+            for (pattern, block) in terms {
+                *blocks.entry(*pattern).or_insert_with(Matrix2::zeros) += block * scale;
+            }
+        }
+        let terms: Vec<(usize, Matrix2<f64>)> = blocks.into_iter().collect();
+        let singular = crate::integrate::IntegrateError::SingularEffectiveStiffness { dt };
+        if self.iterative {
+            let effective = BlockCsr::new(&self.system, &terms);
+            // A random mass dominates the effective stiffness (c0 = 6/(θdt)² ≈
+            // 3e6 s⁻²): invert it exactly; otherwise the block diagonal.
+            self.effective_precond =
+                Some(match Preconditioner::mass_groups(&self.mass, 1.0 / c0) {
+                    Some(groups) => groups,
+                    None => {
+                        if self.mass.couples_terms() {
+                            self.stats.fallbacks += 1;
+                        }
+                        Preconditioner::BlockJacobi(effective.diagonal_inverses().ok_or(singular)?)
+                    }
+                });
+            self.effective = Some(effective);
+            self.stats.preconditioner = self.preconditioner();
+        } else {
+            let factor = nalgebra::Cholesky::new(self.system.dense(&terms)).ok_or(singular)?;
+            self.inverse = Some(factor.inverse());
+        }
+        Ok(())
+    }
+    fn solve_effective(&mut self, b: &mut DVector<f64>) {
+        if let Some(inverse) = &self.inverse {
+            let out = &mut self.work[0];
+            out.gemv(1.0, inverse, b, 0.0);
+            b.copy_from(out);
+            return;
+        }
+        let a = self
+            .effective
+            .as_ref()
+            .expect("prepared by Integrator::with_system");
+        let limit = self.limit(b.len());
+        let [older, last] = &mut self.previous;
+        // guess = 2·last − older (just `last` for the first solves)
+        self.guess.copy_from(last);
+        if self.stats.solves >= 2 {
+            self.guess.axpy(-1.0, older, 2.0);
+        }
+        let outcome = Self::pcg(
+            a,
+            self.effective_precond
+                .as_ref()
+                .expect("prepared with the operator"),
+            b,
+            &mut self.guess,
+            &mut self.work,
+            self.tolerance,
+            limit,
+        );
+        let it = outcome.iterations;
+        self.total_iterations += it;
+        self.stats.solves += 1;
+        self.stats.max_iterations = self.stats.max_iterations.max(it);
+        self.stats.mean_iterations = self.total_iterations as f64 / self.stats.solves as f64;
+        self.stats.worst_residual = self.stats.worst_residual.max(outcome.residual);
+        if !outcome.converged && self.failure.is_none() {
+            self.failure = Some(format!(
+                "the conjugate-gradient solve of the effective stiffness did not converge: \
+                 {it} iterations left a relative residual of {:.3e} (tolerance {:.1e})",
+                outcome.residual, self.tolerance
+            ));
+        }
+        b.copy_from(&self.guess);
+        std::mem::swap(older, last);
+        last.copy_from(&self.guess);
+    }
+    fn solve_mass(&self, b: &mut DVector<f64>) {
+        let mut x = DVector::zeros(b.len());
+        let mut work = std::array::from_fn(|_| DVector::zeros(b.len()));
+        // the initial acceleration only; 1e-14 may be out of reach in
+        // rounding, so this solve takes what the iterations reach
+        let limit = self.limit(b.len());
+        Self::pcg(
+            &self.mass,
+            &self.mass_precond,
+            b,
+            &mut x,
+            &mut work,
+            1e-14,
+            limit,
+        );
+        b.copy_from(&x);
+    }
+    fn failure(&self) -> Option<String> {
+        self.failure.clone()
+    }
+    fn statistics(&self) -> Option<SolverStats> {
+        Some(self.stats)
+    }
+}
