@@ -91,10 +91,10 @@ fn pce() {
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let (a, b) = time(20, || {
-        extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order())
+        extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order())
     });
     println!("| assemble the extended system | {} | {} |", ms(a), ms(b));
-    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
+    let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
     let e = &model.excitation;
     let (a, b) = time(20, || {
         solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap()
@@ -295,7 +295,8 @@ fn scaling() {
                 let model = Model::build(&s.validate().unwrap(), None).unwrap();
                 let vars = random_variables(&s);
                 let start = Instant::now();
-                let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
+                let system =
+                    extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
                 let assemble = start.elapsed();
                 let e = &model.excitation;
                 let reps = if terms <= 64 { 3 } else { 1 };
@@ -360,7 +361,7 @@ fn steps() {
         ]);
         let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let vars = random_variables(&s);
-        let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
+        let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
         let e = &model.excitation;
         let (a, _) = time(5, || {
             solve(&system, &e.force_x, &e.moment, -1.2, dt, model.scheme).unwrap()

@@ -114,7 +114,7 @@ pub fn variable_summaries(
     vars.iter()
         .map(|v| VariableSummary {
             name: v.name().to_string(),
-            distribution: value_name(&s.random.by_index()[v.parameter].dist),
+            distribution: value_name(&s.random.of(v.parameter).dist),
             mean: v.mean,
             sd: v.sd,
         })

@@ -6,7 +6,7 @@
 
 use crate::config::{
     ConfigError, MAX_BASIS_TERMS, MAX_ORDER, MAX_RIDE_SAMPLES, MAX_STEPS, MIN_RIDE_SAMPLES,
-    MotionProfileKind, PARAMETER_NAMES, PceMethod, RideWindow, Scenario, SolverMethod, StatsMode,
+    MotionProfileKind, Parameter, PceMethod, RideWindow, Scenario, SolverMethod, StatsMode,
     Validated, value_name,
 };
 use crate::text::{num, plural};
@@ -19,7 +19,7 @@ impl Scenario {
         // every plain range of the path table; what depends on other paths follows
         self.check_table_ranges()?;
 
-        for (name, param) in PARAMETER_NAMES.iter().zip(self.random.by_index()) {
+        for (name, param) in Parameter::ALL.map(|p| (p.name(), self.random.of(p))) {
             let path = format!("random.{name}.cv");
             non_negative(&path, param.cv)?;
             let max = param.dist.max_cv();

@@ -7,11 +7,13 @@
 //! The dotted paths (`car.m`, `random.l1.cv`, …) are a public interface.
 
 mod error;
+pub mod parameter;
 pub mod paths;
 mod ride;
 mod scenario;
 
 pub use error::ConfigError;
+pub use parameter::{Enters, PARAMETER_NAMES, PARAMETERS, Parameter, ParameterValues};
 pub use ride::{
     MAX_RIDE_SAMPLES, MILLI_G, MIN_RIDE_SAMPLES, RideConfig, RideWeighting, RideWindow,
 };

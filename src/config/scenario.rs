@@ -1,6 +1,7 @@
 //! The scenario's types: every input of a run, with the paper's case as
 //! defaults, the limits on sizes, and the names of the random parameters.
 
+use super::parameter::{Enters, Parameter, ParameterValues};
 use super::ride::{RideConfig, RideWindow};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -469,60 +470,47 @@ pub const MAX_ORDER: usize = 10;
 /// Largest number of time steps accepted.
 pub const MAX_STEPS: usize = 20_000_000;
 
-/// How many parameters may be random.
-pub const PARAMETERS: usize = 8;
-
-/// The parameters that may be random, in the order used everywhere
-/// (random-variable numbering, multi-index positions): the car's six, then
-/// the shoe's two, which enter the excitation instead of M, C, K.
-pub const PARAMETER_NAMES: [&str; PARAMETERS] =
-    ["m", "J", "k", "c", "l1", "l2", "shoe_E", "shoe_k"];
-
-/// Position of the first shoe parameter in `PARAMETER_NAMES`.
-pub const FIRST_SHOE_PARAMETER: usize = 6;
-
 impl RandomConfig {
-    /// The parameters' randomness in `PARAMETER_NAMES` order.
-    pub fn by_index(&self) -> [&RandomParam; PARAMETERS] {
-        [
-            &self.m,
-            &self.j,
-            &self.k,
-            &self.c,
-            &self.l1,
-            &self.l2,
-            &self.shoe_e,
-            &self.shoe_k,
-        ]
+    /// One parameter's randomness.
+    pub fn of(&self, p: Parameter) -> &RandomParam {
+        match p {
+            Parameter::Mass => &self.m,
+            Parameter::Inertia => &self.j,
+            Parameter::Stiffness => &self.k,
+            Parameter::Damping => &self.c,
+            Parameter::UpperArm => &self.l1,
+            Parameter::LowerArm => &self.l2,
+            Parameter::ShoeModulus => &self.shoe_e,
+            Parameter::ShoeSpring => &self.shoe_k,
+        }
     }
 
-    /// Whether a shoe parameter is random (the excitation depends on ξ).
+    /// Whether a parameter of the shoe law is random (the excitation depends on ξ).
     pub fn shoe_is_random(&self) -> bool {
-        self.shoe_e.cv > 0.0 || self.shoe_k.cv > 0.0
-    }
-}
-
-impl CarConfig {
-    /// Mean car parameter values (the first six of `PARAMETER_NAMES`).
-    pub fn means(&self) -> [f64; 6] {
-        [self.m, self.j, self.k, self.c, self.l1, self.l2]
+        Parameter::ALL
+            .iter()
+            .any(|&p| p.enters() == Enters::ShoeLaw && self.of(p).cv > 0.0)
     }
 }
 
 impl Scenario {
-    /// Mean values of every parameter, in `PARAMETER_NAMES` order.
-    pub fn parameter_means(&self) -> [f64; PARAMETERS] {
-        let c = self.car.means();
-        [
-            c[0],
-            c[1],
-            c[2],
-            c[3],
-            c[4],
-            c[5],
-            self.shoe.modulus,
-            self.shoe.k,
-        ]
+    /// A parameter's mean value: the scenario's own value of it.
+    pub fn mean_of(&self, p: Parameter) -> f64 {
+        match p {
+            Parameter::Mass => self.car.m,
+            Parameter::Inertia => self.car.j,
+            Parameter::Stiffness => self.car.k,
+            Parameter::Damping => self.car.c,
+            Parameter::UpperArm => self.car.l1,
+            Parameter::LowerArm => self.car.l2,
+            Parameter::ShoeModulus => self.shoe.modulus,
+            Parameter::ShoeSpring => self.shoe.k,
+        }
+    }
+
+    /// Mean values of every parameter.
+    pub fn parameter_means(&self) -> ParameterValues {
+        Parameter::ALL.map(|p| self.mean_of(p))
     }
 }
 
@@ -538,7 +526,10 @@ pub fn value_name<T: Serialize>(value: &T) -> String {
 impl Scenario {
     /// How many car parameters are random (CV > 0).
     pub fn random_variable_count(&self) -> usize {
-        self.random.by_index().iter().filter(|p| p.cv > 0.0).count()
+        Parameter::ALL
+            .iter()
+            .filter(|&&p| self.random.of(p).cv > 0.0)
+            .count()
     }
 
     /// Number of time steps (the response has `steps() + 1` samples).

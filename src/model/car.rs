@@ -1,6 +1,72 @@
-//! The 2-DOF car (lateral x, rotation θ about the centroid; paper Eq. 21).
+//! The 2-DOF car (lateral x, rotation θ about the centroid; paper Eq. 21,
+//! docs/model.md §2): its mass, damping and stiffness as functions of the
+//! named parameters, in any ring of values — plain numbers for one car,
+//! polynomials in the random variables for the Galerkin projection. This is
+//! the only place the car's matrices are written down.
 
+use crate::config::{Parameter, ParameterValues};
 use nalgebra::{Matrix2, SymmetricEigen};
+
+/// The arithmetic the car's matrices need of their entries.
+pub trait Ring: Clone {
+    fn zero() -> Self;
+    fn add(&self, other: &Self) -> Self;
+    fn mul(&self, other: &Self) -> Self;
+    fn scale(&self, s: f64) -> Self;
+    fn sub(&self, other: &Self) -> Self {
+        self.add(&other.scale(-1.0))
+    }
+}
+
+impl Ring for f64 {
+    fn zero() -> Self {
+        0.0
+    }
+    fn add(&self, other: &Self) -> Self {
+        self + other
+    }
+    fn mul(&self, other: &Self) -> Self {
+        self * other
+    }
+    fn scale(&self, s: f64) -> Self {
+        self * s
+    }
+    fn sub(&self, other: &Self) -> Self {
+        self - other
+    }
+}
+
+/// M, C, K of the car, entries in some ring.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CarMatrices<T> {
+    pub mass: [[T; 2]; 2],
+    pub damping: [[T; 2]; 2],
+    pub stiffness: [[T; 2]; 2],
+}
+
+/// The car's matrices from its parameters: `M = diag(m, J)`; four shoes of
+/// stiffness k (damping c), two at +l1 and two at −l2, give
+/// `[[4s, −2s(l1 − l2)], [−2s(l1 − l2), 2s(l1² + l2²)]]` for s = k, c.
+pub fn car_matrices<T: Ring>(value: impl Fn(Parameter) -> T) -> CarMatrices<T> {
+    let (l1, l2) = (value(Parameter::UpperArm), value(Parameter::LowerArm));
+    let lever = l1.sub(&l2);
+    let squares = l1.mul(&l1).add(&l2.mul(&l2));
+    let shoes = |s: &T| {
+        let off = s.mul(&lever).scale(-2.0);
+        [
+            [s.scale(4.0), off.clone()],
+            [off, s.mul(&squares).scale(2.0)],
+        ]
+    };
+    CarMatrices {
+        mass: [
+            [value(Parameter::Mass), T::zero()],
+            [T::zero(), value(Parameter::Inertia)],
+        ],
+        damping: shoes(&value(Parameter::Damping)),
+        stiffness: shoes(&value(Parameter::Stiffness)),
+    }
+}
 
 /// Physical car parameters (one realization or the means).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -13,40 +79,51 @@ pub struct CarParameters {
     pub l2: f64,
 }
 
+fn matrix(m: [[f64; 2]; 2]) -> Matrix2<f64> {
+    Matrix2::new(m[0][0], m[0][1], m[1][0], m[1][1])
+}
+
 impl CarParameters {
-    /// From values in `config::PARAMETER_NAMES` order.
-    pub fn from_array(p: [f64; 6]) -> Self {
+    /// The car's parameters among every parameter's values.
+    pub fn from_values(p: &ParameterValues) -> Self {
+        let v = |q: Parameter| p[q.index()];
         Self {
-            m: p[0],
-            j: p[1],
-            k: p[2],
-            c: p[3],
-            l1: p[4],
-            l2: p[5],
+            m: v(Parameter::Mass),
+            j: v(Parameter::Inertia),
+            k: v(Parameter::Stiffness),
+            c: v(Parameter::Damping),
+            l1: v(Parameter::UpperArm),
+            l2: v(Parameter::LowerArm),
         }
     }
 
-    pub fn mass(&self) -> Matrix2<f64> {
-        Matrix2::new(self.m, 0.0, 0.0, self.j)
+    /// The value of a car parameter (the shoe law's are not the car's).
+    pub fn value(&self, p: Parameter) -> f64 {
+        match p {
+            Parameter::Mass => self.m,
+            Parameter::Inertia => self.j,
+            Parameter::Stiffness => self.k,
+            Parameter::Damping => self.c,
+            Parameter::UpperArm => self.l1,
+            Parameter::LowerArm => self.l2,
+            Parameter::ShoeModulus | Parameter::ShoeSpring => f64::NAN,
+        }
     }
 
-    /// Four shoes of stiffness `s`, two at +l1 and two at −l2.
-    fn shoe_matrix(&self, s: f64) -> Matrix2<f64> {
-        let off = -2.0 * s * (self.l1 - self.l2);
-        Matrix2::new(
-            4.0 * s,
-            off,
-            off,
-            2.0 * s * (self.l1 * self.l1 + self.l2 * self.l2),
-        )
+    pub fn matrices(&self) -> CarMatrices<f64> {
+        car_matrices(|p| self.value(p))
+    }
+
+    pub fn mass(&self) -> Matrix2<f64> {
+        matrix(self.matrices().mass)
     }
 
     pub fn stiffness(&self) -> Matrix2<f64> {
-        self.shoe_matrix(self.k)
+        matrix(self.matrices().stiffness)
     }
 
     pub fn damping(&self) -> Matrix2<f64> {
-        self.shoe_matrix(self.c)
+        matrix(self.matrices().damping)
     }
 
     /// Undamped natural frequencies (Hz), ascending: eigenvalues of
@@ -64,13 +141,13 @@ impl CarParameters {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::CarConfig;
+    use crate::config::Scenario;
 
     #[test]
     fn default_natural_frequencies() {
         // Expected ≈ 0.87 Hz and 1.07 Hz. By hand: M^{-1/2}KM^{-1/2} =
         // [[30, −2.4495], [−2.4495, 45.2]], eigenvalues 29.617 and 45.583.
-        let car = CarParameters::from_array(CarConfig::default().means());
+        let car = CarParameters::from_values(&Scenario::default().parameter_means());
         let f = car.natural_frequencies_hz();
         let expect =
             [29.6172f64.sqrt(), 45.5828f64.sqrt()].map(|w| w / (2.0 * std::f64::consts::PI));
@@ -83,7 +160,7 @@ mod tests {
 
     #[test]
     fn stiffness_is_the_paper_matrix() {
-        let car = CarParameters::from_array(CarConfig::default().means());
+        let car = CarParameters::from_values(&Scenario::default().parameter_means());
         let k = car.stiffness();
         assert_eq!(k[(0, 0)], 30_000.0);
         assert!((k[(0, 1)] + 3_000.0).abs() < 1e-9);

@@ -38,11 +38,19 @@ impl Stations {
         (centroid + self.l1, centroid - self.l2)
     }
 
+    /// What one shoe force at each station adds to `[force_x, moment]`:
+    /// two shoes per station, the upper l̄1 above the centroid, the lower
+    /// l̄2 below, so `[[2, −2 l̄1], [2, 2 l̄2]]` (upper, lower).
+    pub fn directions(&self) -> [[f64; 2]; 2] {
+        [[2.0, -2.0 * self.l1], [2.0, 2.0 * self.l2]]
+    }
+
     /// `[2F_u + 2F_l, −2 l̄1 F_u + 2 l̄2 F_l]` for per-shoe forces F_u, F_l.
     pub fn generalized(&self, f_upper: f64, f_lower: f64) -> [f64; 2] {
+        let [u, l] = self.directions();
         [
-            2.0 * f_upper + 2.0 * f_lower,
-            -2.0 * self.l1 * f_upper + 2.0 * self.l2 * f_lower,
+            u[0] * f_upper + l[0] * f_lower,
+            u[1] * f_upper + l[1] * f_lower,
         ]
     }
 

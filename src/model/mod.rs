@@ -7,7 +7,7 @@ pub mod motion;
 pub mod rail;
 pub mod shoe;
 
-use crate::config::{Scenario, SolverMethod, StatsMode, Validated};
+use crate::config::{Parameter, ParameterValues, Scenario, SolverMethod, StatsMode, Validated};
 use crate::integrate::{IntegrateError, Integrator, Scheme};
 use car::CarParameters;
 use excitation::{Excitation, Stations, time_grid};
@@ -136,19 +136,25 @@ impl Model {
             stations,
             rail,
             law,
-            car: CarParameters::from_array(scenario.car.means()),
+            car: CarParameters::from_values(&scenario.parameter_means()),
             excitation,
             scheme: scheme_of(scenario),
         })
     }
 
-    /// The run's shoe law with another rubber modulus (Pa) and spring
-    /// stiffness (N/m): one realization of random shoe parameters.
-    pub fn law_with(&self, modulus: f64, k: f64) -> ShoeLaw {
+    /// The run's shoe law at other values of its parameters (one
+    /// realization of random shoe parameters); the car's are not read.
+    pub fn law_at(&self, p: &ParameterValues) -> ShoeLaw {
         let mut shoe = self.scenario.shoe.clone();
-        shoe.modulus = modulus;
-        shoe.k = k;
+        shoe.modulus = p[Parameter::ShoeModulus.index()];
+        shoe.k = p[Parameter::ShoeSpring.index()];
         ShoeLaw::new(&shoe, self.law.z_fit)
+    }
+
+    /// The generalized load `[force_x, moment]` of the run's deviations
+    /// with the shoe law at parameter values `p`.
+    pub fn load_at(&self, p: &ParameterValues) -> [Vec<f64>; 2] {
+        self.load_with(&self.law_at(p))
     }
 
     /// The generalized load `[force_x, moment]` of the run's deviations
@@ -335,7 +341,7 @@ mod tests {
     fn free_vibration_spectrum_peaks_at_the_eigenfrequencies() {
         // Undamped car released from an offset: the DFT of x(t) peaks at the
         // eigenfrequencies of M⁻¹K.
-        let mut car = CarParameters::from_array(crate::config::CarConfig::default().means());
+        let mut car = CarParameters::from_values(&Scenario::default().parameter_means());
         car.c = 0.0;
         let expect = car.natural_frequencies_hz();
         let dt = 2e-3;

@@ -6,7 +6,7 @@
 //! positive leading coefficients; Gauss rules come from the same Jacobi
 //! matrix (Golub–Welsch).
 
-use crate::config::{BasisKind, Distribution, PARAMETER_NAMES, Scenario};
+use crate::config::{BasisKind, Distribution, Parameter, Scenario};
 use crate::quadrature::{Rule, golub_welsch};
 use rand::Rng;
 use rand_distr::{Distribution as _, Exp1, StandardNormal};
@@ -94,8 +94,7 @@ impl Family {
 /// One random car parameter: `p = p̄ + scale·(ξ − E[ξ])`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RandomVariable {
-    /// Position in `config::PARAMETER_NAMES`.
-    pub parameter: usize,
+    pub parameter: Parameter,
     pub family: Family,
     pub mean: f64,
     /// Standard deviation σ = CV·p̄.
@@ -106,7 +105,7 @@ pub struct RandomVariable {
 
 impl RandomVariable {
     pub fn name(&self) -> &'static str {
-        PARAMETER_NAMES[self.parameter]
+        self.parameter.name()
     }
 
     /// The parameter's value for a standard variable ξ.
@@ -115,25 +114,23 @@ impl RandomVariable {
     }
 }
 
-/// The random variables of a scenario, in `PARAMETER_NAMES` order.
+/// The random variables of a scenario, in `Parameter::ALL` order.
 pub fn random_variables(scenario: &Scenario) -> Vec<RandomVariable> {
-    let means = scenario.parameter_means();
-    scenario
-        .random
-        .by_index()
+    Parameter::ALL
         .iter()
-        .enumerate()
+        .map(|&q| (q, scenario.random.of(q)))
         .filter(|(_, p)| p.cv > 0.0)
-        .map(|(i, p)| {
-            let sd = p.cv * means[i];
+        .map(|(q, p)| {
+            let mean = scenario.mean_of(q);
+            let sd = p.cv * mean;
             let scale = match p.dist {
                 Distribution::Uniform => 3f64.sqrt() * sd,
                 Distribution::Normal | Distribution::Exponential => sd,
             };
             RandomVariable {
-                parameter: i,
+                parameter: q,
                 family: Family::of(p.dist),
-                mean: means[i],
+                mean,
                 sd,
                 scale,
             }

@@ -16,19 +16,6 @@ use super::basis::{Family, random_variables};
 use crate::config::{ConfigError, Scenario, value_name};
 use crate::text::num;
 
-/// What a parameter is part of, for messages; `None` for the lever arms.
-fn role(parameter: usize) -> Option<(&'static str, bool)> {
-    // (what becomes indefinite, whether zero is allowed)
-    match parameter {
-        0 | 1 => Some(("a mass that is not positive definite", false)),
-        2 => Some(("a stiffness that is not positive definite", false)),
-        3 => Some(("a negative damping", true)),
-        6 => Some(("a non-positive rubber modulus at a quadrature node", false)),
-        7 => Some(("a non-positive shoe stiffness at a quadrature node", false)),
-        _ => None,
-    }
-}
-
 /// Family name as a person writes it.
 fn family_name(f: Family) -> &'static str {
     match f {
@@ -42,7 +29,7 @@ fn family_name(f: Family) -> &'static str {
 /// node of the (order + 1)-point rule of its family.
 pub fn definite_at(scenario: &Scenario, order: usize) -> Result<(), ConfigError> {
     for v in random_variables(scenario) {
-        let Some((what, zero_ok)) = role(v.parameter) else {
+        let Some((what, zero_ok)) = v.parameter.admissibility() else {
             continue;
         };
         let rule = v.family.gauss(order + 1);
@@ -51,9 +38,9 @@ pub fn definite_at(scenario: &Scenario, order: usize) -> Result<(), ConfigError>
         if value > 0.0 || (zero_ok && value == 0.0) {
             continue;
         }
-        let name = crate::config::PARAMETER_NAMES[v.parameter];
+        let name = v.parameter.name();
         let cv = v.sd / v.mean;
-        let dist = value_name(&scenario.random.by_index()[v.parameter].dist);
+        let dist = value_name(&scenario.random.of(v.parameter).dist);
         // p = p̄·(1 + cv·s·(x − E[ξ])), s = 1 (normal, exponential) or √3 (uniform)
         let spread = v.scale / v.sd;
         let reach = (lowest - v.family.mean()).abs() * spread;

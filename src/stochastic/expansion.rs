@@ -16,9 +16,7 @@ use super::recorded::{CoefficientHistory, TermMasks, recorded_terms};
 use super::solve::{
     Assembly, BlockLoad, PceResponse, SolveError, SolverReport, solve_with_reporting,
 };
-use crate::config::{
-    FIRST_SHOE_PARAMETER, MAX_BASIS_TERMS, MAX_ORDER, PARAMETERS, PceMethod, PceOrder,
-};
+use crate::config::{Enters, MAX_BASIS_TERMS, MAX_ORDER, ParameterValues, PceMethod, PceOrder};
 use crate::model::car::CarParameters;
 use crate::model::{Model, for_each_step};
 use crate::progress::{Progress, Stage};
@@ -120,7 +118,7 @@ pub fn solve_order_reporting(
     };
     match s.pce.method {
         PceMethod::Galerkin => {
-            let system = extended_system(s.car.means(), vars, &s.pce, order);
+            let system = extended_system(&s.parameter_means(), vars, &s.pce, order);
             let (loads, points) = if s.random.shoe_is_random() {
                 project_shoe_load(model, vars, &system.basis)
             } else {
@@ -167,10 +165,10 @@ pub fn solve_order_reporting(
 }
 
 /// Every parameter's value at the standard variables `xi` (means elsewhere).
-pub fn parameters_at(model: &Model, vars: &[RandomVariable], xi: &[f64]) -> [f64; PARAMETERS] {
+pub fn parameters_at(model: &Model, vars: &[RandomVariable], xi: &[f64]) -> ParameterValues {
     let mut p = model.scenario.parameter_means();
     for (v, &x) in vars.iter().zip(xi) {
-        p[v.parameter] = v.value(x);
+        p[v.parameter.index()] = v.value(x);
     }
     p
 }
@@ -186,7 +184,7 @@ pub fn project_shoe_load(
     basis: &Basis,
 ) -> (Vec<BlockLoad>, usize) {
     let shoe: Vec<usize> = (0..vars.len())
-        .filter(|&i| vars[i].parameter >= FIRST_SHOE_PARAMETER)
+        .filter(|&i| vars[i].parameter.enters() == Enters::ShoeLaw)
         .collect();
     let shoe_vars: Vec<RandomVariable> = shoe.iter().map(|&i| vars[i].clone()).collect();
     let rule = parameter_rule(&shoe_vars, basis.order + 1);
@@ -222,8 +220,7 @@ pub fn project_shoe_load(
         .par_iter()
         .map(|xi| {
             let p = parameters_at(model, vars, xi);
-            let law = model.law_with(p[FIRST_SHOE_PARAMETER], p[FIRST_SHOE_PARAMETER + 1]);
-            model.load_with(&law)
+            model.load_at(&p)
         })
         .collect();
     for ((xi, (_, w)), [fx, mt]) in nodes.iter().zip(&rule).zip(&node_loads) {
@@ -290,12 +287,10 @@ pub fn collocate_reporting(
             .par_iter()
             .map(|(xi, _)| {
                 let p = parameters_at(model, vars, xi);
-                let car = CarParameters::from_array(std::array::from_fn(|i| p[i]));
+                let car = CarParameters::from_values(&p);
                 let own;
                 let (fx, mt): (&[f64], &[f64]) = if s.random.shoe_is_random() {
-                    own = model.load_with(
-                        &model.law_with(p[FIRST_SHOE_PARAMETER], p[FIRST_SHOE_PARAMETER + 1]),
-                    );
+                    own = model.load_at(&p);
                     (&own[0], &own[1])
                 } else {
                     (force_x, moment)

@@ -11,7 +11,8 @@
 
 use super::basis::{Basis, Family, RandomVariable};
 use super::poly::{Poly, PolyMatrix};
-use crate::config::{BasisKind, MatrixExpansion, PceConfig};
+use crate::config::{BasisKind, MatrixExpansion, Parameter, ParameterValues, PceConfig};
+use crate::model::car::car_matrices;
 use crate::sparse::KroneckerSystem;
 use nalgebra::{DMatrix, Matrix2};
 use std::collections::BTreeMap;
@@ -25,34 +26,27 @@ pub struct CarExpansion {
 }
 
 impl CarExpansion {
-    /// `means`: the six mean parameters; `vars`: which are random.
-    pub fn new(means: [f64; 6], vars: &[RandomVariable], expansion: MatrixExpansion) -> Self {
+    /// `means`: every parameter's mean; `vars`: which are random. The car's
+    /// matrices come from `model::car::car_matrices` evaluated in polynomials.
+    pub fn new(
+        means: &ParameterValues,
+        vars: &[RandomVariable],
+        expansion: MatrixExpansion,
+    ) -> Self {
         let dims = vars.len();
-        let param = |i: usize| match vars.iter().position(|v| v.parameter == i) {
-            Some(v) => Poly::affine(means[i], vars[v].scale, v, dims),
-            None => Poly::constant(means[i], dims),
+        let param = |p: Parameter| match vars.iter().position(|v| v.parameter == p) {
+            Some(v) => Poly::affine(means[p.index()], vars[v].scale, v, dims),
+            None => Poly::constant(means[p.index()], dims),
         };
-        let zero = Poly::default();
-        let (m, j, k, c, l1, l2) = (param(0), param(1), param(2), param(3), param(4), param(5));
-        let mass = PolyMatrix([[m, zero.clone()], [zero.clone(), j]]);
-        let lever = l1.add(&l2.scale(-1.0)); // l1 − l2
-        let squares = l1.mul(&l1).add(&l2.mul(&l2)); // l1² + l2²
-        let shoe = |s: &Poly| {
-            let off = s.mul(&lever).scale(-2.0);
-            PolyMatrix([
-                [s.scale(4.0), off.clone()],
-                [off, s.mul(&squares).scale(2.0)],
-            ])
-        };
-        let (damping, stiffness) = (shoe(&c), shoe(&k));
-        let pick = |p: PolyMatrix| match expansion {
-            MatrixExpansion::Exact => p.terms(),
-            MatrixExpansion::FirstOrder => p.truncate(1).terms(),
+        let car = car_matrices(param);
+        let pick = |p: [[Poly; 2]; 2]| match expansion {
+            MatrixExpansion::Exact => PolyMatrix(p).terms(),
+            MatrixExpansion::FirstOrder => PolyMatrix(p).truncate(1).terms(),
         };
         Self {
-            mass: pick(mass),
-            damping: pick(damping),
-            stiffness: pick(stiffness),
+            mass: pick(car.mass),
+            damping: pick(car.damping),
+            stiffness: pick(car.stiffness),
         }
     }
 
@@ -250,7 +244,7 @@ fn galerkin_matrix(
 
 /// Build the extended system a scenario asks for.
 pub fn extended_system(
-    means: [f64; 6],
+    means: &ParameterValues,
     vars: &[RandomVariable],
     pce: &PceConfig,
     order: usize,

@@ -193,15 +193,14 @@ pub fn sample_history(
     model: &Model,
     noise: Option<(&NoiseGrid, crate::random::Purpose, u64)>,
     i: usize,
-    p: &[f64; crate::config::PARAMETERS],
+    p: &crate::config::ParameterValues,
 ) -> Result<Vec<f64>, ModelError> {
     let s = &model.scenario;
     let (h, dt) = (model.observation_height(), s.solver.dt);
-    let car = crate::model::car::CarParameters::from_array(std::array::from_fn(|k| p[k]));
+    let car = crate::model::car::CarParameters::from_values(p);
     match noise {
         None if s.random.shoe_is_random() => {
-            let first = crate::config::FIRST_SHOE_PARAMETER;
-            let [fx, mt] = model.load_with(&model.law_with(p[first], p[first + 1]));
+            let [fx, mt] = model.load_at(p);
             observation_accel(&car, &fx, &mt, h, model.scheme, dt)
         }
         None => observation_accel(

@@ -152,7 +152,7 @@ pub fn sample_parameters_of(
                 value,
             });
         }
-        p[v.parameter] = value;
+        p[v.parameter.index()] = value;
     }
     Ok(p)
 }

@@ -82,3 +82,19 @@ impl PolyMatrix {
         PolyMatrix(self.0.clone().map(|row| row.map(|p| p.truncate(degree))))
     }
 }
+
+/// Polynomials are a ring for the car's matrices (`model::car::car_matrices`).
+impl crate::model::car::Ring for Poly {
+    fn zero() -> Self {
+        Poly::default()
+    }
+    fn add(&self, other: &Self) -> Self {
+        Poly::add(self, other)
+    }
+    fn mul(&self, other: &Self) -> Self {
+        Poly::mul(self, other)
+    }
+    fn scale(&self, s: f64) -> Self {
+        Poly::scale(self, s)
+    }
+}

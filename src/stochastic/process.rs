@@ -148,14 +148,13 @@ pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoad
         captured_variance: 0.0,
         total_variance: 0.0,
     };
-    let l1 = model.stations.l1;
-    let l2 = model.stations.l2;
+    let [upper, lower] = model.stations.directions();
     for n in 0..e.t.len() {
         let mut active: Vec<(usize, [f64; 2])> = Vec::new();
         let mut mean = [0.0; 2];
         for (y, d, dir) in [
-            (e.y_upper[n], e.d_upper_mm[n], [2.0, -2.0 * l1]),
-            (e.y_lower[n], e.d_lower_mm[n], [2.0, 2.0 * l2]),
+            (e.y_upper[n], e.d_upper_mm[n], upper),
+            (e.y_lower[n], e.d_lower_mm[n], lower),
         ] {
             let (j, lam) = noise.locate(y);
             let spread = ((1.0 - lam).powi(2) + lam * lam).sqrt();
@@ -360,15 +359,15 @@ pub fn excitation_variance(
     order: usize,
 ) -> Result<Vec<f64>, ModelError> {
     let rule = parameter_rule(vars, points_per_variable(vars.len(), order));
-    let means = model.scenario.car.means();
+    let means = model.scenario.parameter_means();
     let parts: Vec<Vec<f64>> = rule
         .par_iter()
         .map(|(xi, w)| {
             let mut p = means;
             for (v, &x) in vars.iter().zip(xi) {
-                p[v.parameter] = v.value(x);
+                p[v.parameter.index()] = v.value(x);
             }
-            let var = conditional_variance(&CarParameters::from_array(p), loads, model)?;
+            let var = conditional_variance(&CarParameters::from_values(&p), loads, model)?;
             Ok(var.into_iter().map(|v| w * v).collect())
         })
         .collect::<Result<_, ModelError>>()?;

@@ -174,7 +174,7 @@ fn collocation_equals_galerkin_for_affinely_entering_parameters() {
         let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let vars = random_variables(&s);
         let ex = &model.excitation;
-        let system = extended_system(s.car.means(), &vars, &s.pce, order);
+        let system = extended_system(&s.parameter_means(), &vars, &s.pce, order);
         let load = BlockLoad {
             block: 0,
             force_x: ex.force_x.clone(),
@@ -321,7 +321,7 @@ fn a_pcg_that_does_not_converge_is_an_error_not_numbers() {
     ]);
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
-    let system = extended_system(s.car.means(), &vars, &s.pce, 2);
+    let system = extended_system(&s.parameter_means(), &vars, &s.pce, 2);
     let mut structured = Structured::new(system.operator.clone(), true).unwrap();
     structured.tolerance = 0.0;
     structured.max_iterations = Some(1);

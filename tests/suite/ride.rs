@@ -188,7 +188,7 @@ fn window_averaged_indices_match_pick_freeze_on_the_model() {
     let run = |xi: &[f64]| -> Vec<f64> {
         let mut p = s.parameter_means();
         for (v, x) in vars.iter().zip(xi) {
-            p[v.parameter] = v.value(*x);
+            p[v.parameter.index()] = v.value(*x);
         }
         stochastic::sample_history(&model, None, 0, &p).unwrap()
     };

@@ -116,7 +116,7 @@ fn first_order_assembles_the_papers_k1_k2_c1_c2() {
     let vars = random_variables(&s);
     let (k, c, l1, l2) = (7500.0, 120.0, 1.6, 1.4);
     let (s1, s2) = (0.08, 0.07);
-    let e = CarExpansion::new(s.car.means(), &vars, MatrixExpansion::FirstOrder);
+    let e = CarExpansion::new(&s.parameter_means(), &vars, MatrixExpansion::FirstOrder);
     let paper = |a: f64, l: f64, sign: f64, sd: f64| {
         Matrix2::new(0.0, sign * 2.0 * a, sign * 2.0 * a, 4.0 * a * l) * sd
     };
@@ -134,7 +134,7 @@ fn first_order_assembles_the_papers_k1_k2_c1_c2() {
     assert!(close(&e.stiffness[&vec![0, 0]], &k0));
     assert_eq!(e.stiffness.len(), 3, "K0, K1, K2 only");
     // exact keeps the σ²ξ² terms of K22 = 2k(l1² + l2²)
-    let x = CarExpansion::new(s.car.means(), &vars, MatrixExpansion::Exact);
+    let x = CarExpansion::new(&s.parameter_means(), &vars, MatrixExpansion::Exact);
     assert!(close(
         &x.stiffness[&vec![2, 0]],
         &Matrix2::new(0.0, 0.0, 0.0, 2.0 * k * s1 * s1)
@@ -248,7 +248,7 @@ fn structured_and_dense_extended_systems_agree() {
     s.validate().unwrap();
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
-    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
+    let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
     assert_eq!(system.basis.len(), 35);
     // the Kronecker patterns reproduce the dense Galerkin matrices exactly
     let e = &model.excitation;
@@ -303,7 +303,7 @@ fn sparse_galerkin_patterns_match_brute_force_quadrature() {
         ])
         .unwrap();
     let vars = random_variables(&s);
-    let system = extended_system(s.car.means(), &vars, &s.pce, s.pce.first_order());
+    let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
     let k = system.dense(&system.operator.stiffness);
     // brute force: E[ψ_α K(ξ) ψ_β] by a 6-point rule per variable
     let rules: Vec<_> = vars.iter().map(|v| v.family.gauss(6)).collect();
@@ -316,11 +316,11 @@ fn sparse_galerkin_patterns_match_brute_force_quadrature() {
             w *= rules[v].weights[i];
             xi[v] = rules[v].nodes[i];
         }
-        let mut p = s.car.means();
+        let mut p = s.parameter_means();
         for (v, &x) in vars.iter().zip(&xi) {
-            p[v.parameter] = v.value(x);
+            p[v.parameter.index()] = v.value(x);
         }
-        let kk = elevib::model::car::CarParameters::from_array(p).stiffness();
+        let kk = elevib::model::car::CarParameters::from_values(&p).stiffness();
         let psi = system.basis.evaluate(&xi);
         for a in 0..n {
             for b in 0..n {

@@ -1,0 +1,116 @@
+//! The parameters that may be random, by name: what each is called in a
+//! scenario, what it is part of, and what an inadmissible value breaks.
+//!
+//! This table is the one place a new random parameter is declared. The
+//! physics reads parameters by name (`model::car::car_matrices` for the car's
+//! M, C, K; `Model::load_at` for the shoe law) and the stochastic layer
+//! projects whatever depends on them, so nothing there counts positions.
+
+/// How many parameters may be random.
+pub const PARAMETERS: usize = 8;
+
+/// A parameter that may be random.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Parameter {
+    /// Car mass m (kg).
+    Mass,
+    /// Car moment of inertia J (kg·m²).
+    Inertia,
+    /// Shoe stiffness k (N/m) in the car's matrices.
+    Stiffness,
+    /// Shoe damping c (N·s/m).
+    Damping,
+    /// Distance l1 from the centroid up to the upper shoes (m).
+    UpperArm,
+    /// Distance l2 from the centroid down to the lower shoes (m).
+    LowerArm,
+    /// Rubber modulus of the shoe's roller (Pa): enters the shoe law.
+    ShoeModulus,
+    /// Spring stiffness of the shoe (N/m): enters the shoe law.
+    ShoeSpring,
+}
+
+/// Where a parameter acts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Enters {
+    /// The car's mass, damping or stiffness matrix.
+    CarMatrices,
+    /// The shoe force law, and so the excitation.
+    ShoeLaw,
+}
+
+impl Parameter {
+    /// Every parameter, in the order used everywhere (random-variable
+    /// numbering, multi-index positions, `random.*` in the scenario).
+    pub const ALL: [Parameter; PARAMETERS] = [
+        Parameter::Mass,
+        Parameter::Inertia,
+        Parameter::Stiffness,
+        Parameter::Damping,
+        Parameter::UpperArm,
+        Parameter::LowerArm,
+        Parameter::ShoeModulus,
+        Parameter::ShoeSpring,
+    ];
+
+    /// Its name in the scenario (`random.<name>.cv`) and in outputs.
+    pub const fn name(self) -> &'static str {
+        PARAMETER_NAMES[self as usize]
+    }
+
+    /// Its position in [`Parameter::ALL`] and in value arrays.
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    pub const fn enters(self) -> Enters {
+        match self {
+            Parameter::ShoeModulus | Parameter::ShoeSpring => Enters::ShoeLaw,
+            _ => Enters::CarMatrices,
+        }
+    }
+
+    /// What a non-positive value at a quadrature node breaks, and whether
+    /// zero is still admissible; `None` when any value is (the lever arms:
+    /// K(l1, l2) is semi-definite for any arms).
+    pub const fn admissibility(self) -> Option<(&'static str, bool)> {
+        match self {
+            Parameter::Mass | Parameter::Inertia => {
+                Some(("a mass that is not positive definite", false))
+            }
+            Parameter::Stiffness => Some(("a stiffness that is not positive definite", false)),
+            Parameter::Damping => Some(("a negative damping", true)),
+            Parameter::ShoeModulus => {
+                Some(("a non-positive rubber modulus at a quadrature node", false))
+            }
+            Parameter::ShoeSpring => {
+                Some(("a non-positive shoe stiffness at a quadrature node", false))
+            }
+            Parameter::UpperArm | Parameter::LowerArm => None,
+        }
+    }
+}
+
+/// The names of [`Parameter::ALL`], in order.
+pub const PARAMETER_NAMES: [&str; PARAMETERS] =
+    ["m", "J", "k", "c", "l1", "l2", "shoe_E", "shoe_k"];
+
+/// One value per parameter, indexed by [`Parameter::index`].
+pub type ParameterValues = [f64; PARAMETERS];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_is_in_order_and_names_are_unique() {
+        for (i, p) in Parameter::ALL.iter().enumerate() {
+            assert_eq!(p.index(), i);
+        }
+        let mut names = PARAMETER_NAMES.to_vec();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), PARAMETERS);
+        assert_eq!(Parameter::ShoeModulus.name(), "shoe_E");
+    }
+}
