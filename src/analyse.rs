@@ -51,7 +51,7 @@ pub struct Input {
     /// The rail profile (from the first message on the rail topic).
     pub rail: RailProfile,
     /// `generated` or `survey`.
-    pub rail_source: String,
+    pub rail_source: crate::record::RailSource,
     /// The recorded run's scenario, if the file is a run.
     pub scenario: Option<Scenario>,
     /// The recorded `/response/acceleration`, if any.
@@ -146,11 +146,7 @@ pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, Analyse
         .filter_map(|m| serde_json::from_slice(&m.data).ok())
         .collect();
     Ok(Input {
-        rail_source: if profile.source.is_empty() {
-            "survey".to_string()
-        } else {
-            profile.source
-        },
+        rail_source: profile.source,
         recording,
         rail,
         scenario,

@@ -175,7 +175,7 @@ pub fn remove_stale_partials(dir: &Path) -> Vec<StaleFile> {
     removed
 }
 
-fn folder_of(path: &Path) -> &Path {
+pub fn folder_of(path: &Path) -> &Path {
     match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),

@@ -727,11 +727,20 @@ pub fn distinct(i: usize) -> (RGBAColor, bool) {
     (c.to_rgba(), (i / 10) % 2 == 1)
 }
 
+/// One line of an exceedance plot: runs that differ only in `path`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExceedanceSeries {
+    /// The other overrides the runs share ("" when none).
+    pub label: String,
+    /// (value of the path, P(exceed), its 95 % interval), by value.
+    pub points: Vec<(f64, f64, [f64; 2])>,
+}
+
 /// P(exceed limit) against a swept value, with 95 % intervals as whiskers.
 pub fn exceedance_against(
     path: &str,
     limit_mg: Option<f64>,
-    series: &[crate::campaign::ExceedanceSeries],
+    series: &[ExceedanceSeries],
 ) -> Result<String, PlotError> {
     let what = "an exceedance plot";
     let (x0, x1) = range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));

@@ -112,7 +112,7 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
     let record = RecordOptions {
         record_every: args.output.record_every as usize,
         command_line: super::simulate::recorded_command("analyse", &args.scenario, &args.output),
-        rail_source: input.rail_source.clone(),
+        rail_source: input.rail_source,
         extra_metadata: BTreeMap::from([
             ("input_file".to_string(), file_name),
             ("input_sha256".to_string(), sha256_hex(&bytes)),

@@ -1,6 +1,6 @@
 //! `elevib import`: a survey CSV becomes an MCAP rail profile.
 
-use super::{check_overwrite, create_atomically};
+use super::check_overwrite;
 use anyhow::{Context, Result};
 use clap::Args;
 use elevib::record::sha256_hex;
@@ -86,11 +86,13 @@ pub fn run(args: ImportArgs) -> Result<()> {
         ("points".to_string(), profile.position_m.len().to_string()),
         ("range_m".to_string(), format!("{lo} {hi}")),
     ]);
-    create_atomically(&args.output, args.force, |w| {
-        elevib::record::writer::write_survey(w, &profile, metadata)
-            .with_context(|| format!("cannot write {}", args.output.display()))?;
-        Ok(())
-    })?;
+    super::clear_stale_partials(super::folder_of(&args.output));
+    elevib::output::create_atomically(
+        &args.output,
+        elevib::output::Replace::from_force(args.force),
+        |w| elevib::record::writer::write_survey(w, &profile, metadata).map(drop),
+    )
+    .with_context(|| format!("cannot write {}", args.output.display()))?;
     println!(
         "imported {} points over [{lo}, {hi}] m (max |deviation| {:.4} mm) to {}",
         profile.position_m.len(),

@@ -162,20 +162,24 @@ pub fn follow(bar: &indicatif::ProgressBar, stage: elevib::progress::Stage) {
 }
 
 impl OutputArgs {
-    /// A progress bar on stderr, hidden with --quiet or when stderr is not
-    /// a terminal; stages set its label and length as they come.
     pub fn progress(&self) -> indicatif::ProgressBar {
-        if self.quiet || !std::io::stderr().is_terminal() {
-            return indicatif::ProgressBar::hidden();
-        }
-        let bar = indicatif::ProgressBar::new(0);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{msg:>13} [{bar:40}] {pos}/{len} (eta {eta})")
-                .expect("valid template")
-                .progress_chars("=> "),
-        );
-        bar
+        progress_bar(self.quiet)
     }
+}
+
+/// The progress bar on stderr, hidden with --quiet or when stderr is not a
+/// terminal; stages set its label and length as they come.
+pub fn progress_bar(quiet: bool) -> indicatif::ProgressBar {
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>13} [{bar:40}] {pos}/{len} (eta {eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar
 }
 
 /// `--record-every`: a whole number ≥ 1, said in words.
@@ -228,60 +232,26 @@ pub fn check_overwrite(path: &Path, force: bool) -> Result<()> {
 /// Clear the temporaries killed elevib runs left in `dir`, saying so.
 pub fn clear_stale_partials(dir: &Path) {
     for stale in elevib::output::remove_stale_partials(dir) {
-        eprintln!(
-            "removed {} (left by elevib process {}, which is no longer running)",
-            stale.path.display(),
-            stale.pid
-        );
+        say_removed(&stale);
     }
+}
+
+pub fn say_removed(stale: &elevib::output::StaleFile) {
+    eprintln!(
+        "removed {} (left by elevib process {}, which is no longer running)",
+        stale.path.display(),
+        stale.pid
+    );
 }
 
 /// The folder a file lands in.
-pub fn folder_of(path: &Path) -> &Path {
-    match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    }
-}
-
-/// Create `path` through a temporary file renamed when complete; without
-/// `force`, a file that appeared meanwhile is not replaced.
-pub fn create_atomically(
-    path: &Path,
-    force: bool,
-    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<()>,
-) -> Result<()> {
-    clear_stale_partials(folder_of(path));
-    elevib::output::create_atomically(path, elevib::output::Replace::from_force(force), fill)?;
-    Ok(())
-}
-
-/// Write `bytes` to `path` through a temporary file renamed when complete.
-pub fn write_atomically(path: &Path, force: bool, bytes: &[u8]) -> Result<()> {
-    create_atomically(path, force, |w| {
-        w.write_all(bytes)?;
-        Ok(())
-    })
-}
+pub use elevib::output::folder_of;
 
 /// An error and its causes on one line, each said once: a cause whose text
 /// the line already holds is left out, and one that repeats the whole line
 /// replaces it.
 pub fn error_chain(e: &anyhow::Error) -> String {
-    let mut line = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if line.contains(&text) {
-            continue;
-        }
-        if text.contains(&line) {
-            line = text;
-        } else {
-            line.push_str(": ");
-            line.push_str(&text);
-        }
-    }
-    line
+    elevib::text::error_chain(e.as_ref())
 }
 
 pub fn run(cli: Cli) -> Result<()> {

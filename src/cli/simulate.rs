@@ -63,7 +63,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let record = RecordOptions {
         record_every: args.output.record_every as usize,
         command_line: recorded_command("simulate", &args.scenario, &args.output),
-        rail_source: "generated".to_string(),
+        rail_source: elevib::record::RailSource::Generated,
         extra_metadata: Default::default(),
     };
     let report = run_and_record(&model, &args.output, mcap, record)?;

@@ -95,7 +95,7 @@ pub struct RunConfigMsg {
     pub shoe_model: String,
     pub k_lin_n_per_m: f64,
     pub z_fit_mm: f64,
-    pub rail_source: String,
+    pub rail_source: RailSource,
     pub rail_seed: u64,
     pub montecarlo_seed: u64,
     pub montecarlo_samples: u64,
@@ -112,11 +112,34 @@ pub struct RunConfigMsg {
     pub record_every: u64,
 }
 
+/// Where a run's rail profile came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", from = "String")]
+pub enum RailSource {
+    /// Joint pulses and noise from the scenario's `rail.*`.
+    #[default]
+    Generated,
+    /// A measured survey (imported, or the rail of an analysed file).
+    Survey,
+}
+
+/// Files name the source in text; anything but `generated` (an imported
+/// survey may say nothing) is a survey.
+impl From<String> for RailSource {
+    fn from(text: String) -> Self {
+        if text == "generated" {
+            RailSource::Generated
+        } else {
+            RailSource::Survey
+        }
+    }
+}
+
 /// `/rail/profile`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RailProfileMsg {
-    pub source: String,
+    pub source: RailSource,
     pub position_m: Vec<f64>,
     pub deviation_mm: Vec<f64>,
     pub pulse_mm: Vec<f64>,

@@ -41,7 +41,7 @@ pub struct RecordOptions {
     /// The command line without paths, for the metadata record.
     pub command_line: String,
     /// `generated` or `survey`.
-    pub rail_source: String,
+    pub rail_source: crate::record::RailSource,
     /// Extra string values for the `elevib` metadata record (e.g. the input
     /// file of `analyse`).
     pub extra_metadata: BTreeMap<String, String>,
@@ -109,7 +109,7 @@ pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions
         shoe_model: value_name(&s.shoe.model),
         k_lin_n_per_m: model.law.k_lin,
         z_fit_mm: model.law.z_fit * 1e3,
-        rail_source: opts.rail_source.clone(),
+        rail_source: opts.rail_source,
         rail_seed: s.rail.seed,
         montecarlo_seed: s.montecarlo.seed,
         montecarlo_samples: s.montecarlo.samples as u64,
@@ -134,16 +134,16 @@ pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions
 }
 
 /// The `/rail/profile` message of a model.
-pub fn rail_profile(model: &Model, source: &str) -> RailProfileMsg {
+pub fn rail_profile(model: &Model, source: RailSource) -> RailProfileMsg {
     let r = &model.rail;
     let (lo, hi) = r.range();
     RailProfileMsg {
-        source: source.to_string(),
+        source,
         position_m: r.position_m.clone(),
         deviation_mm: r.deviation_mm.clone(),
         pulse_mm: r.pulse_mm.clone().unwrap_or_default(),
         noise_mm: r.noise_mm.clone().unwrap_or_default(),
-        joints_m: if source == "generated" {
+        joints_m: if source == RailSource::Generated {
             joint_heights(&model.scenario.rail, lo, hi)
         } else {
             Vec::new()
@@ -366,7 +366,7 @@ pub fn write_run<W: Write + Seek>(
     };
     let config = run_config(model, result, opts);
     ch.write(&RUN_CONFIG, 0.0, &config)?;
-    ch.write(&RAIL_PROFILE, 0.0, &rail_profile(model, &opts.rail_source))?;
+    ch.write(&RAIL_PROFILE, 0.0, &rail_profile(model, opts.rail_source))?;
     let e = &model.excitation;
     let kept = result.pce.recorded.len();
     // The excitation holds both laws' forces: the chosen one and the other.
@@ -433,7 +433,7 @@ pub fn write_survey<W: Write + Seek>(
     )?;
     let id = writer.add_channel(schema, RAIL_PROFILE.topic, "json", &BTreeMap::new())?;
     let msg = RailProfileMsg {
-        source: "survey".to_string(),
+        source: RailSource::Survey,
         position_m: profile.position_m.clone(),
         deviation_mm: profile.deviation_mm.clone(),
         pulse_mm: Vec::new(),

@@ -17,7 +17,7 @@ fn record(overrides: &[&str]) -> (Vec<u8>, Report) {
     let opts = RecordOptions {
         record_every: 1,
         command_line: "elevib simulate".into(),
-        rail_source: "generated".into(),
+        rail_source: elevib::record::RailSource::Generated,
         extra_metadata: Default::default(),
     };
     let out = write_run(

@@ -1,0 +1,407 @@
+//! What a campaign's archive says: `summary.md` with the paper's findings
+//! (Figs. 11–14, Table 1) next to the runs', and the comparison plots.
+
+use super::error::CampaignError;
+use super::manifest::{CV_MEAN_FLOOR, cv_counts, mean_cv};
+use super::manifest::{KeyFigures, Manifest};
+use super::plan::StudyKind;
+use crate::output::{Replace, write_atomically};
+use crate::plot::ExceedanceSeries;
+use crate::record::{AccelerationMsg, RESPONSE_ACCELERATION, reader};
+use serde::Serialize;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// A finding of the paper next to ours.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Finding {
+    pub study: String,
+    pub paper: String,
+    pub ours: String,
+    /// Does our result show the paper's finding?
+    pub agrees: bool,
+    /// Where the agreement is only qualitative, how the numbers differ.
+    pub caveat: String,
+}
+
+fn find<'a>(m: &'a Manifest, name: &str) -> Option<&'a KeyFigures> {
+    m.runs
+        .iter()
+        .find(|r| r.name == name)
+        .map(|r| &r.key_figures)
+}
+
+/// The paper's findings (Figs. 11–14, Table 1) checked against the runs the studies name.
+pub fn findings(m: &Manifest) -> Vec<Finding> {
+    let mut out = Vec::new();
+    for s in &m.studies {
+        let runs: Vec<Option<&KeyFigures>> = s.runs.iter().map(|n| find(m, n)).collect();
+        let missing = || Finding {
+            study: s.title.clone(),
+            paper: String::new(),
+            ours: format!("runs {:?} not all in the manifest", s.runs),
+            agrees: false,
+            caveat: String::new(),
+        };
+        let f = match (s.kind, runs.as_slice()) {
+            (StudyKind::PceVsMc, [Some(a), ..]) => match (a.pce_mc_mean_relative, a.pce_mc_sd_relative) {
+                (Some(dm), Some(ds)) => Finding {
+                    study: s.title.clone(),
+                    paper: "the expansion's mean fits Monte Carlo well (Fig. 11)".into(),
+                    ours: format!(
+                        "max |Δmean| = {:.3} % of max |mean_MC|, max |ΔSD| = {:.2} % of max SD_MC ({} samples)",
+                        100.0 * dm,
+                        100.0 * ds,
+                        a.montecarlo_samples
+                    ),
+                    agrees: dm < 0.005 && ds < 0.02,
+                    caveat: String::new(),
+                },
+                _ => missing(),
+            },
+            (StudyKind::ShoeLaw, [Some(nl), Some(lin), ..]) => Finding {
+                study: s.title.clone(),
+                paper: "the nonlinear shoe gives larger peaks at the joints than the linear one (Fig. 12)".into(),
+                ours: format!(
+                    "peak |mean| {:.4} m/s² nonlinear vs {:.4} m/s² linear (ratio {:.2})",
+                    nl.peak_abs_mean,
+                    lin.peak_abs_mean,
+                    nl.peak_abs_mean / lin.peak_abs_mean
+                ),
+                agrees: nl.peak_abs_mean > lin.peak_abs_mean,
+                caveat: String::new(),
+            },
+            (StudyKind::Cv, [Some(big), Some(small), ..]) => {
+                let sd_ratio = big.mean_sd_at_instants / small.mean_sd_at_instants;
+                // the CV over the instants both runs keep (a mean near zero
+                // at one instant would dominate an average of ratios)
+                let both = |i: usize| {
+                    cv_counts(&big.instants[i], big.peak_abs_mean)
+                        && small.instants.get(i).is_some_and(|r| cv_counts(r, small.peak_abs_mean))
+                };
+                let kept = (0..big.instants.len()).filter(|&i| both(i)).count();
+                let cv_ratio = mean_cv(&big.instants, both) / mean_cv(&small.instants, both);
+                let mean_change = big
+                    .instants
+                    .iter()
+                    .zip(&small.instants)
+                    .map(|(a, b)| (a.mean - b.mean).abs())
+                    .fold(0.0, f64::max)
+                    / big.peak_abs_mean.max(f64::MIN_POSITIVE);
+                Finding {
+                    study: s.title.clone(),
+                    paper: "a 10× larger CV leaves the mean nearly unchanged but raises the SD 8.1× and the CV 3× (Fig. 13, Table 1)".into(),
+                    ours: format!(
+                        "SD ratio {sd_ratio:.2}×, CV ratio {cv_ratio:.2}× (over the {kept} of {} instants where |mean| ≥ {} % of its peak in both runs), largest change of the mean at the ten instants {:.1} % of the peak",
+                        big.instants.len(),
+                        100.0 * CV_MEAN_FLOOR,
+                        100.0 * mean_change
+                    ),
+                    agrees: sd_ratio > 3.0 && cv_ratio > 1.5 && mean_change < 0.2,
+                    caveat: if (sd_ratio / 8.1 - 1.0).abs() > 0.25 || (cv_ratio / 3.0 - 1.0).abs() > 0.25 {
+                        "qualitative only: the ratios depend on the paper's unpublished rail profile".to_string()
+                    } else {
+                        String::new()
+                    },
+                }
+            }
+            (StudyKind::Irregularity, [Some(one), Some(half), ..]) => Finding {
+                study: s.title.clone(),
+                paper: "halving the irregularity makes the amplitude much smaller (Fig. 14)".into(),
+                ours: format!(
+                    "peak |mean| {:.4} → {:.4} m/s² (ratio {:.3}); peak SD {:.4} → {:.4} m/s²",
+                    one.peak_abs_mean,
+                    half.peak_abs_mean,
+                    half.peak_abs_mean / one.peak_abs_mean,
+                    one.peak_sd,
+                    half.peak_sd
+                ),
+                agrees: half.peak_abs_mean < 0.6 * one.peak_abs_mean,
+                caveat: String::new(),
+            },
+            _ => missing(),
+        };
+        out.push(f);
+    }
+    out
+}
+
+/// For every numeric path a campaign sweeps over at least three values,
+/// P(exceed) against it, one series per combination of the other
+/// overrides — e.g. against `motion.speed` per shoe law and mode.
+pub fn exceedance_sweeps(m: &Manifest) -> Vec<(String, Vec<ExceedanceSeries>)> {
+    let mut paths: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for r in &m.runs {
+        for (p, v) in &r.overrides {
+            if let Some(x) = v.as_f64() {
+                paths.entry(p.clone()).or_default().push(x);
+            }
+        }
+    }
+    // overrides every run shares say nothing about a series
+    let mut strings: BTreeMap<&String, Vec<&Value>> = BTreeMap::new();
+    for r in &m.runs {
+        for (p, v) in &r.overrides {
+            strings.entry(p).or_default().push(v);
+        }
+    }
+    let shared: Vec<String> = strings
+        .into_iter()
+        .filter(|(_, v)| v.len() == m.runs.len() && v.iter().all(|x| *x == v[0]))
+        .map(|(p, _)| p.clone())
+        .collect();
+    let mut out = Vec::new();
+    for (path, mut values) in paths {
+        values.sort_by(f64::total_cmp);
+        values.dedup();
+        if values.len() < 3 {
+            continue;
+        }
+        let mut groups: BTreeMap<String, Vec<(f64, f64, [f64; 2])>> = BTreeMap::new();
+        for r in &m.runs {
+            let (Some(x), Some(ride)) = (
+                r.overrides.get(&path).and_then(Value::as_f64),
+                r.key_figures.ride.as_ref(),
+            ) else {
+                continue;
+            };
+            let label: Vec<String> = r
+                .overrides
+                .iter()
+                .filter(|(p, _)| **p != path && !shared.contains(p))
+                .map(|(p, v)| format!("{p}={}", v.as_str().map_or(v.to_string(), str::to_string)))
+                .collect();
+            groups
+                .entry(label.join(" "))
+                .or_default()
+                .push((x, ride.p_exceed, ride.p_exceed_ci95));
+        }
+        let series = groups
+            .into_iter()
+            .map(|(label, mut points)| {
+                points.sort_by(|a, b| a.0.total_cmp(&b.0));
+                ExceedanceSeries { label, points }
+            })
+            .collect();
+        out.push((path, series));
+    }
+    out
+}
+
+/// `summary.md`: the runs in a table, the studies' findings, the plots.
+pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Campaign `{}`\n", m.campaign);
+    let _ = writeln!(
+        s,
+        "elevib {}; {}, {} failed.\n",
+        m.elevib_version,
+        crate::text::plural(m.runs.len(), "run", "runs"),
+        m.failures.len()
+    );
+    let _ = writeln!(
+        s,
+        "| run | overrides | peak \\|mean\\| (m/s²) | peak SD (m/s²) | mean SD at 10 instants | mean CV (instants kept) | max pk-pk at mean (mg) | max pk-pk P50 [P5, P95] (mg) | P(> limit) [95 %] | drives the scatter | PCE vs MC (mean, SD) | file | sha256 |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for r in &m.runs {
+        let k = &r.key_figures;
+        let over: Vec<String> = r
+            .overrides
+            .iter()
+            .map(|(p, v)| format!("`{p}={}`", v.as_str().map_or(v.to_string(), str::to_string)))
+            .collect();
+        let mc = match (k.pce_mc_mean_relative, k.pce_mc_sd_relative) {
+            (Some(a), Some(b)) => format!("{:.3} %, {:.2} %", 100.0 * a, 100.0 * b),
+            _ => "—".into(),
+        };
+        let mg = |v: f64| v / crate::config::MILLI_G;
+        let (at, spread, exceed, drives) = match &k.ride {
+            Some(ride) => (
+                format!("{:.2}", mg(ride.max_pkpk_at_mean)),
+                format!(
+                    "{:.2} [{:.2}, {:.2}]",
+                    mg(ride.max_pkpk_p50),
+                    mg(ride.max_pkpk_p5),
+                    mg(ride.max_pkpk_p95)
+                ),
+                format!(
+                    "{:.2} % [{:.2}, {:.2}] (> {} mg)",
+                    100.0 * ride.p_exceed,
+                    100.0 * ride.p_exceed_ci95[0],
+                    100.0 * ride.p_exceed_ci95[1],
+                    crate::text::num(ride.limit_mg)
+                ),
+                format!("{} ({:.0} %)", ride.dominant, 100.0 * ride.dominant_share),
+            ),
+            None => ("—".into(), "—".into(), "—".into(), "—".into()),
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.4} | {:.4} | {:.4} | {:.3} ({}/{}) | {} | {} | {} | {} | {} | {} | `{}` |",
+            r.name,
+            if over.is_empty() {
+                "—".into()
+            } else {
+                over.join(" ")
+            },
+            k.peak_abs_mean,
+            k.peak_sd,
+            k.mean_sd_at_instants,
+            k.mean_cv_at_instants,
+            k.instants.len() - k.cv_left_out_t.len(),
+            k.instants.len(),
+            at,
+            spread,
+            exceed,
+            drives,
+            mc,
+            r.file,
+            &r.sha256[..12.min(r.sha256.len())]
+        );
+    }
+    for f in &m.failures {
+        let _ = writeln!(s, "\nFAILED `{}`: {}", f.name, f.error);
+    }
+    let found = findings(m);
+    if !found.is_empty() {
+        let _ = writeln!(s, "\n## The paper's findings and ours\n");
+        let _ = writeln!(s, "| study | the paper | elevib | agrees |");
+        let _ = writeln!(s, "|---|---|---|---|");
+        let cell = |t: &str| t.replace('|', "\\|");
+        for f in &found {
+            let verdict = match (f.agrees, f.caveat.is_empty()) {
+                (true, true) => "yes".to_string(),
+                (true, false) => format!("yes — {}", f.caveat),
+                (false, _) => "no".to_string(),
+            };
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} |",
+                cell(&f.study),
+                cell(&f.paper),
+                cell(&f.ours),
+                cell(&verdict)
+            );
+        }
+    }
+    // Table 1 analogue for the CV studies
+    for st in m.studies.iter().filter(|s| s.kind == StudyKind::Cv) {
+        let _ = writeln!(
+            s,
+            "\n### {} — mean, SD and CV at the ten instants\n",
+            st.title
+        );
+        let runs: Vec<(&String, &KeyFigures)> = st
+            .runs
+            .iter()
+            .filter_map(|n| find(m, n).map(|k| (n, k)))
+            .collect();
+        if let Some((_, first)) = runs.first() {
+            let header: Vec<String> = first
+                .instants
+                .iter()
+                .map(|r| format!("{:.3}", r.t))
+                .collect();
+            let _ = writeln!(s, "| run | row | {} |", header.join(" | "));
+            let _ = writeln!(s, "|---|---|{}", "---|".repeat(header.len()));
+            for (name, k) in &runs {
+                for (row, get) in [("mean", 0), ("SD", 1), ("CV", 2)] {
+                    let cells: Vec<String> = k
+                        .instants
+                        .iter()
+                        .map(|r| {
+                            let cell = format!("{:.4}", [r.mean, r.sd, r.cv][get]);
+                            if get == 2 && !cv_counts(r, k.peak_abs_mean) {
+                                format!("({cell})")
+                            } else {
+                                cell
+                            }
+                        })
+                        .collect();
+                    let _ = writeln!(s, "| {name} | {row} | {} |", cells.join(" | "));
+                }
+            }
+            let _ = writeln!(
+                s,
+                "\nA CV in parentheses is left out of the averages: there |mean| < {} % of the \
+                 run's peak |mean|, so SD/|mean| is unbounded and measures the mean's zero, not \
+                 the scatter.",
+                100.0 * CV_MEAN_FLOOR
+            );
+        }
+    }
+    if !plots.is_empty() {
+        let _ = writeln!(s, "\n## Plots\n");
+        for p in plots {
+            let _ = writeln!(s, "![{p}]({p})\n");
+        }
+    }
+    s
+}
+
+fn read_acceleration(path: &Path) -> Result<Vec<AccelerationMsg>, CampaignError> {
+    let bytes = std::fs::read(path).map_err(|source| CampaignError::Io {
+        action: "read",
+        path: path.display().to_string(),
+        source,
+    })?;
+    let rec = reader::read(&bytes).map_err(|source| CampaignError::Recording {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Ok(rec
+        .topic_messages(RESPONSE_ACCELERATION.topic)
+        .filter_map(|m| serde_json::from_slice(&m.data).ok())
+        .collect())
+}
+
+/// Write `summary.md` and the comparison plots of `manifest` into `dir`.
+pub fn write_summary(manifest: &Manifest, dir: &Path) -> Result<(), CampaignError> {
+    let mut means = Vec::new();
+    let mut sds = Vec::new();
+    for r in &manifest.runs {
+        let acc = read_acceleration(&dir.join(&r.file))?;
+        let t: Vec<f64> = acc.iter().map(|m| m.t).collect();
+        means.push((
+            r.name.clone(),
+            t.clone(),
+            acc.iter().map(|m| m.mean).collect(),
+        ));
+        sds.push((r.name.clone(), t, acc.iter().map(|m| m.sd).collect()));
+    }
+    let mut plots = vec![
+        (
+            "compare-mean.svg".to_string(),
+            crate::plot::compare("Mean car-floor acceleration", "mean (m/s²)", &means)?,
+        ),
+        (
+            "compare-sd.svg".to_string(),
+            crate::plot::compare("SD of the car-floor acceleration", "SD (m/s²)", &sds)?,
+        ),
+    ];
+    let limit = manifest
+        .runs
+        .iter()
+        .find_map(|r| r.key_figures.ride.as_ref().map(|k| k.limit_mg));
+    for (path, series) in exceedance_sweeps(manifest) {
+        // path is a scenario path the campaign file validated: [a-z_.0-9]
+        let name = format!("exceedance-vs-{}.svg", path.replace('.', "-"));
+        plots.push((
+            name,
+            crate::plot::exceedance_against(&path, limit, &series)?,
+        ));
+    }
+    for (name, svg) in &plots {
+        write_atomically(&dir.join(name), Replace::Allowed, svg.as_bytes())?;
+    }
+    let names: Vec<&str> = plots.iter().map(|p| p.0.as_str()).collect();
+    write_atomically(
+        &dir.join("summary.md"),
+        Replace::Allowed,
+        summary_markdown(manifest, &names).as_bytes(),
+    )?;
+    Ok(())
+}
