@@ -1,13 +1,16 @@
 //! Reading MCAP files — elevib's own runs, imported surveys, anyone's.
 //!
-//! A linear walk over the records (chunks decompressed and walked too) that
-//! keeps byte offsets, so every problem says where it is: CRCs of chunks,
-//! attachments, the data and summary sections (the `mcap` crate checks none
-//! of them unless asked); truncation (everything before the break is kept,
-//! and the reading says where it stopped); summary and index consistency;
-//! and, for `inspect`, every message against its channel's JSON Schema.
+//! The `mcap` crate's sans-io linear reader walks the records, decompresses
+//! chunks and checks the chunk, data-section and summary-section CRCs.
+//! elevib adds what a user needs to act on damage: the byte offset of every
+//! problem; a damaged chunk or section CRC reported while the rest is still
+//! read; truncation said in the file's terms (everything before the break
+//! kept); length fields checked before a record is parsed; the summary and
+//! chunk index against what the data section holds; message order; and,
+//! for `inspect`, every message against its channel's JSON Schema.
 
 use mcap::records::{Record, Statistics};
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::BTreeMap;
 
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -152,106 +155,73 @@ fn op_name(op: u8) -> &'static str {
     }
 }
 
-/// One top-level or in-chunk record: opcode, offset, body.
-struct RawRecord<'a> {
-    op: u8,
-    offset: usize,
-    body: &'a [u8],
-}
-
-/// Split `buf[start..]` into records; returns them and, if the records do
-/// not fill the buffer exactly, the offset and reason they stopped.
-fn split_records(
-    buf: &[u8],
-    start: usize,
-    stop_after_footer: bool,
-) -> (Vec<RawRecord<'_>>, Option<(usize, String)>) {
-    let mut out = Vec::new();
-    let mut pos = start;
-    while pos < buf.len() {
-        if buf.len() - pos < 9 {
-            return (
-                out,
-                Some((
-                    pos,
-                    format!(
-                        "{} bytes remain, too few for a record header",
-                        buf.len() - pos
-                    ),
-                )),
-            );
-        }
-        let op = buf[pos];
-        let len = u64::from_le_bytes(buf[pos + 1..pos + 9].try_into().expect("8 bytes"));
-        let body_start = pos + 9;
-        let available = (buf.len() - body_start) as u64;
-        if len > available {
-            return (
-                out,
-                Some((
-                    pos,
-                    format!(
-                        "a {} record declares {len} bytes but only {available} remain",
-                        op_name(op)
-                    ),
-                )),
-            );
-        }
-        let end = body_start + len as usize;
-        out.push(RawRecord {
-            op,
-            offset: pos,
-            body: &buf[body_start..end],
-        });
-        pos = end;
-        if stop_after_footer && op == 0x02 {
-            break;
-        }
-    }
-    (out, None)
-}
-
 /// Largest uncompressed chunk accepted (elevib writes chunks of ~1 MiB).
 pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
 
-/// Decompress a chunk to exactly its declared size. Memory grows with the
-/// bytes actually produced, never with the declared size, so a damaged
-/// size field cannot make the reader allocate beyond the data.
-fn decompress(compression: &str, data: &[u8], size: u64) -> Result<Vec<u8>, String> {
-    use std::io::Read;
-    if size > MAX_CHUNK_BYTES {
-        return Err(format!(
-            "it declares {size} uncompressed bytes; at most {MAX_CHUNK_BYTES} are accepted"
-        ));
-    }
-    let mut out = Vec::new();
-    let produced = match compression {
-        "" => {
-            out.extend_from_slice(data);
-            Ok(out.len())
-        }
-        "zstd" => zstd::stream::read::Decoder::with_buffer(data)
-            .and_then(|d| d.take(size + 1).read_to_end(&mut out)),
-        "lz4" => lz4::Decoder::new(data).and_then(|d| d.take(size + 1).read_to_end(&mut out)),
-        other => {
-            return Err(format!(
-                "unsupported compression `{}`",
-                crate::text::clip(other)
-            ));
-        }
-    }
-    .map_err(|e| e.to_string())?;
-    if produced as u64 != size {
-        return Err(format!(
-            "it declares {size} uncompressed bytes but holds {}{produced}",
-            if produced as u64 > size {
-                "more than "
-            } else {
-                ""
+/// How a walk over records ended early.
+struct Stop {
+    /// Offset (in the walked buffer) of the record being read.
+    at: usize,
+    error: mcap::McapError,
+}
+
+/// Walk the records of `buf` with the `mcap` crate's sans-io linear reader,
+/// handing it exactly the bytes it asks for: the bytes handed in so far
+/// then end where the record just read ends, so each record's offset is
+/// known (`visit(opcode, offset, body)`). Memory grows with the bytes
+/// handed in, never with a length field.
+fn walk(
+    buf: &[u8],
+    options: LinearReaderOptions,
+    mut visit: impl FnMut(u8, usize, &[u8]),
+) -> Result<(), Stop> {
+    let mut reader = LinearReader::new_with_options(options);
+    let mut fed = 0usize;
+    // where the record being read starts: the first request after an event
+    let mut record_start = 0usize;
+    let mut between_records = true;
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                if between_records {
+                    record_start = fed;
+                    between_records = false;
+                }
+                let take = need.min(buf.len() - fed);
+                reader.insert(take).copy_from_slice(&buf[fed..fed + take]);
+                reader.notify_read(take);
+                fed += take;
             }
-        ));
+            Ok(LinearReadEvent::Record { opcode, data }) => {
+                // (inside a chunk the bytes come decompressed: no offset there)
+                let offset = fed.saturating_sub(data.len() + 9);
+                visit(opcode, offset, data);
+                between_records = true;
+            }
+            Err(error) => {
+                return Err(Stop {
+                    at: record_start,
+                    error,
+                });
+            }
+        }
     }
-    Ok(out)
+    Ok(())
+}
+
+/// Why the record at `at` could not be read to its end, in the file's terms.
+fn cut_short(buf: &[u8], at: usize) -> String {
+    let left = buf.len() - at;
+    if left < 9 {
+        return format!("{left} bytes remain, too few for a record header");
+    }
+    let op = buf[at];
+    let len = u64::from_le_bytes(buf[at + 1..at + 9].try_into().expect("8 bytes"));
+    format!(
+        "a {} record declares {len} bytes but only {} remain",
+        op_name(op),
+        left - 9
+    )
 }
 
 /// A cursor over a record body that checks every length field against
@@ -373,6 +343,13 @@ fn parse_checked(op: u8, body: &[u8]) -> Result<Record<'_>, String> {
 
 /// Read a whole file. Only a file that is not MCAP at all is an `Err`;
 /// damage is listed in `problems` and truncation in `truncated`.
+///
+/// The `mcap` crate's linear reader walks the records and checks the data
+/// and summary section CRCs; each chunk is walked by a reader of its own
+/// (which decompresses it and checks its CRC), so a damaged chunk is that
+/// chunk's problem and the rest of the file is still read. On top, elevib
+/// keeps where every problem is, what a truncation cut, and the checks of
+/// [`check_consistency`].
 pub fn read(buf: &[u8]) -> Result<Recording, ReadError> {
     if buf.len() < MAGIC.len() || &buf[..8] != MAGIC {
         return Err(ReadError::NotMcap { len: buf.len() });
@@ -381,149 +358,164 @@ pub fn read(buf: &[u8]) -> Result<Recording, ReadError> {
         file_len: buf.len() as u64,
         ..Recording::default()
     };
-    let (records, stop) = split_records(buf, 8, true);
     let mut in_data = true;
-    let mut footer_seen = false;
-    for r in &records {
-        let offset = Some(r.offset as u64);
-        match r.op {
-            0x0F => {
-                in_data = false;
-                match parse_checked(r.op, r.body) {
-                    Ok(Record::DataEnd(end)) if end.data_section_crc != 0 => {
-                        let crc = crc32fast::hash(&buf[..r.offset]);
-                        if crc != end.data_section_crc {
-                            rec.problem(
-                                Severity::Error,
-                                offset,
-                                format!(
-                                    "data section CRC failed (expected {:08X}, got {crc:08X})",
-                                    end.data_section_crc
-                                ),
-                            );
-                        }
-                    }
-                    Ok(_) => {}
-                    Err(e) => {
-                        rec.problem(Severity::Error, offset, format!("bad data end record: {e}"))
-                    }
+    let mut footer_at = None;
+    let mut start = 0usize;
+    let mut check_data_crc = true;
+    loop {
+        let options = LinearReaderOptions::default()
+            .with_skip_start_magic(start > 0)
+            .with_emit_chunks(true)
+            .with_validate_data_section_crc(check_data_crc)
+            .with_validate_summary_section_crc(true)
+            .with_check_finishes_after_end_magic(true)
+            // no record is longer than the file (the crate needs a limit to
+            // refuse a length field near usize::MAX before adding to it)
+            .with_record_length_limit(buf.len());
+        let outcome = walk(&buf[start..], options, |op, at, body| {
+            let offset = start + at;
+            match op {
+                0x0F => in_data = false,
+                0x02 => footer_at = Some(offset),
+                0x06 if in_data => read_chunk(buf, offset, body, &mut rec),
+                _ => read_record(op, body, offset as u64, in_data, &mut rec),
+            }
+        });
+        let Err(stop) = outcome else { break };
+        let at = start + stop.at;
+        match stop.error {
+            mcap::McapError::BadDataCrc { saved, calculated } => {
+                rec.problem(
+                    Severity::Error,
+                    Some(at as u64),
+                    format!("data section CRC failed (expected {saved:08X}, got {calculated:08X})"),
+                );
+                // read on from the data end, without that check
+                start = at;
+                check_data_crc = false;
+            }
+            mcap::McapError::BadSummaryCrc { saved, calculated } => {
+                rec.problem(
+                    Severity::Error,
+                    Some(at as u64),
+                    format!(
+                        "summary section CRC failed (expected {saved:08X}, got {calculated:08X})"
+                    ),
+                );
+                if buf.len() != at + 9 + 20 + 8 || &buf[at + 29..] != MAGIC {
+                    rec.truncated = Some(closing_magic_missing(at));
                 }
+                break;
             }
-            0x02 => {
-                footer_seen = true;
-                check_footer(buf, r, &mut rec);
+            _ if footer_at.is_some() => {
+                rec.truncated = Some(closing_magic_missing(footer_at.unwrap_or(at)));
+                break;
             }
-            0x06 if in_data => read_chunk(r, &mut rec),
-            _ => read_record(r.op, r.body, r.offset as u64, in_data, &mut rec),
-        }
-    }
-    if let Some((at, why)) = stop {
-        rec.truncated = Some(format!("truncated at byte {at} of {}: {why}", buf.len()));
-    } else if !footer_seen {
-        rec.truncated = Some(format!(
-            "truncated: the file ends at byte {} without a footer",
-            buf.len()
-        ));
-    } else {
-        let end = records
-            .last()
-            .map(|r| r.offset + 9 + r.body.len())
-            .unwrap_or(8);
-        if buf.len() - end != 8 || &buf[end..] != MAGIC {
-            rec.truncated = Some(format!(
-                "the footer at byte {} is not followed by the closing magic bytes",
-                records.last().map_or(0, |r| r.offset)
-            ));
+            mcap::McapError::UnexpectedEof if at == buf.len() => {
+                rec.truncated = Some(format!(
+                    "truncated: the file ends at byte {} without a footer",
+                    buf.len()
+                ));
+                break;
+            }
+            mcap::McapError::UnexpectedEof | mcap::McapError::RecordTooLarge { .. } => {
+                rec.truncated = Some(format!(
+                    "truncated at byte {at} of {}: {}",
+                    buf.len(),
+                    cut_short(buf, at)
+                ));
+                break;
+            }
+            other => {
+                rec.truncated = Some(format!(
+                    "truncated at byte {at} of {}: {}",
+                    buf.len(),
+                    reason(&other)
+                ));
+                break;
+            }
         }
     }
     Ok(rec)
 }
 
-fn check_footer(buf: &[u8], r: &RawRecord<'_>, rec: &mut Recording) {
-    match parse_checked(r.op, r.body) {
-        Ok(Record::Footer(f)) => {
-            if f.summary_crc != 0 {
-                let start = if f.summary_start == 0 {
-                    r.offset
-                } else {
-                    f.summary_start as usize
-                };
-                // The CRC covers the summary section and the footer up to the CRC field.
-                let end = r.offset + 9 + 16;
-                if start <= end && end <= buf.len() {
-                    let crc = crc32fast::hash(&buf[start..end]);
-                    if crc != f.summary_crc {
-                        rec.problem(
-                            Severity::Error,
-                            Some(r.offset as u64),
-                            format!(
-                                "summary section CRC failed (expected {:08X}, got {crc:08X})",
-                                f.summary_crc
-                            ),
-                        );
-                    }
-                }
-            }
-        }
-        Ok(_) => {}
-        Err(e) => rec.problem(
-            Severity::Error,
-            Some(r.offset as u64),
-            format!("bad footer: {e}"),
-        ),
-    }
+fn closing_magic_missing(footer: usize) -> String {
+    format!("the footer at byte {footer} is not followed by the closing magic bytes")
 }
 
-fn read_chunk(r: &RawRecord<'_>, rec: &mut Recording) {
-    let offset = r.offset as u64;
-    rec.chunk_offsets.push(offset);
-    let (header, data) = match parse_checked(r.op, r.body) {
-        Ok(Record::Chunk { header, data }) => (header, data),
+/// The crate's error in a sentence.
+fn reason(e: &mcap::McapError) -> String {
+    let text = e.to_string();
+    crate::text::clip(&text)
+}
+
+/// A chunk: decompressed and CRC-checked by a linear reader over the chunk
+/// record alone; its records are kept only if the whole chunk is sound
+/// (a CRC failure skips them all, a break keeps what came before it).
+fn read_chunk(buf: &[u8], offset: usize, body: &[u8], rec: &mut Recording) {
+    rec.chunk_offsets.push(offset as u64);
+    let header = match parse_checked(0x06, body) {
+        Ok(Record::Chunk { header, .. }) => header,
         Ok(_) => return,
         Err(e) => {
             rec.problem(
                 Severity::Error,
-                Some(offset),
+                Some(offset as u64),
                 format!("chunk at byte {offset} does not parse: {e}"),
             );
             return;
         }
     };
-    let plain = match decompress(&header.compression, &data, header.uncompressed_size) {
-        Ok(p) => p,
-        Err(e) => {
-            rec.problem(
-                Severity::Error,
-                Some(offset),
-                format!("chunk at byte {offset} does not decompress: {e}"),
-            );
-            return;
-        }
-    };
-    if header.uncompressed_crc != 0 {
-        let crc = crc32fast::hash(&plain);
-        if crc != header.uncompressed_crc {
-            rec.problem(
-                Severity::Error,
-                Some(offset),
-                format!(
-                    "chunk at byte {offset}: CRC failed (expected {:08X}, got {crc:08X}); its messages are skipped",
-                    header.uncompressed_crc
-                ),
-            );
-            return;
-        }
-    }
-    let (records, stop) = split_records(&plain, 0, false);
-    for inner in &records {
-        read_record(inner.op, inner.body, offset, true, rec);
-    }
-    if let Some((at, why)) = stop {
+    if header.uncompressed_size > MAX_CHUNK_BYTES {
         rec.problem(
             Severity::Error,
-            Some(offset),
-            format!("chunk at byte {offset}, inner byte {at}: {why}"),
+            Some(offset as u64),
+            format!(
+                "chunk at byte {offset} does not decompress: it declares {} uncompressed bytes; \
+                 at most {MAX_CHUNK_BYTES} are accepted",
+                header.uncompressed_size
+            ),
         );
+        return;
+    }
+    let record = &buf[offset..offset + 9 + body.len()];
+    let options = LinearReaderOptions::default()
+        .with_skip_start_magic(true)
+        .with_skip_end_magic(true)
+        .with_validate_chunk_crcs(true)
+        // no inner record is longer than the chunk's content, and no more
+        // compressed input than the record holds is ever buffered
+        .with_record_length_limit((header.uncompressed_size as usize).max(record.len()));
+    let mut inner: Vec<(u8, Vec<u8>)> = Vec::new();
+    let outcome = walk(record, options, |op, _, body| {
+        inner.push((op, body.to_vec()))
+    });
+    let mut keep = true;
+    if let Err(stop) = outcome {
+        let message = match &stop.error {
+            mcap::McapError::BadChunkCrc { saved, calculated } => {
+                keep = false;
+                format!(
+                    "chunk at byte {offset}: CRC failed (expected {saved:08X}, got {calculated:08X}); \
+                     its messages are skipped"
+                )
+            }
+            mcap::McapError::DecompressionError(_)
+            | mcap::McapError::UnsupportedCompression(_)
+            | mcap::McapError::ChunkTooLarge(_) => {
+                format!(
+                    "chunk at byte {offset} does not decompress: {}",
+                    reason(&stop.error)
+                )
+            }
+            other => format!("chunk at byte {offset}: {}", reason(other)),
+        };
+        rec.problem(Severity::Error, Some(offset as u64), message);
+    }
+    if keep {
+        for (op, body) in &inner {
+            read_record(*op, body, offset as u64, true, rec);
+        }
     }
 }
 

@@ -186,6 +186,65 @@ fn damage_is_found_and_located() {
     assert!(e.to_string().contains("not an MCAP file"));
 }
 
+/// Offset of the last record with opcode `op` (walking the file's own
+/// record framing: opcode, u64 length, body).
+fn last_record(bytes: &[u8], op: u8) -> usize {
+    let mut pos = 8;
+    let mut found = None;
+    while pos + 9 <= bytes.len() - 8 {
+        if bytes[pos] == op {
+            found = Some(pos);
+        }
+        pos += 9 + u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap()) as usize;
+    }
+    found.expect("record present")
+}
+
+#[test]
+fn section_crcs_are_checked_and_the_rest_is_still_read() {
+    let (bytes, _) = record(&["motion.duration=0.5"]);
+    let whole = reader::read(&bytes).unwrap();
+    assert!(whole.problems.is_empty() && whole.truncated.is_none());
+    // the data end's CRC field: the data section CRC fails at the data end,
+    // and the summary after it is read all the same
+    let data_end = last_record(&bytes, 0x0F);
+    let mut damaged = bytes.clone();
+    damaged[data_end + 9] ^= 0x01;
+    let rec = reader::read(&damaged).unwrap();
+    let errors: Vec<(Option<u64>, String)> = rec
+        .errors()
+        .map(|p| (p.offset, p.message.clone()))
+        .collect();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].1.contains("data section CRC failed"),
+        "{errors:?}"
+    );
+    assert_eq!(errors[0].0, Some(data_end as u64));
+    assert!(rec.statistics.is_some() && rec.truncated.is_none());
+    assert_eq!(rec.messages.len(), whole.messages.len());
+    // the footer's summary CRC field
+    let footer = last_record(&bytes, 0x02);
+    let mut damaged = bytes.clone();
+    damaged[footer + 9 + 16] ^= 0x01;
+    let rec = reader::read(&damaged).unwrap();
+    let errors: Vec<String> = rec.errors().map(|p| p.message.clone()).collect();
+    assert!(
+        errors.len() == 1 && errors[0].contains("summary section CRC failed"),
+        "{errors:?}"
+    );
+    assert!(rec.truncated.is_none(), "{:?}", rec.truncated);
+    // a length field near u64::MAX is a truncation said in the file's terms
+    let mut huge = bytes.clone();
+    huge[data_end + 1..data_end + 9].copy_from_slice(&(u64::MAX - 3).to_le_bytes());
+    let rec = reader::read(&huge).unwrap();
+    let why = rec.truncated.expect("reported");
+    assert!(
+        why.contains(&format!("truncated at byte {data_end}")) && why.contains("declares"),
+        "{why}"
+    );
+}
+
 fn conformance_dir() -> Option<PathBuf> {
     let dir = std::env::var_os("ELEVIB_MCAP_CONFORMANCE")
         .map(PathBuf::from)
