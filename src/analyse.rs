@@ -61,6 +61,7 @@ pub struct Input {
 }
 
 /// Read an input file: a run or an imported survey.
+/// Length: one pass over the file's channels, each failure its own message naming the channel and the fix.
 pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, AnalyseError> {
     let recording = reader::read(bytes).map_err(|cause| AnalyseError::NotMcap {
         file: file.to_string(),

@@ -5,6 +5,8 @@
 //!
 //! Over 600 lines because every chart is drawn through the one frame
 //! (`chart`) and legend keys defined here; the charts are short each.
+//!
+//! Length: every figure of elevib in one place, sharing the axes, palette and legend helpers at the top; each figure is one function.
 
 use crate::model::Model;
 use crate::model::rail::joint_heights;
@@ -157,6 +159,7 @@ fn run_label(model: &Model) -> String {
 
 /// Mean ± SD of the observation acceleration against time, the P5–P95
 /// band, and the moments the shoes pass a joint.
+/// Length: one figure built through plotters' chained builders (axes, band, curves, markers, legend).
 pub fn band(model: &Model, report: &Report) -> Result<String, PlotError> {
     let what = "the mean ± SD plot";
     let r = &report.response;
@@ -467,6 +470,7 @@ pub fn shoe(model: &Model) -> Result<String, PlotError> {
 
 /// Histogram of the rated max peak-to-peak (mg) with the limit and
 /// P(exceed), and the Monte Carlo histogram beside it when it ran.
+/// Length: one figure built through plotters' chained builders (bars, limit line, labels, legend).
 pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
     use crate::config::{MILLI_G, RideWeighting};
     let what = "the ride histogram";

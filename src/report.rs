@@ -229,6 +229,7 @@ fn rms(v: &[f64]) -> f64 {
 }
 
 impl Report {
+    /// Length: the report's fields gathered from the result in the order of the schema.
     pub fn new(
         model: &Model,
         deterministic: &Response,
@@ -315,6 +316,7 @@ impl Report {
 
     /// The ride lines of the summary: figures in m/s² and mg, the
     /// exceedance and the variable behind the scatter.
+    /// Length: the ride figures laid out line by line as printed.
     fn ride_block(&self, out: &mut String) {
         use crate::config::{MILLI_G, RideWeighting};
         use crate::stochastic::ride::{RideDistribution, RideSource};
@@ -423,6 +425,7 @@ impl Report {
     }
 
     /// The human-readable summary (Table-1 style).
+    /// Length: the printed summary laid out line by line.
     pub fn summary_table(&self) -> String {
         let mut out = String::new();
         let s = &self.scenario;

@@ -75,6 +75,7 @@ pub enum SurveyError {
 }
 
 /// Parse survey CSV text; `file` names it in messages.
+/// Length: one pass over the CSV lines, each check its own message naming the line and the fix.
 pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfile, SurveyError> {
     let file_err = |message: String| SurveyError::File {
         file: file.to_string(),

@@ -83,6 +83,27 @@ pub fn serde_message(message: &str) -> String {
     clip_quoted(&m)
 }
 
+/// An error and its causes on one line, each said once: a cause whose text
+/// the line already holds is left out, and one that repeats the whole line
+/// replaces it.
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = String::new();
+    let mut cause = Some(e);
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !line.contains(&text) {
+            if text.contains(&line) {
+                line = text;
+            } else {
+                line.push_str(": ");
+                line.push_str(&text);
+            }
+        }
+        cause = c.source();
+    }
+    line
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,25 +140,4 @@ mod tests {
         assert_eq!(plural(1, "run", "runs"), "1 run");
         assert_eq!(plural(8, "run", "runs"), "8 runs");
     }
-}
-
-/// An error and its causes on one line, each said once: a cause whose text
-/// the line already holds is left out, and one that repeats the whole line
-/// replaces it.
-pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut line = String::new();
-    let mut cause = Some(e);
-    while let Some(c) = cause {
-        let text = c.to_string();
-        if !line.contains(&text) {
-            if text.contains(&line) {
-                line = text;
-            } else {
-                line.push_str(": ");
-                line.push_str(&text);
-            }
-        }
-        cause = c.source();
-    }
-    line
 }

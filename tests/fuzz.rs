@@ -255,7 +255,7 @@ fn mcap_reader_never_panics_or_allocates_by_a_damaged_field() {
             let before = bytes.clone();
             match reader::read(&bytes) {
                 Ok(mut rec) => {
-                    reader::check_consistency(&mut rec, true);
+                    elevib::record::integrity::check_consistency(&mut rec, true);
                     for p in &rec.problems {
                         short_message(&p.message)?;
                     }

@@ -241,6 +241,7 @@ fn claim(dir: &Path, shard: Option<Shard>, notice: Notices) -> Result<FolderLock
 /// Run the campaign file at `path` into the folder `dir`: every run of
 /// the shard not already done, then the manifest and (unsharded) the
 /// summary. Progress counts runs; failed runs are in the outcome's manifest.
+/// Length: the campaign's whole life in order (plan, lock, resume, run in parallel, manifest, summary); its parts are the functions above.
 pub fn run(
     path: &Path,
     dir: &Path,

@@ -34,6 +34,7 @@ fn find<'a>(m: &'a Manifest, name: &str) -> Option<&'a KeyFigures> {
 }
 
 /// The paper's findings (Figs. 11–14, Table 1) checked against the runs the studies name.
+/// Length: one arm per study kind of the paper, each a few lines of its own figures.
 pub fn findings(m: &Manifest) -> Vec<Finding> {
     let mut out = Vec::new();
     for s in &m.studies {
@@ -191,6 +192,7 @@ pub fn exceedance_sweeps(m: &Manifest) -> Vec<(String, Vec<ExceedanceSeries>)> {
 }
 
 /// `summary.md`: the runs in a table, the studies' findings, the plots.
+/// Length: the summary's sections in the order a reader meets them.
 pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Campaign `{}`\n", m.campaign);

@@ -72,7 +72,7 @@ pub fn run(args: InspectArgs) -> Result<()> {
             return Err(e);
         }
     };
-    reader::check_consistency(&mut rec, true);
+    elevib::record::integrity::check_consistency(&mut rec, true);
     let channels = rec
         .channels
         .iter()
@@ -178,7 +178,11 @@ fn print_text(r: &Inspection) {
     }
     for p in &r.problems {
         let at = p.offset.map(|o| format!(" (byte {o})")).unwrap_or_default();
-        println!("{:?}{at}: {}", p.severity, p.message);
+        println!(
+            "{}{at}: {}",
+            elevib::config::value_name(&p.severity),
+            p.message
+        );
     }
     println!(
         "{}",

@@ -7,6 +7,8 @@
 //! ns from the start of the run. Topic names and fields are a public
 //! interface, documented in `schemas/README.md`.
 
+pub mod integrity;
+mod lengths;
 pub mod reader;
 pub mod writer;
 

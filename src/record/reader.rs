@@ -125,7 +125,7 @@ impl Recording {
             .filter(|p| p.severity == Severity::Error)
     }
 
-    fn problem(&mut self, severity: Severity, offset: Option<u64>, message: String) {
+    pub(super) fn problem(&mut self, severity: Severity, offset: Option<u64>, message: String) {
         self.problems.push(Problem {
             severity,
             offset,
@@ -224,120 +224,9 @@ fn cut_short(buf: &[u8], at: usize) -> String {
     )
 }
 
-/// A cursor over a record body that checks every length field against
-/// what remains before anything is sized by it.
-struct Fields<'a> {
-    body: &'a [u8],
-    pos: usize,
-}
-
-impl Fields<'_> {
-    fn skip(&mut self, n: u64, what: &str) -> Result<(), String> {
-        let left = (self.body.len() - self.pos) as u64;
-        if n > left {
-            return Err(format!(
-                "{what} declares {n} bytes but only {left} remain in the record"
-            ));
-        }
-        self.pos += n as usize;
-        Ok(())
-    }
-
-    fn uint(&mut self, width: usize, what: &str) -> Result<u64, String> {
-        let start = self.pos;
-        self.skip(width as u64, what)?;
-        let mut v = [0u8; 8];
-        v[..width].copy_from_slice(&self.body[start..self.pos]);
-        Ok(u64::from_le_bytes(v))
-    }
-
-    /// A u32-prefixed string or byte array.
-    fn prefixed(&mut self, what: &str) -> Result<(), String> {
-        let n = self.uint(4, what)?;
-        self.skip(n, what)
-    }
-
-    /// A u32-prefixed map (byte length, then entries): each string entry checked.
-    fn string_map(&mut self, what: &str) -> Result<(), String> {
-        let n = self.uint(4, what)?;
-        let start = self.pos;
-        self.skip(n, what)?;
-        self.pos = start;
-        let end = start + n as usize;
-        while self.pos < end {
-            self.prefixed(what)?;
-            self.prefixed(what)?;
-        }
-        Ok(())
-    }
-}
-
-/// Check the length fields of a record whose parse would allocate by them
-/// (strings and byte arrays): each must fit inside the record.
-fn check_lengths(op: u8, body: &[u8]) -> Result<(), String> {
-    let mut f = Fields { body, pos: 0 };
-    match op {
-        0x01 => {
-            f.prefixed("the profile")?;
-            f.prefixed("the library")?;
-        }
-        0x03 => {
-            f.uint(2, "the schema id")?;
-            f.prefixed("the schema name")?;
-            f.prefixed("the schema encoding")?;
-            f.prefixed("the schema data")?;
-        }
-        0x04 => {
-            f.uint(4, "the channel ids")?;
-            f.prefixed("the topic")?;
-            f.prefixed("the message encoding")?;
-            f.string_map("the channel metadata")?;
-        }
-        0x06 => {
-            f.uint(8, "the chunk start time")?;
-            f.uint(8, "the chunk end time")?;
-            f.uint(8, "the uncompressed size")?;
-            f.uint(4, "the uncompressed CRC")?;
-            f.prefixed("the compression")?;
-            let n = f.uint(8, "the compressed size")?;
-            f.skip(n, "the compressed data")?;
-        }
-        0x08 => {
-            f.skip(32, "the chunk index")?;
-            let n = f.uint(4, "the message index offsets")?;
-            f.skip(n, "the message index offsets")?;
-            f.uint(8, "the message index length")?;
-            f.prefixed("the compression")?;
-        }
-        0x09 => {
-            f.skip(16, "the attachment times")?;
-            f.prefixed("the attachment name")?;
-            f.prefixed("the media type")?;
-            let n = f.uint(8, "the attachment data")?;
-            f.skip(n, "the attachment data")?;
-            f.uint(4, "the attachment CRC")?;
-        }
-        0x0A => {
-            f.skip(40, "the attachment index")?;
-            f.prefixed("the attachment name")?;
-            f.prefixed("the media type")?;
-        }
-        0x0C => {
-            f.prefixed("the metadata name")?;
-            f.string_map("the metadata")?;
-        }
-        0x0D => {
-            f.skip(16, "the metadata index")?;
-            f.prefixed("the metadata name")?;
-        }
-        _ => {}
-    }
-    Ok(())
-}
-
 /// `mcap::parse_record` after the length fields are known to fit.
 fn parse_checked(op: u8, body: &[u8]) -> Result<Record<'_>, String> {
-    check_lengths(op, body)?;
+    super::lengths::check_lengths(op, body)?;
     mcap::parse_record(op, body).map_err(|e| e.to_string())
 }
 
@@ -349,7 +238,8 @@ fn parse_checked(op: u8, body: &[u8]) -> Result<Record<'_>, String> {
 /// (which decompresses it and checks its CRC), so a damaged chunk is that
 /// chunk's problem and the rest of the file is still read. On top, elevib
 /// keeps where every problem is, what a truncation cut, and the checks of
-/// [`check_consistency`].
+/// [`super::integrity::check_consistency`].
+/// Length: one arm per way the crate's reader can stop, each said in the file's terms.
 pub fn read(buf: &[u8]) -> Result<Recording, ReadError> {
     if buf.len() < MAGIC.len() || &buf[..8] != MAGIC {
         return Err(ReadError::NotMcap { len: buf.len() });
@@ -519,6 +409,7 @@ fn read_chunk(buf: &[u8], offset: usize, body: &[u8], rec: &mut Recording) {
     }
 }
 
+/// Length: one arm per record type.
 fn read_record(op: u8, body: &[u8], offset: u64, in_data: bool, rec: &mut Recording) {
     let parsed = match parse_checked(op, body) {
         Ok(p) => p,
@@ -620,144 +511,5 @@ fn read_record(op: u8, body: &[u8], offset: u64, in_data: bool, rec: &mut Record
         Record::Statistics(s) => rec.statistics = Some(s),
         Record::ChunkIndex(c) => rec.chunk_indexes.push(c),
         _ => {}
-    }
-}
-
-/// Integrity checks beyond the records themselves: the summary against
-/// what the data section holds, message order, and each message against
-/// its schema. Adds to `rec.problems`.
-pub fn check_consistency(rec: &mut Recording, check_schemas: bool) {
-    let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
-    for m in &rec.messages {
-        *counts.entry(m.channel_id).or_default() += 1;
-    }
-    if let Some(stats) = rec.statistics.clone() {
-        if rec.truncated.is_none() && stats.message_count != rec.messages.len() as u64 {
-            rec.problem(
-                Severity::Error,
-                None,
-                format!(
-                    "statistics say {} messages, the data section holds {}",
-                    stats.message_count,
-                    rec.messages.len()
-                ),
-            );
-        }
-        for (id, &n) in &stats.channel_message_counts {
-            let have = counts.get(id).copied().unwrap_or(0);
-            if rec.truncated.is_none() && have != n {
-                rec.problem(
-                    Severity::Error,
-                    None,
-                    format!("statistics say channel {id} has {n} messages, found {have}"),
-                );
-            }
-        }
-        if let (Some(first), Some(last)) = (
-            rec.messages.iter().map(|m| m.log_time).min(),
-            rec.messages.iter().map(|m| m.log_time).max(),
-        ) && rec.truncated.is_none()
-            && (stats.message_start_time != first || stats.message_end_time != last)
-        {
-            rec.problem(
-                Severity::Error,
-                None,
-                format!(
-                    "statistics time range [{}, {}] ns differs from the messages' [{first}, {last}] ns",
-                    stats.message_start_time, stats.message_end_time
-                ),
-            );
-        }
-    }
-    if rec.truncated.is_none() && !rec.chunk_indexes.is_empty() {
-        let indexed: Vec<u64> = rec
-            .chunk_indexes
-            .iter()
-            .map(|c| c.chunk_start_offset)
-            .collect();
-        if indexed != rec.chunk_offsets {
-            rec.problem(
-                Severity::Error,
-                None,
-                format!(
-                    "chunk index lists chunks at {indexed:?}, the data section has them at {:?}",
-                    rec.chunk_offsets
-                ),
-            );
-        }
-    }
-    // Message order: elevib writes in time order; other writers may not.
-    let mut last: BTreeMap<u16, u64> = BTreeMap::new();
-    let severity = if rec.library.starts_with("elevib") {
-        Severity::Error
-    } else {
-        Severity::Note
-    };
-    let mut out_of_order = 0usize;
-    for m in &rec.messages {
-        if let Some(&prev) = last.get(&m.channel_id)
-            && m.log_time < prev
-        {
-            out_of_order += 1;
-        }
-        last.insert(m.channel_id, m.log_time);
-    }
-    if out_of_order > 0 {
-        rec.problem(severity, None, format!("{out_of_order} message(s) have a log time earlier than the one before on their channel"));
-    }
-    if check_schemas {
-        validate_messages(rec);
-    }
-}
-
-fn validate_messages(rec: &mut Recording) {
-    let mut validators: BTreeMap<u16, Result<jsonschema::Validator, String>> = BTreeMap::new();
-    let mut found = Vec::new();
-    for (i, m) in rec.messages.iter().enumerate() {
-        let Some(channel) = rec.channels.get(&m.channel_id) else {
-            continue;
-        };
-        if channel.message_encoding != "json" {
-            continue;
-        }
-        let value: serde_json::Value = match serde_json::from_slice(&m.data) {
-            Ok(v) => v,
-            Err(e) => {
-                found.push(format!("message {i} on {}: not JSON: {e}", channel.topic));
-                continue;
-            }
-        };
-        let Some(schema) = rec.schemas.get(&channel.schema_id) else {
-            continue;
-        };
-        if schema.encoding != "jsonschema" {
-            continue;
-        }
-        let validator = validators.entry(channel.schema_id).or_insert_with(|| {
-            serde_json::from_slice::<serde_json::Value>(&schema.data)
-                .map_err(|e| e.to_string())
-                .and_then(|s| jsonschema::validator_for(&s).map_err(|e| e.to_string()))
-        });
-        match validator {
-            Ok(v) => {
-                if let Some(e) = v.iter_errors(&value).next() {
-                    found.push(format!(
-                        "message {i} on {} (log time {} ns) does not match schema {}: {e} at `{}`",
-                        channel.topic, m.log_time, schema.name, e.instance_path
-                    ));
-                }
-            }
-            Err(e) => found.push(format!(
-                "schema {} of {} is not a valid JSON Schema: {e}",
-                schema.name, channel.topic
-            )),
-        }
-        if found.len() >= 20 {
-            break;
-        }
-    }
-    found.dedup();
-    for f in found {
-        rec.problem(Severity::Error, None, f);
     }
 }

@@ -327,6 +327,7 @@ fn step_messages(
 }
 
 /// Write a complete run. `finish()` is called here and its error returned.
+/// Length: every channel of a run file written in order, one block each.
 pub fn write_run<W: Write + Seek>(
     out: W,
     model: &Model,

@@ -23,6 +23,17 @@ pub enum Family {
 }
 
 impl Family {
+    /// The family's name as a person writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Family::Hermite => "Hermite",
+            Family::Legendre => "Legendre",
+            Family::Laguerre => "Laguerre",
+        }
+    }
+}
+
+impl Family {
     pub fn of(dist: Distribution) -> Self {
         match dist {
             Distribution::Normal => Family::Hermite,

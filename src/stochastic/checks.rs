@@ -12,18 +12,9 @@
 //! l1 and l2 need no check: K(l1, l2) is semi-definite for any lever arms
 //! (det K = 4k²(l1 + l2)²).
 
-use super::basis::{Family, random_variables};
+use super::basis::random_variables;
 use crate::config::{ConfigError, Scenario, value_name};
 use crate::text::num;
-
-/// Family name as a person writes it.
-fn family_name(f: Family) -> &'static str {
-    match f {
-        Family::Hermite => "Hermite",
-        Family::Legendre => "Legendre",
-        Family::Laguerre => "Laguerre",
-    }
-}
 
 /// Error unless every random parameter stays admissible at the extreme
 /// node of the (order + 1)-point rule of its family.
@@ -54,7 +45,7 @@ pub fn definite_at(scenario: &Scenario, order: usize) -> Result<(), ConfigError>
             requirement: format!(
                 "with {order_path} this {dist} parameter gives {what}: the extreme {} node \
                  {}·{} ≥ 1; lower the CV or the order, or use a uniform distribution",
-                family_name(v.family),
+                v.family.name(),
                 num((reach * 100.0).round() / 100.0),
                 num(cv)
             ),
@@ -75,6 +66,7 @@ pub fn highest_definite_order(scenario: &Scenario, from: usize, max: usize) -> u
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stochastic::basis::Family;
 
     fn check(sets: &[String]) -> Result<(), String> {
         let s = Scenario::default()

@@ -64,6 +64,7 @@ pub struct StochasticResult {
 
 /// Run the stochastic analysis of a model, reporting the expansion's steps
 /// and the Monte Carlo samples to `progress`.
+/// Length: the analysis pipeline in order (expansion, excitation variance, Monte Carlo, checks); each stage is its own module.
 pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, StochasticError> {
     let s = &model.scenario;
     let vars = random_variables(s);
@@ -233,6 +234,7 @@ pub struct Verdict {
 /// `progress` hears of the ride samples (process mode: the joint samples,
 /// each an integration).
 /// Carlo samples.
+/// Length: the ride verdict's stages in order (surrogate, band, sampling, sensitivity, Monte Carlo beside), each in its own module.
 pub fn judge(
     model: &Model,
     at_mean: &[f64],

@@ -128,6 +128,7 @@ pub struct ChaosLoads {
 /// (interval start, a, b) with a, b ≥ 1.
 type FeatureKey = (usize, u8, u8, bool);
 
+/// Length: the chaos of both stations' forces in one pass over the steps, kept whole so it reads as docs/model.md §7 derives it.
 pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoads {
     let rule = crate::stochastic::basis::Family::Hermite.gauss(FORCE_QUADRATURE_NODES);
     let psi: Vec<Vec<f64>> = rule
@@ -222,6 +223,7 @@ pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoad
 }
 
 /// Var_noise(a(t) | car) for one car, by feature tracking (see module docs).
+/// Length: the feature integration and the folded covariance in one loop over steps, as docs/model.md §7 derives them.
 pub fn conditional_variance(
     car: &CarParameters,
     loads: &ChaosLoads,

@@ -10,6 +10,8 @@
 //! Over 600 lines because the figures, the surrogate that samples them and
 //! the pick-freeze estimate of their sensitivity share one window, one
 //! filter and one block layout; split, each part would re-derive them.
+//!
+//! Length: the surrogate's blocked evaluation and the figures' distribution belong together (both stream the same sample blocks).
 
 use super::basis::{Basis, RandomVariable};
 use super::solve::PceResponse;

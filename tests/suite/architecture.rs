@@ -276,10 +276,10 @@ fn library_graph() -> BTreeMap<Vec<String>, BTreeSet<Vec<String>>> {
 
 fn reachable(
     graph: &BTreeMap<Vec<String>, BTreeSet<Vec<String>>>,
-    from: &Vec<String>,
+    from: &[String],
 ) -> BTreeSet<Vec<String>> {
     let mut seen = BTreeSet::new();
-    let mut stack = vec![from.clone()];
+    let mut stack = vec![from.to_vec()];
     while let Some(m) = stack.pop() {
         for next in graph.get(&m).into_iter().flatten() {
             if seen.insert(next.clone()) {

@@ -35,7 +35,7 @@ fn record(overrides: &[&str]) -> (Vec<u8>, Report) {
 fn acceleration_reads_back_bit_for_bit_and_runs_are_reproducible() {
     let (bytes, report) = record(&["montecarlo.samples=64", "motion.duration=2"]);
     let mut rec = reader::read(&bytes).unwrap();
-    reader::check_consistency(&mut rec, true);
+    elevib::record::integrity::check_consistency(&mut rec, true);
     assert!(
         rec.truncated.is_none() && rec.problems.is_empty(),
         "{:?}",
@@ -88,7 +88,7 @@ fn acceleration_reads_back_bit_for_bit_and_runs_are_reproducible() {
 fn every_message_is_written_in_time_order_and_matches_its_schema() {
     let (bytes, _) = record(&["stats.mode=process", "motion.duration=1"]);
     let mut rec = reader::read(&bytes).unwrap();
-    reader::check_consistency(&mut rec, true);
+    elevib::record::integrity::check_consistency(&mut rec, true);
     assert!(rec.problems.is_empty(), "{:?}", rec.problems);
     assert!(
         rec.messages
@@ -286,7 +286,7 @@ fn conformance_files_read_exactly() {
             let bytes = std::fs::read(&path).unwrap();
             let mut rec =
                 reader::read(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            reader::check_consistency(&mut rec, true);
+            elevib::record::integrity::check_consistency(&mut rec, true);
             assert!(
                 rec.truncated.is_none(),
                 "{}: {:?}",
