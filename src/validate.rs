@@ -320,7 +320,7 @@ mod tests {
         let s = Scenario::from_json("{}", "test").unwrap();
         assert_eq!(s, Scenario::default());
         assert_eq!(s.car.m, 1000.0);
-        assert_eq!(s.random.l1.cv, 0.05);
+        assert_eq!(s.random.of(Parameter::UpperArm).cv, 0.05);
         assert_eq!(s.steps(), 6250);
         s.validate().unwrap();
     }

@@ -256,7 +256,7 @@ mod tests {
                 "montecarlo.samples=100",
             ])
             .unwrap();
-        assert_eq!(s.random.l1.cv, 0.005);
+        assert_eq!(s.random.of(Parameter::UpperArm).cv, 0.005);
         assert_eq!(s.rail.scale, 0.5);
         assert_eq!(s.shoe.model, ShoeModel::Linear);
         assert_eq!(s.motion.jerk, Some(2.5));
@@ -289,6 +289,29 @@ mod tests {
             .to_string();
         assert!(
             e.contains("bad.json") && e.contains("line 2") && e.contains("column"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn random_parameters_are_read_by_name_from_the_table() {
+        // every parameter of the table is a `random.*` key, in its order
+        let tree = serde_json::to_value(Scenario::default()).unwrap();
+        let keys: Vec<&str> = tree["random"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        assert_eq!(keys, PARAMETER_NAMES);
+        let s = Scenario::from_json(r#"{"random": {"shoe_E": {"cv": 0.02}}}"#, "f.json").unwrap();
+        assert_eq!(s.random.of(Parameter::ShoeModulus).cv, 0.02);
+        assert_eq!(s.random.of(Parameter::UpperArm).cv, 0.05, "defaults kept");
+        let e = Scenario::from_json(r#"{"random": {"q": {}}}"#, "f.json")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`random.q`") && e.contains("expected one of `m`"),
             "{e}"
         );
     }

@@ -39,6 +39,63 @@ pub enum Enters {
     ShoeLaw,
 }
 
+/// A parameter's row of the table.
+struct Row {
+    name: &'static str,
+    paths: [&'static str; 2],
+    enters: Enters,
+    default_cv: f64,
+    breaks: Option<(&'static str, bool)>,
+}
+
+macro_rules! row {
+    ($name:literal, $enters:ident, $cv:expr, $breaks:expr) => {
+        Row {
+            name: $name,
+            paths: [
+                concat!("random.", $name, ".dist"),
+                concat!("random.", $name, ".cv"),
+            ],
+            enters: Enters::$enters,
+            default_cv: $cv,
+            breaks: $breaks,
+        }
+    };
+}
+
+const NOT_DEFINITE: Option<(&str, bool)> = Some(("a mass that is not positive definite", false));
+
+/// In [`Parameter::ALL`] order: the scenario name (`random.<name>`), where
+/// it acts, its default CV (the paper's case: the lever arms at 0.05), and
+/// what a non-positive value at a quadrature node breaks (and whether zero
+/// is still admissible; none for the lever arms: K(l1, l2) is
+/// semi-definite for any arms).
+const TABLE: [Row; PARAMETERS] = [
+    row!("m", CarMatrices, 0.0, NOT_DEFINITE),
+    row!("J", CarMatrices, 0.0, NOT_DEFINITE),
+    row!(
+        "k",
+        CarMatrices,
+        0.0,
+        Some(("a stiffness that is not positive definite", false))
+    ),
+    row!("c", CarMatrices, 0.0, Some(("a negative damping", true))),
+    row!("l1", CarMatrices, 0.05, None),
+    row!("l2", CarMatrices, 0.05, None),
+    row!(
+        "shoe_E",
+        ShoeLaw,
+        0.0,
+        Some(("a non-positive rubber modulus at a quadrature node", false))
+    ),
+    row!(
+        "shoe_k",
+        ShoeLaw,
+        0.0,
+        Some(("a non-positive shoe stiffness at a quadrature node", false))
+    ),
+];
+
 impl Parameter {
     /// Every parameter, in the order used everywhere (random-variable
     /// numbering, multi-index positions, `random.*` in the scenario).
@@ -55,7 +112,12 @@ impl Parameter {
 
     /// Its name in the scenario (`random.<name>.cv`) and in outputs.
     pub const fn name(self) -> &'static str {
-        PARAMETER_NAMES[self as usize]
+        TABLE[self as usize].name
+    }
+
+    /// The scenario paths of its distribution and CV.
+    pub const fn paths(self) -> [&'static str; 2] {
+        TABLE[self as usize].paths
     }
 
     /// Its position in [`Parameter::ALL`] and in value arrays.
@@ -64,36 +126,36 @@ impl Parameter {
     }
 
     pub const fn enters(self) -> Enters {
-        match self {
-            Parameter::ShoeModulus | Parameter::ShoeSpring => Enters::ShoeLaw,
-            _ => Enters::CarMatrices,
-        }
+        TABLE[self as usize].enters
+    }
+
+    /// The CV of the paper's case.
+    pub const fn default_cv(self) -> f64 {
+        TABLE[self as usize].default_cv
     }
 
     /// What a non-positive value at a quadrature node breaks, and whether
-    /// zero is still admissible; `None` when any value is (the lever arms:
-    /// K(l1, l2) is semi-definite for any arms).
+    /// zero is still admissible; `None` when any value is.
     pub const fn admissibility(self) -> Option<(&'static str, bool)> {
-        match self {
-            Parameter::Mass | Parameter::Inertia => {
-                Some(("a mass that is not positive definite", false))
-            }
-            Parameter::Stiffness => Some(("a stiffness that is not positive definite", false)),
-            Parameter::Damping => Some(("a negative damping", true)),
-            Parameter::ShoeModulus => {
-                Some(("a non-positive rubber modulus at a quadrature node", false))
-            }
-            Parameter::ShoeSpring => {
-                Some(("a non-positive shoe stiffness at a quadrature node", false))
-            }
-            Parameter::UpperArm | Parameter::LowerArm => None,
-        }
+        TABLE[self as usize].breaks
+    }
+
+    /// The parameter of a scenario name.
+    pub fn named(name: &str) -> Option<Parameter> {
+        Parameter::ALL.into_iter().find(|p| p.name() == name)
     }
 }
 
 /// The names of [`Parameter::ALL`], in order.
-pub const PARAMETER_NAMES: [&str; PARAMETERS] =
-    ["m", "J", "k", "c", "l1", "l2", "shoe_E", "shoe_k"];
+pub const PARAMETER_NAMES: [&str; PARAMETERS] = {
+    let mut names = [""; PARAMETERS];
+    let mut i = 0;
+    while i < PARAMETERS {
+        names[i] = TABLE[i].name;
+        i += 1;
+    }
+    names
+};
 
 /// One value per parameter, indexed by [`Parameter::index`].
 pub type ParameterValues = [f64; PARAMETERS];

@@ -5,6 +5,7 @@
 //! `schemas/scenario.schema.json` in step.
 
 use super::error::ConfigError;
+use super::parameter::Parameter;
 use super::scenario::Scenario;
 use crate::text::{clip, num};
 use serde_json::Value;
@@ -124,23 +125,23 @@ impl PathSpec {
 const DISTRIBUTIONS: Kind = Kind::Choice(&["normal", "uniform", "exponential"]);
 const CV: Bound = Bound::Checked("≥ 0, below 0.25 normal, 0.577 uniform, 1 exponential");
 
-macro_rules! random {
-    ($name:literal) => {
-        [
-            PathSpec {
-                path: concat!("random.", $name, ".dist"),
-                kind: DISTRIBUTIONS,
-                unit: "",
-                bound: Bound::Finite,
-            },
-            PathSpec {
-                path: concat!("random.", $name, ".cv"),
-                kind: Kind::Number,
-                unit: "",
-                bound: CV,
-            },
-        ]
-    };
+/// The two paths of a random parameter (from `config::parameter`'s table).
+fn random(p: Parameter) -> [PathSpec; 2] {
+    let [dist, cv] = p.paths();
+    [
+        PathSpec {
+            path: dist,
+            kind: DISTRIBUTIONS,
+            unit: "",
+            bound: Bound::Finite,
+        },
+        PathSpec {
+            path: cv,
+            kind: Kind::Number,
+            unit: "",
+            bound: CV,
+        },
+    ]
 }
 
 const fn spec(path: &'static str, kind: Kind, unit: &'static str, bound: Bound) -> PathSpec {
@@ -297,21 +298,10 @@ const EXPANSION_AND_SAMPLING: [PathSpec; 14] = [
     spec("ride.seed", Integer, "", Finite),
 ];
 
-const RANDOM: [[PathSpec; 2]; 8] = [
-    random!("m"),
-    random!("J"),
-    random!("k"),
-    random!("c"),
-    random!("l1"),
-    random!("l2"),
-    random!("shoe_E"),
-    random!("shoe_k"),
-];
-
 /// Every path, in the scenario's order of sections.
 pub fn all() -> Vec<PathSpec> {
     let mut v: Vec<PathSpec> = CAR_AND_SHOE[..7].to_vec();
-    v.extend(RANDOM.iter().flatten());
+    v.extend(Parameter::ALL.into_iter().flat_map(random));
     v.extend(&CAR_AND_SHOE[7..]);
     v.extend(RAIL_MOTION_SOLVER);
     v.extend(EXPANSION_AND_SAMPLING);

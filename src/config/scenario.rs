@@ -1,7 +1,7 @@
 //! The scenario's types: every input of a run, with the paper's case as
 //! defaults, the limits on sizes, and the names of the random parameters.
 
-use super::parameter::{Enters, Parameter, ParameterValues};
+use super::parameter::{Enters, PARAMETER_NAMES, PARAMETERS, Parameter, ParameterValues};
 use super::ride::{RideConfig, RideWindow};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -132,44 +132,68 @@ pub struct RandomParam {
     pub cv: f64,
 }
 
-impl RandomParam {
-    fn normal(cv: f64) -> Self {
-        Self {
-            dist: Distribution::Normal,
-            cv,
-        }
-    }
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RandomConfig {
-    pub m: RandomParam,
-    #[serde(rename = "J")]
-    pub j: RandomParam,
-    pub k: RandomParam,
-    pub c: RandomParam,
-    pub l1: RandomParam,
-    pub l2: RandomParam,
-    /// The shoe rubber's elastic modulus (`shoe.E`).
-    #[serde(rename = "shoe_E")]
-    pub shoe_e: RandomParam,
-    /// The shoe spring's stiffness (`shoe.k`).
-    pub shoe_k: RandomParam,
-}
+/// `random.*`: every parameter's randomness, written in the scenario as an
+/// object keyed by the parameter names of `config::parameter`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RandomConfig(pub [RandomParam; PARAMETERS]);
 
 impl Default for RandomConfig {
     fn default() -> Self {
-        Self {
-            m: RandomParam::default(),
-            j: RandomParam::default(),
-            k: RandomParam::default(),
-            c: RandomParam::default(),
-            l1: RandomParam::normal(0.05),
-            l2: RandomParam::normal(0.05),
-            shoe_e: RandomParam::default(),
-            shoe_k: RandomParam::default(),
+        RandomConfig(Parameter::ALL.map(|p| RandomParam {
+            dist: Distribution::Normal,
+            cv: p.default_cv(),
+        }))
+    }
+}
+
+impl Serialize for RandomConfig {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut map = s.serialize_map(Some(PARAMETERS))?;
+        for p in Parameter::ALL {
+            map.serialize_entry(p.name(), &self.0[p.index()])?;
         }
+        map.end()
+    }
+}
+
+/// A key of `random.*`: a parameter's name (an unknown one is refused
+/// while the key is read, so the error's path names it).
+struct ParameterKey(Parameter);
+
+impl<'de> Deserialize<'de> for ParameterKey {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        Parameter::named(&name)
+            .map(ParameterKey)
+            .ok_or_else(|| serde::de::Error::unknown_field(&name, &PARAMETER_NAMES))
+    }
+}
+
+impl<'de> Deserialize<'de> for RandomConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl<'de> serde::de::Visitor<'de> for Visitor {
+            type Value = RandomConfig;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("an object of random parameters")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> Result<RandomConfig, A::Error> {
+                let mut out = RandomConfig::default();
+                let mut seen = [false; PARAMETERS];
+                while let Some(ParameterKey(p)) = map.next_key()? {
+                    if std::mem::replace(&mut seen[p.index()], true) {
+                        return Err(serde::de::Error::duplicate_field(p.name()));
+                    }
+                    out.0[p.index()] = map.next_value()?;
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_map(Visitor)
     }
 }
 
@@ -473,16 +497,7 @@ pub const MAX_STEPS: usize = 20_000_000;
 impl RandomConfig {
     /// One parameter's randomness.
     pub fn of(&self, p: Parameter) -> &RandomParam {
-        match p {
-            Parameter::Mass => &self.m,
-            Parameter::Inertia => &self.j,
-            Parameter::Stiffness => &self.k,
-            Parameter::Damping => &self.c,
-            Parameter::UpperArm => &self.l1,
-            Parameter::LowerArm => &self.l2,
-            Parameter::ShoeModulus => &self.shoe_e,
-            Parameter::ShoeSpring => &self.shoe_k,
-        }
+        &self.0[p.index()]
     }
 
     /// Whether a parameter of the shoe law is random (the excitation depends on ξ).
