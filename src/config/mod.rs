@@ -9,11 +9,13 @@
 mod error;
 pub mod parameter;
 pub mod paths;
+mod random;
 mod ride;
 mod scenario;
 
 pub use error::ConfigError;
 pub use parameter::{Enters, PARAMETER_NAMES, PARAMETERS, Parameter, ParameterValues};
+pub use random::RandomConfig;
 pub use ride::{
     MAX_RIDE_SAMPLES, MILLI_G, MIN_RIDE_SAMPLES, RideConfig, RideWeighting, RideWindow,
 };

@@ -1,6 +1,7 @@
 //! The physical model: car, guide shoe, rail, motion and the excitation
 //! they produce. Knows nothing of file formats or the command line.
 
+pub mod batch;
 pub mod car;
 pub mod excitation;
 pub mod motion;

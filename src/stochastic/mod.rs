@@ -15,7 +15,7 @@ pub mod sensitivity;
 pub mod solve;
 
 use crate::config::StatsMode;
-use crate::model::{Model, ModelError, observation_accel};
+use crate::model::{Model, ModelError};
 use crate::progress::{Progress, Stage};
 use basis::{Basis, RandomVariable, random_variables};
 use expansion::{Expansion, ExpansionInfo};
@@ -120,7 +120,7 @@ pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, St
             mean.len(),
             &draw,
             &vars,
-            |i, p| sample_history(model, noise, i, p),
+            |batch| sample_histories(model, noise, batch),
             |_, history| ctx.figures(history, &mut ride::Scratch::default()),
             &|done| {
                 progress(Stage {
@@ -187,37 +187,47 @@ impl StochasticResult {
     }
 }
 
-/// Sample i's observation acceleration for car parameters `p`: on the run's
+/// Samples' observation accelerations, `(i, parameters)` each: on the run's
 /// load, on the load of random shoe parameters, or (process mode) on the
 /// deterministic profile plus rail noise stream i of `(purpose, seed)`.
-pub fn sample_history(
+/// The cars are stepped together (`model::batch`); the error names the
+/// position in `samples` of the one that failed.
+pub fn sample_histories(
     model: &Model,
     noise: Option<(&NoiseGrid, crate::random::Purpose, u64)>,
-    i: usize,
-    p: &crate::config::ParameterValues,
-) -> Result<Vec<f64>, ModelError> {
+    samples: &[(usize, crate::config::ParameterValues)],
+) -> Result<Vec<Vec<f64>>, (usize, ModelError)> {
+    use crate::model::batch::{Loads, observation_accels};
     let s = &model.scenario;
     let (h, dt) = (model.observation_height(), s.solver.dt);
-    let car = crate::model::car::CarParameters::from_values(p);
-    match noise {
+    let cars: Vec<_> = samples
+        .iter()
+        .map(|(_, p)| crate::model::car::CarParameters::from_values(p))
+        .collect();
+    let own: Vec<[Vec<f64>; 2]>;
+    let loads = match noise {
         None if s.random.shoe_is_random() => {
-            let [fx, mt] = model.load_at(p);
-            observation_accel(&car, &fx, &mt, h, model.scheme, dt)
+            own = samples.iter().map(|(_, p)| model.load_at(p)).collect();
+            Loads::PerCar(&own)
         }
-        None => observation_accel(
-            &car,
-            &model.excitation.force_x,
-            &model.excitation.moment,
-            h,
-            model.scheme,
-            dt,
-        ),
+        None => Loads::Shared {
+            force_x: &model.excitation.force_x,
+            moment: &model.excitation.moment,
+        },
         Some((grid, purpose, seed)) => {
-            let field = grid.sample_from(&mut crate::random::stream(purpose, seed, i as u64));
-            let (fx, mt) = process::noisy_load(model, grid, &field);
-            observation_accel(&car, &fx, &mt, h, model.scheme, dt)
+            own = samples
+                .iter()
+                .map(|&(i, _)| {
+                    let field =
+                        grid.sample_from(&mut crate::random::stream(purpose, seed, i as u64));
+                    let (fx, mt) = process::noisy_load(model, grid, &field);
+                    [fx, mt]
+                })
+                .collect();
+            Loads::PerCar(&own)
         }
-    }
+    };
+    observation_accels(&cars, loads, h, model.scheme, dt)
 }
 
 /// The run's verdict: ride quality, the acceleration's P5–P95 band and the
@@ -287,7 +297,7 @@ pub fn judge(
                 result.mean.len(),
                 &draw,
                 &result.variables,
-                |i, p| sample_history(model, noise, i, p),
+                |batch| sample_histories(model, noise, batch),
                 |i, history| {
                     let figures = ctx.figures(history, &mut ride::Scratch::default());
                     let trace = (i < band_points)

@@ -165,7 +165,7 @@ pub fn run(
     seed: u64,
     means: [f64; PARAMETERS],
     vars: &[RandomVariable],
-    response: impl Fn(usize, &[f64; PARAMETERS]) -> Result<Vec<f64>, ModelError> + Sync,
+    responses: impl Fn(&[Sample]) -> Result<Vec<Vec<f64>>, (usize, ModelError)> + Sync,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<McResult, MonteCarloError> {
     let draw = Draw {
@@ -173,7 +173,7 @@ pub fn run(
         seed,
         means,
     };
-    run_observed(samples, len, &draw, vars, response, |_, _| (), progress).map(|(mc, _)| mc)
+    run_observed(samples, len, &draw, vars, responses, |_, _| (), progress).map(|(mc, _)| mc)
 }
 
 /// Where a sampling run draws its parameters from.
@@ -184,14 +184,19 @@ pub struct Draw {
     pub means: [f64; PARAMETERS],
 }
 
+/// One sample: its index and its parameters.
+pub type Sample = (usize, [f64; PARAMETERS]);
+
 /// [`run`], also returning `observe(i, history)` of every sample in sample
-/// order (the ride figures of each sample, say).
+/// order (the ride figures of each sample, say). `responses` gets the
+/// samples of a chunk at once (so it can step their cars together) and
+/// returns their histories in order, or the position of the one that failed.
 pub fn run_observed<O: Send>(
     samples: usize,
     len: usize,
     draw: &Draw,
     vars: &[RandomVariable],
-    response: impl Fn(usize, &[f64; PARAMETERS]) -> Result<Vec<f64>, ModelError> + Sync,
+    responses: impl Fn(&[Sample]) -> Result<Vec<Vec<f64>>, (usize, ModelError)> + Sync,
     observe: impl Fn(usize, &[f64]) -> O + Sync,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<(McResult, Vec<O>), MonteCarloError> {
@@ -208,14 +213,19 @@ pub fn run_observed<O: Send>(
             .map(|c| {
                 let mut acc = Accumulator::new(len);
                 let mut seen = Vec::with_capacity(CHUNK);
-                for i in c * CHUNK..((c + 1) * CHUNK).min(samples) {
-                    let p = sample_parameters_of(draw.purpose, draw.means, vars, draw.seed, i)?;
-                    let history = response(i, &p).map_err(|e| MonteCarloError::Model {
-                        sample: i,
-                        message: e.to_string(),
-                    })?;
-                    acc.push(&history);
-                    seen.push(observe(i, &history));
+                let chunk: Vec<Sample> = (c * CHUNK..((c + 1) * CHUNK).min(samples))
+                    .map(|i| {
+                        sample_parameters_of(draw.purpose, draw.means, vars, draw.seed, i)
+                            .map(|p| (i, p))
+                    })
+                    .collect::<Result<_, _>>()?;
+                let histories = responses(&chunk).map_err(|(k, e)| MonteCarloError::Model {
+                    sample: chunk[k].0,
+                    message: e.to_string(),
+                })?;
+                for (&(i, _), history) in chunk.iter().zip(&histories) {
+                    acc.push(history);
+                    seen.push(observe(i, history));
                 }
                 let n = done.fetch_add(acc.n, std::sync::atomic::Ordering::Relaxed) + acc.n;
                 progress(n);

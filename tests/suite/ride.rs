@@ -190,7 +190,9 @@ fn window_averaged_indices_match_pick_freeze_on_the_model() {
         for (v, x) in vars.iter().zip(xi) {
             p[v.parameter.index()] = v.value(*x);
         }
-        stochastic::sample_history(&model, None, 0, &p).unwrap()
+        stochastic::sample_histories(&model, None, &[(0, p)])
+            .unwrap()
+            .remove(0)
     };
     use rayon::prelude::*;
     let f_a: Vec<Vec<f64>> = a.par_iter().map(|x| run(x)).collect();
