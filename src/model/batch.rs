@@ -58,6 +58,7 @@ pub fn observation_accels(
 }
 
 /// Up to [`LANES`] cars (a short group repeats its last car in the spare lanes).
+#[multiversion::multiversion(targets = "simd")]
 fn group_accels(
     group: &[CarParameters],
     first: usize,
@@ -90,39 +91,39 @@ fn group_accels(
         z[4][s] = fx[0] / car.m;
         z[5][s] = mt[0] / car.j;
     }
-    let steps = loads.of(first).0.len();
+    // each lane's load, resolved once
+    let lane_loads: [(&[f64], &[f64]); LANES] =
+        std::array::from_fn(|s| loads.of(first + lane_car(s)));
+    let steps = lane_loads[0].0.len();
     let load = |n: usize| -> [Lane; 2] {
         let mut r = [[0.0; LANES]; 2];
         for s in 0..LANES {
-            let (fx, mt) = loads.of(first + lane_car(s));
-            r[0][s] = fx[n];
-            r[1][s] = mt[n];
+            r[0][s] = lane_loads[s].0[n];
+            r[1][s] = lane_loads[s].1[n];
         }
         r
     };
-    let mut accel: Vec<Vec<f64>> = (0..group.len())
-        .map(|_| Vec::with_capacity(steps))
-        .collect();
-    let record = |z: &[Lane; 6], accel: &mut Vec<Vec<f64>>| {
-        for (s, a) in accel.iter_mut().enumerate() {
-            a.push(z[4][s] - h_obs * z[5][s]);
-        }
-    };
-    record(&z, &mut accel);
+    // the lanes' accelerations step by step, split into histories at the end
+    let mut by_step: Vec<Lane> = Vec::with_capacity(steps);
+    let observe = |z: &[Lane; 6]| -> Lane { std::array::from_fn(|s| z[4][s] - h_obs * z[5][s]) };
+    by_step.push(observe(&z));
     let mut r_now = load(0);
     for n in 1..steps {
         let r_next = load(n);
         let r = [r_now[0], r_now[1], r_next[0], r_next[1]];
         z = advance(&t, &l, &z, &r);
-        record(&z, &mut accel);
+        by_step.push(observe(&z));
         r_now = r_next;
     }
+    let accel = (0..group.len())
+        .map(|s| by_step.iter().map(|a| a[s]).collect())
+        .collect();
     Ok(accel)
 }
 
 /// One step of every lane: `T z + L r`, each row summed left to right as in
 /// the one-car loop.
-#[inline]
+#[inline(always)]
 fn advance(t: &[[Lane; 6]; 6], l: &[[Lane; 4]; 6], z: &[Lane; 6], r: &[Lane; 4]) -> [Lane; 6] {
     let mut next = [[0.0; LANES]; 6];
     for i in 0..6 {

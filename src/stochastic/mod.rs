@@ -121,7 +121,7 @@ pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, St
             &draw,
             &vars,
             |batch| sample_histories(model, noise, batch),
-            |_, history| ctx.figures(history, &mut ride::Scratch::default()),
+            |_, histories| ctx.figures_many(histories),
             &|done| {
                 progress(Stage {
                     label: "Monte Carlo",
@@ -298,11 +298,17 @@ pub fn judge(
                 &draw,
                 &result.variables,
                 |batch| sample_histories(model, noise, batch),
-                |i, history| {
-                    let figures = ctx.figures(history, &mut ride::Scratch::default());
-                    let trace = (i < band_points)
-                        .then(|| history.iter().map(|&v| v as f32).collect::<Vec<f32>>());
-                    (figures, trace)
+                |samples, histories| {
+                    let figures = ctx.figures_many(histories);
+                    figures
+                        .into_iter()
+                        .zip(samples.iter().zip(histories))
+                        .map(|(figures, (&(i, _), history))| {
+                            let trace = (i < band_points)
+                                .then(|| history.iter().map(|&v| v as f32).collect::<Vec<f32>>());
+                            (figures, trace)
+                        })
+                        .collect()
                 },
                 &|done| {
                     progress(Stage {

@@ -173,7 +173,8 @@ pub fn run(
         seed,
         means,
     };
-    run_observed(samples, len, &draw, vars, responses, |_, _| (), progress).map(|(mc, _)| mc)
+    let ignore = |chunk: &[Sample], _: &[Vec<f64>]| vec![(); chunk.len()];
+    run_observed(samples, len, &draw, vars, responses, ignore, progress).map(|(mc, _)| mc)
 }
 
 /// Where a sampling run draws its parameters from.
@@ -187,17 +188,18 @@ pub struct Draw {
 /// One sample: its index and its parameters.
 pub type Sample = (usize, [f64; PARAMETERS]);
 
-/// [`run`], also returning `observe(i, history)` of every sample in sample
-/// order (the ride figures of each sample, say). `responses` gets the
-/// samples of a chunk at once (so it can step their cars together) and
-/// returns their histories in order, or the position of the one that failed.
+/// [`run`], also returning what `observe` makes of every sample, in sample
+/// order (the ride figures of each sample, say). `responses` and `observe`
+/// get the samples of a chunk at once (so they can work on them together):
+/// `responses` returns their histories in order, or the position of the one
+/// that failed; `observe(samples, histories)` one value per sample.
 pub fn run_observed<O: Send>(
     samples: usize,
     len: usize,
     draw: &Draw,
     vars: &[RandomVariable],
     responses: impl Fn(&[Sample]) -> Result<Vec<Vec<f64>>, (usize, ModelError)> + Sync,
-    observe: impl Fn(usize, &[f64]) -> O + Sync,
+    observe: impl Fn(&[Sample], &[Vec<f64>]) -> Vec<O> + Sync,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<(McResult, Vec<O>), MonteCarloError> {
     let chunks = samples.div_ceil(CHUNK);
@@ -223,10 +225,10 @@ pub fn run_observed<O: Send>(
                     sample: chunk[k].0,
                     message: e.to_string(),
                 })?;
-                for (&(i, _), history) in chunk.iter().zip(&histories) {
+                for history in &histories {
                     acc.push(history);
-                    seen.push(observe(i, history));
                 }
+                seen.extend(observe(&chunk, &histories));
                 let n = done.fetch_add(acc.n, std::sync::atomic::Ordering::Relaxed) + acc.n;
                 progress(n);
                 Ok((acc, seen))

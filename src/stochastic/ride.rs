@@ -228,6 +228,18 @@ impl RideContext {
         self.figures_of(self.slice(accel), self.slice(&weighted), scratch)
     }
 
+    /// [`RideContext::figures`] of many full histories (filtered together).
+    pub fn figures_many(&self, accels: &[Vec<f64>]) -> Vec<Option<RideFigures>> {
+        let views: Vec<&[f64]> = accels.iter().map(Vec::as_slice).collect();
+        let weighted = self.filter.apply_many(&views);
+        let mut scratch = Scratch::default();
+        accels
+            .iter()
+            .zip(&weighted)
+            .map(|(a, w)| self.figures_of(self.slice(a), self.slice(w), &mut scratch))
+            .collect()
+    }
+
     /// Figures of window slices already weighted.
     fn figures_of(&self, raw: &[f64], weighted: &[f64], s: &mut Scratch) -> Option<RideFigures> {
         let w = peak_to_peak_with(weighted, &mut s.peaks, &mut s.values)?;
