@@ -2,6 +2,8 @@
 //! frequency weighting as a digital filter, half-cycle peak-to-peak values
 //! with their max and A95, nearest-rank percentiles and the Wilson interval
 //! of a proportion (docs/model.md §12).
+//!
+//! Length: each SIMD form sits beside the one-signal form it must equal bit for bit, and the tests that hold them together.
 
 /// A second-order section `(b0 + b1 z⁻¹ + b2 z⁻²) / (1 + a1 z⁻¹ + a2 z⁻²)`.
 #[derive(Debug, Clone, Copy, PartialEq)]

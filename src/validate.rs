@@ -155,7 +155,7 @@ impl Scenario {
             });
         }
         crate::stochastic::checks::definite_at(self, order)?;
-        let terms = crate::stochastic::basis::basis_size(
+        let terms = crate::stochastic::sizes::basis_size(
             self.random_variable_count(),
             order,
             self.pce.basis,
@@ -177,11 +177,9 @@ impl Scenario {
             ));
         }
         if self.pce.method == PceMethod::Collocation {
-            let nodes = crate::stochastic::expansion::collocation_nodes(
-                self.random_variable_count(),
-                order,
-            );
-            let limit = crate::stochastic::expansion::MAX_COLLOCATION_NODES;
+            let nodes =
+                crate::stochastic::sizes::collocation_nodes(self.random_variable_count(), order);
+            let limit = crate::stochastic::sizes::MAX_COLLOCATION_NODES;
             if nodes > limit {
                 return Err(range(
                     "pce.order",

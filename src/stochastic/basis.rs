@@ -6,6 +6,7 @@
 //! positive leading coefficients; Gauss rules come from the same Jacobi
 //! matrix (Golub–Welsch).
 
+pub use super::sizes::basis_size;
 use crate::config::{BasisKind, Distribution, Parameter, Scenario};
 use crate::quadrature::{Rule, golub_welsch};
 use rand::Rng;
@@ -147,21 +148,6 @@ pub fn random_variables(scenario: &Scenario) -> Vec<RandomVariable> {
             }
         })
         .collect()
-}
-
-/// Number of terms of a basis without building it (saturating).
-pub fn basis_size(variables: usize, order: usize, kind: BasisKind) -> usize {
-    match kind {
-        BasisKind::Tensor => (0..variables).fold(1usize, |n, _| n.saturating_mul(order + 1)),
-        BasisKind::Total => {
-            // C(variables + order, order)
-            let mut c: u128 = 1;
-            for i in 1..=order as u128 {
-                c = c * (variables as u128 + i) / i;
-            }
-            usize::try_from(c).unwrap_or(usize::MAX)
-        }
-    }
 }
 
 /// A product basis `ψ_α(ξ) = Π_i p_{α_i}(ξ_i)`; `indices[0]` is the zero index.

@@ -9,10 +9,11 @@
 //! mass no longer definite there) the indicator is the SD carried by the
 //! highest-degree terms, `max_t √(Σ_top a_α²) / max_t SD_p`.
 
-use super::basis::{Basis, RandomVariable, basis_size};
+use super::basis::{Basis, RandomVariable};
 use super::galerkin::extended_system;
 use super::process::parameter_rule;
 use super::recorded::{CoefficientHistory, TermMasks, recorded_terms};
+pub use super::sizes::{MAX_COLLOCATION_NODES, basis_size, collocation_nodes};
 use super::solve::{
     Assembly, BlockLoad, PceResponse, SolveError, SolverReport, solve_with_reporting,
 };
@@ -26,8 +27,6 @@ use serde::Serialize;
 /// Above this many terms at order p + 1 the estimate uses the indicator
 /// (a second solve would cost more than the run itself).
 pub const ONE_MORE_ORDER_MAX_TERMS: usize = 2000;
-/// Most deterministic runs a collocation (tensor Gauss rule) may take.
-pub const MAX_COLLOCATION_NODES: usize = 4096;
 
 /// One order tried and the change of the SD to the next order.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -73,11 +72,6 @@ fn method_ok(model: &Model, vars: &[RandomVariable], order: usize) -> bool {
         && super::checks::definite_at(s, order).is_ok()
         && (s.pce.method == PceMethod::Galerkin
             || collocation_nodes(vars.len(), order) <= MAX_COLLOCATION_NODES)
-}
-
-/// Deterministic runs of a tensor collocation at `order` (saturating).
-pub fn collocation_nodes(variables: usize, order: usize) -> usize {
-    (0..variables).fold(1usize, |n, _| n.saturating_mul(order + 1))
 }
 
 /// The expansion at one order, by the scenario's method.

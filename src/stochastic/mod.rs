@@ -12,6 +12,7 @@ pub mod process;
 pub mod recorded;
 pub mod ride;
 pub mod sensitivity;
+pub mod sizes;
 pub mod solve;
 
 use crate::config::StatsMode;
