@@ -175,6 +175,12 @@ fn walk(
     options: LinearReaderOptions,
     mut visit: impl FnMut(u8, usize, &[u8]),
 ) -> Result<(), Stop> {
+    // the opening magic, when the reader reads it, ends before the first record
+    let magic = if options.skip_start_magic {
+        0
+    } else {
+        MAGIC.len()
+    };
     let mut reader = LinearReader::new_with_options(options);
     let mut fed = 0usize;
     // where the record being read starts: the first request after an event
@@ -183,7 +189,7 @@ fn walk(
     while let Some(event) = reader.next_event() {
         match event {
             Ok(LinearReadEvent::ReadRequest(need)) => {
-                if between_records {
+                if between_records || (fed == magic && record_start < magic) {
                     record_start = fed;
                     between_records = false;
                 }

@@ -234,6 +234,12 @@ fn section_crcs_are_checked_and_the_rest_is_still_read() {
         "{errors:?}"
     );
     assert!(rec.truncated.is_none(), "{:?}", rec.truncated);
+    // a file cut inside its first record header: said from byte 8, after the magic
+    let rec = reader::read(&bytes[..11]).unwrap();
+    assert_eq!(
+        rec.truncated.as_deref(),
+        Some("truncated at byte 8 of 11: 3 bytes remain, too few for a record header")
+    );
     // a length field near u64::MAX is a truncation said in the file's terms
     let mut huge = bytes.clone();
     huge[data_end + 1..data_end + 9].copy_from_slice(&(u64::MAX - 3).to_le_bytes());
