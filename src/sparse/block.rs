@@ -57,8 +57,13 @@ pub struct BlockCsr {
     pub(super) blocks: Vec<[f64; 4]>,
 }
 
-/// Operators with fewer rows than this are applied on one thread.
-const PARALLEL_MIN_ROWS: usize = 1024;
+/// Operators with fewer rows than this are applied on one thread. Measured
+/// on the benchmark machine (two vCPUs that behave as one core's two
+/// hyperthreads, docs/performance.md), one thread is faster up to at least
+/// 4 096 rows: R = 6 tensor order 3 took 9.2 s on two and 6.1 s on one,
+/// R = 5 order 4 7.5 s and 6.8 s; splitting pays only once a product streams
+/// far more than the caches hold.
+const PARALLEL_MIN_ROWS: usize = 16_384;
 
 impl BlockCsr {
     pub fn new(system: &KroneckerSystem, terms: &[(usize, Matrix2<f64>)]) -> Self {
@@ -143,5 +148,40 @@ impl BlockCsr {
                 Matrix2::new(b[0], b[1], b[2], b[3]).try_inverse()
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_in_parallel_equal_rows_in_order() {
+        // a tridiagonal pattern over more rows than the parallel threshold
+        let rows = PARALLEL_MIN_ROWS + 1000;
+        let mut entries = Vec::new();
+        for r in 0..rows as u32 {
+            for c in r.saturating_sub(1)..(r + 2).min(rows as u32) {
+                entries.push((
+                    r,
+                    c,
+                    1.0 + 0.001 * f64::from(r % 97) - 0.5 * f64::from(c % 3),
+                ));
+            }
+        }
+        let system = KroneckerSystem {
+            rows,
+            patterns: vec![entries],
+            mass: vec![(0, Matrix2::new(1.0, 0.2, 0.3, 2.0))],
+            damping: Vec::new(),
+            stiffness: Vec::new(),
+        };
+        let a = BlockCsr::new(&system, &system.mass);
+        let x = DVector::from_fn(2 * rows, |i, _| ((i * 7919) % 1013) as f64 / 1013.0 - 0.5);
+        let mut parallel = DVector::from_element(2 * rows, 0.25);
+        a.apply(1.5, &x, &mut parallel);
+        let mut serial = DVector::from_element(2 * rows, 0.25);
+        a.rows_into(0, 1.5, x.as_slice(), serial.as_mut_slice());
+        assert_eq!(parallel, serial);
     }
 }
