@@ -335,8 +335,20 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
             );
         }
     }
-    if !plots.is_empty() {
+    if !plots.is_empty() || m.runs.len() > MAX_OVERLAID_RUNS {
         let _ = writeln!(s, "\n## Plots\n");
+    }
+    if m.runs.len() > MAX_OVERLAID_RUNS {
+        let _ = writeln!(
+            s,
+            "With {} runs the mean and SD histories are not overlaid (beyond \
+             {MAX_OVERLAID_RUNS} curves hide each other); the exceedance plots show P(exceed) \
+             against each swept value, at most {MAX_SERIES} series each, evenly spread over \
+             the others.\n",
+            m.runs.len()
+        );
+    }
+    if !plots.is_empty() {
         for p in plots {
             let _ = writeln!(s, "![{p}]({p})\n");
         }
@@ -360,30 +372,53 @@ fn read_acceleration(path: &Path) -> Result<Vec<AccelerationMsg>, CampaignError>
         .collect())
 }
 
+/// Most runs whose mean and SD histories are overlaid in one plot.
+pub const MAX_OVERLAID_RUNS: usize = 12;
+/// Most series of one exceedance plot.
+pub const MAX_SERIES: usize = 8;
+
+/// At most [`MAX_SERIES`] of `series`, evenly spread over them (first and last kept).
+fn thinned<T>(series: Vec<T>) -> Vec<T> {
+    let n = series.len();
+    if n <= MAX_SERIES {
+        return series;
+    }
+    let keep: Vec<usize> = (0..MAX_SERIES)
+        .map(|k| k * (n - 1) / (MAX_SERIES - 1))
+        .collect();
+    series
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| keep.contains(i))
+        .map(|(_, s)| s)
+        .collect()
+}
+
 /// Write `summary.md` and the comparison plots of `manifest` into `dir`.
 pub fn write_summary(manifest: &Manifest, dir: &Path) -> Result<(), CampaignError> {
-    let mut means = Vec::new();
-    let mut sds = Vec::new();
-    for r in &manifest.runs {
-        let acc = read_acceleration(&dir.join(&r.file))?;
-        let t: Vec<f64> = acc.iter().map(|m| m.t).collect();
-        means.push((
-            r.name.clone(),
-            t.clone(),
-            acc.iter().map(|m| m.mean).collect(),
-        ));
-        sds.push((r.name.clone(), t, acc.iter().map(|m| m.sd).collect()));
-    }
-    let mut plots = vec![
-        (
+    let mut plots = Vec::new();
+    if manifest.runs.len() <= MAX_OVERLAID_RUNS {
+        let mut means = Vec::new();
+        let mut sds = Vec::new();
+        for r in &manifest.runs {
+            let acc = read_acceleration(&dir.join(&r.file))?;
+            let t: Vec<f64> = acc.iter().map(|m| m.t).collect();
+            means.push((
+                r.name.clone(),
+                t.clone(),
+                acc.iter().map(|m| m.mean).collect(),
+            ));
+            sds.push((r.name.clone(), t, acc.iter().map(|m| m.sd).collect()));
+        }
+        plots.push((
             "compare-mean.svg".to_string(),
             crate::plot::compare("Mean car-floor acceleration", "mean (m/s²)", &means)?,
-        ),
-        (
+        ));
+        plots.push((
             "compare-sd.svg".to_string(),
             crate::plot::compare("SD of the car-floor acceleration", "SD (m/s²)", &sds)?,
-        ),
-    ];
+        ));
+    }
     let limit = manifest
         .runs
         .iter()
@@ -391,6 +426,7 @@ pub fn write_summary(manifest: &Manifest, dir: &Path) -> Result<(), CampaignErro
     for (path, series) in exceedance_sweeps(manifest) {
         // path is a scenario path the campaign file validated: [a-z_.0-9]
         let name = format!("exceedance-vs-{}.svg", path.replace('.', "-"));
+        let series = thinned(series);
         plots.push((
             name,
             crate::plot::exceedance_against(&path, limit, &series)?,

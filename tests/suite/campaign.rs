@@ -259,3 +259,31 @@ fn concurrent_shards_share_a_folder_and_merge_in_campaign_order() {
     let at = |n: &str| summary.find(&format!("| {n} |")).unwrap();
     assert!(at("zeta") < at("alpha") && at("alpha") < at("mu") && at("mu") < at("beta"));
 }
+
+#[test]
+fn a_wide_sweep_keeps_its_summary_and_plots_readable() {
+    // 3 speeds × 9 CVs: 27 runs, more than are overlaid, 9 series a speed plot
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cvs: Vec<String> = (1..=9).map(|k| format!("{}", 0.005 * k as f64)).collect();
+    let text = format!(
+        r#"{{"name": "wide", "base": {{"motion": {{"duration": 0.3}}, "ride": {{"window": [0, 0.3], "samples": 100}}}},
+            "sweep": {{"motion.speed": [6, 7, 8], "random.l1.cv": [{}]}}}}"#,
+        cvs.join(", ")
+    );
+    std::fs::write(d.join("w.json"), text).unwrap();
+    let o = elevib(&["campaign", "w.json", "-o", "out", "-q"], d);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = d.join("out");
+    assert_eq!(runs(&manifest(&out.join("manifest.json"))).len(), 27);
+    assert!(!out.join("compare-mean.svg").exists() && !out.join("compare-sd.svg").exists());
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        summary.contains("27 runs the mean and SD histories are not overlaid"),
+        "{summary}"
+    );
+    let speed = std::fs::read_to_string(out.join("exceedance-vs-motion-speed.svg")).unwrap();
+    let series = speed.matches("random.l1.cv=").count();
+    assert_eq!(series, 8, "legend entries of 9 series thinned to 8");
+    assert!(out.join("exceedance-vs-random-l1-cv.svg").exists());
+}
