@@ -132,7 +132,7 @@ fn foxglove_layout_paths_exist() {
 #[test]
 fn sample_campaigns_validate_and_expand() {
     let v = jsonschema::validator_for(&load("campaign.schema.json")).unwrap();
-    for name in ["paper-studies.json", "speed-sweep.json"] {
+    for name in ["paper-studies.json", "speed-sweep.json", "sweep-1000.json"] {
         let path = format!("{}/samples/{name}", env!("CARGO_MANIFEST_DIR"));
         let text = std::fs::read_to_string(&path).unwrap();
         let value: Value = serde_json::from_str(&text).unwrap();
@@ -152,6 +152,9 @@ fn sample_campaigns_validate_and_expand() {
         };
         let runs = file.expand(&base, name).unwrap();
         assert!(!runs.is_empty());
+        if name == "sweep-1000.json" {
+            assert_eq!(runs.len(), 1000, "25 speeds × 40 CVs");
+        }
         for study in &file.studies {
             for r in &study.runs {
                 assert!(
