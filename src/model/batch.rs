@@ -14,7 +14,7 @@
 
 use super::ModelError;
 use super::car::CarParameters;
-use crate::integrate::{Integrator, Scheme};
+use crate::integrate::Scheme;
 
 /// Cars stepped together (two AVX2 vectors, one AVX-512 vector).
 pub const LANES: usize = 8;
@@ -71,12 +71,21 @@ fn group_accels(
     let mut l = [[[0.0; LANES]; 4]; 6];
     let mut z: [Lane; 6] = [[0.0; LANES]; 6];
     let lane_car = |s: usize| s.min(group.len() - 1);
+    // each car's map once; spare lanes copy the last car's
+    let maps = group
+        .iter()
+        .enumerate()
+        .map(|(k, car)| {
+            let mut it = car
+                .integrator(dt, scheme)
+                .map_err(|e| (first + k, e.into()))?;
+            Ok(it.transition())
+        })
+        .collect::<Result<Vec<_>, (usize, ModelError)>>()?;
     for s in 0..LANES {
         let k = lane_car(s);
         let car = &group[k];
-        let mut it = Integrator::new(car.mass(), car.damping(), car.stiffness(), dt, scheme)
-            .map_err(|e| (first + k, e.into()))?;
-        let (tm, l0, l1) = it.transition();
+        let (tm, l0, l1) = &maps[k];
         for i in 0..6 {
             for j in 0..6 {
                 t[i][j][s] = tm[(i, j)];

@@ -5,6 +5,7 @@
 //! the only place the car's matrices are written down.
 
 use crate::config::{Parameter, ParameterValues};
+use crate::integrate::{IntegrateError, Integrator, Scheme};
 use nalgebra::{Matrix2, SymmetricEigen};
 
 /// The arithmetic the car's matrices need of their entries.
@@ -112,6 +113,22 @@ impl CarParameters {
 
     pub fn matrices(&self) -> CarMatrices<f64> {
         car_matrices(|p| self.value(p))
+    }
+
+    /// The car stepped by `scheme` at `dt` (its matrices built once).
+    pub fn integrator(
+        &self,
+        dt: f64,
+        scheme: Scheme,
+    ) -> Result<Integrator<nalgebra::U2>, IntegrateError> {
+        let m = self.matrices();
+        Integrator::new(
+            matrix(m.mass),
+            matrix(m.damping),
+            matrix(m.stiffness),
+            dt,
+            scheme,
+        )
     }
 
     pub fn mass(&self) -> Matrix2<f64> {

@@ -9,7 +9,7 @@ pub mod rail;
 pub mod shoe;
 
 use crate::config::{Parameter, ParameterValues, Scenario, SolverMethod, StatsMode, Validated};
-use crate::integrate::{IntegrateError, Integrator, Scheme};
+use crate::integrate::{IntegrateError, Scheme};
 use car::CarParameters;
 use excitation::{Excitation, Stations, time_grid};
 use motion::Motion;
@@ -223,7 +223,7 @@ pub fn observation_accel(
     scheme: Scheme,
     dt: f64,
 ) -> Result<Vec<f64>, ModelError> {
-    let mut it = Integrator::new(car.mass(), car.damping(), car.stiffness(), dt, scheme)?;
+    let mut it = car.integrator(dt, scheme)?;
     let (t, l0, l1) = it.transition();
     let t: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)]));
     // Both load matrices act on (fx, mθ) pairs: fold them into one 6×4 map.
@@ -320,7 +320,7 @@ pub fn for_each_step(
     dt: f64,
     mut visit: impl FnMut(&crate::integrate::State<nalgebra::U2>),
 ) -> Result<(), ModelError> {
-    let mut it = Integrator::new(car.mass(), car.damping(), car.stiffness(), dt, scheme)?;
+    let mut it = car.integrator(dt, scheme)?;
     let load = |n: usize| Vector2::new(force_x[n], moment[n]);
     let mut r_now = load(0);
     let mut state = it.rest(&r_now);
@@ -347,14 +347,7 @@ mod tests {
         let expect = car.natural_frequencies_hz();
         let dt = 2e-3;
         let n = 100_000; // 200 s: resolution 0.005 Hz, refined by a fine scan
-        let mut it = Integrator::new(
-            car.mass(),
-            car.damping(),
-            car.stiffness(),
-            dt,
-            Scheme::Wilson { theta: 1.4 },
-        )
-        .unwrap();
+        let mut it = car.integrator(dt, Scheme::Wilson { theta: 1.4 }).unwrap();
         let zero = Vector2::zeros();
         let mut s = it.initial_state(Vector2::new(0.01, 0.004), zero, &zero);
         let mut x = Vec::with_capacity(n);

@@ -22,7 +22,6 @@
 //! the random parameters.
 
 use super::basis::RandomVariable;
-use crate::integrate::Integrator;
 use crate::model::car::CarParameters;
 use crate::model::rail::{grid_indices, noise_rng};
 use crate::model::{Model, ModelError};
@@ -230,13 +229,7 @@ pub fn conditional_variance(
     model: &Model,
 ) -> Result<Vec<f64>, ModelError> {
     let h_obs = model.observation_height();
-    let mut it = Integrator::new(
-        car.mass(),
-        car.damping(),
-        car.stiffness(),
-        model.scenario.solver.dt,
-        model.scheme,
-    )?;
+    let mut it = car.integrator(model.scenario.solver.dt, model.scheme)?;
     let (t, l0, l1) = it.transition();
     let tm: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)]));
     let l0m: [[f64; 2]; 6] = std::array::from_fn(|i| [l0[(i, 0)], l0[(i, 1)]]);
