@@ -274,7 +274,8 @@ fn scaling() {
                 } else {
                     "total"
                 };
-                if terms > 4096
+                // above 4 096 terms only when asked for by ELEVIB_BENCH_CASE
+                if (terms > 4096 && only.is_none())
                     || only
                         .as_ref()
                         .is_some_and(|(rr, pp, k)| (*rr, *pp, k.as_str()) != (r, p, kind_name))
@@ -282,7 +283,10 @@ fn scaling() {
                     continue;
                 }
                 let mut over = random(r);
-                over.push(format!("pce.order={p}"));
+                // bases above the scenario's limit (MAX_BASIS_TERMS) are built
+                // directly at order p from a scenario validated at order 1
+                let beyond = terms > elevib::config::MAX_BASIS_TERMS;
+                over.push(format!("pce.order={}", if beyond { 1 } else { p }));
                 over.push(format!(
                     "pce.basis={}",
                     if kind == BasisKind::Tensor {
@@ -295,8 +299,7 @@ fn scaling() {
                 let model = Model::build(&s.validate().unwrap(), None).unwrap();
                 let vars = random_variables(&s);
                 let start = Instant::now();
-                let system =
-                    extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
+                let system = extended_system(&s.parameter_means(), &vars, &s.pce, p);
                 let assemble = start.elapsed();
                 let e = &model.excitation;
                 let reps = if terms <= 64 { 3 } else { 1 };
@@ -315,7 +318,7 @@ fn scaling() {
                         stats.mean_iterations, stats.max_iterations
                     )
                 };
-                let mcap = if terms >= 84 {
+                let mcap = if terms >= 84 && !beyond {
                     format!("{:.1}", record(&model).len() as f64 / 1e6)
                 } else {
                     String::new()

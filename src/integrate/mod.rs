@@ -61,6 +61,9 @@ pub struct SolverStats {
     pub fallbacks: usize,
     /// The preconditioner of the iterative solves (empty for a direct solver).
     pub preconditioner: &'static str,
+    /// How the sparse products were made: `block_csr` or `factor_by_factor`
+    /// (empty for dense matrices).
+    pub products: &'static str,
 }
 
 /// The matrices of `M ü + C u̇ + K u = R` as operators: what a scheme needs

@@ -1,5 +1,6 @@
 //! Matrices `Σ_e G_e ⊗ B_e` of 2-vector blocks: the patterns and blocks as
-//! given, and merged into one block-CSR matrix for products.
+//! given (with the patterns' Kronecker factors on a tensor index space),
+//! and merged into one block-CSR matrix for products.
 
 use nalgebra::{DMatrix, DVector, Matrix2};
 use std::collections::BTreeMap;
@@ -15,6 +16,9 @@ pub struct KroneckerSystem {
     pub mass: Vec<(usize, Matrix2<f64>)>,
     pub damping: Vec<(usize, Matrix2<f64>)>,
     pub stiffness: Vec<(usize, Matrix2<f64>)>,
+    /// The patterns as Kronecker products over a tensor index space, when
+    /// they are (products then go factor by factor, `super::modes`).
+    pub factors: Option<TensorFactors>,
 }
 
 impl KroneckerSystem {
@@ -39,6 +43,55 @@ impl KroneckerSystem {
                     for j in 0..2 {
                         out[(2 * a + i, 2 * b + j)] += g * block[(i, j)];
                     }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The Kronecker factors of a [`KroneckerSystem`]'s patterns over a tensor
+/// index space: row α is the mixed-radix number of its `modes` digits
+/// (radix `radix`, last mode fastest).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TensorFactors {
+    pub radix: usize,
+    pub modes: usize,
+    /// Univariate matrices, `radix × radix`, row-major.
+    pub tables: Vec<Vec<f64>>,
+    /// Pattern i is `⊗` of `tables[t]` along mode `v` for each `(v, t)` in
+    /// `patterns[i]` (modes ascending), the identity along the others.
+    pub patterns: Vec<Vec<(usize, usize)>>,
+}
+
+impl TensorFactors {
+    /// Pattern i's nonzeros (row, column, value), rows ascending: the
+    /// expanded form the factors stand for (for tests and checks).
+    pub fn expand(&self, pattern: usize) -> Vec<(u32, u32, f64)> {
+        let n = self.radix;
+        let rows = n.pow(self.modes as u32);
+        let mut out = Vec::new();
+        for a in 0..rows {
+            let digits = |mut i: usize| {
+                let mut d = vec![0; self.modes];
+                for v in (0..self.modes).rev() {
+                    d[v] = i % n;
+                    i /= n;
+                }
+                d
+            };
+            let da = digits(a);
+            for b in 0..rows {
+                let db = digits(b);
+                let mut g = 1.0;
+                for v in 0..self.modes {
+                    g *= match self.patterns[pattern].iter().find(|(m, _)| *m == v) {
+                        Some(&(_, t)) => self.tables[t][da[v] * n + db[v]],
+                        None => f64::from(u8::from(da[v] == db[v])),
+                    };
+                }
+                if g != 0.0 {
+                    out.push((a as u32, b as u32, g));
                 }
             }
         }
@@ -175,6 +228,7 @@ mod tests {
             mass: vec![(0, Matrix2::new(1.0, 0.2, 0.3, 2.0))],
             damping: Vec::new(),
             stiffness: Vec::new(),
+            factors: None,
         };
         let a = BlockCsr::new(&system, &system.mass);
         let x = DVector::from_fn(2 * rows, |i, _| ((i * 7919) % 1013) as f64 / 1013.0 - 0.5);

@@ -6,8 +6,10 @@
 //! produces such systems.
 
 mod block;
+mod modes;
 mod precond;
 mod structured;
 
-pub use block::{BlockCsr, KroneckerSystem};
+pub use block::{BlockCsr, KroneckerSystem, TensorFactors};
+pub use modes::ModeOperator;
 pub use structured::{DENSE_MAX_DOFS, Structured};

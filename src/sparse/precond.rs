@@ -10,7 +10,8 @@ pub(super) enum Preconditioner {
     BlockJacobi(Vec<Matrix2<f64>>),
     /// `(M/scale)⁻¹` exactly: the mass couples basis terms only within small
     /// groups (a random m couples the terms along its own variable), so its
-    /// inverse is one small dense inverse per group, per DOF (x, θ).
+    /// inverse is one small dense inverse per group, per DOF (x, θ), kept
+    /// transposed so that each of its rows is contiguous.
     MassGroups {
         groups: [Vec<(Vec<usize>, DMatrix<f64>)>; 2],
         scale: f64,
@@ -31,12 +32,18 @@ impl Preconditioner {
                 }
             }
             Preconditioner::MassGroups { groups, scale } => {
+                let mut gathered = [0.0; MAX_MASS_GROUP];
                 for (dof, list) in groups.iter().enumerate() {
-                    for (members, inverse) in list {
-                        for (i, &a) in members.iter().enumerate() {
+                    for (members, by_rows) in list {
+                        let g = &mut gathered[..members.len()];
+                        for (g, &b) in g.iter_mut().zip(members) {
+                            *g = r[2 * b + dof];
+                        }
+                        // row i of the inverse is column i of its transpose
+                        for (row, &a) in by_rows.column_iter().zip(members) {
                             let mut sum = 0.0;
-                            for (j, &b) in members.iter().enumerate() {
-                                sum += inverse[(i, j)] * r[2 * b + dof];
+                            for (m, g) in row.iter().zip(g.iter()) {
+                                sum += m * g;
                             }
                             z[2 * a + dof] = scale * sum;
                         }
@@ -95,7 +102,7 @@ impl Preconditioner {
                         }
                     }
                 }
-                out.push((list, dense.cholesky()?.inverse()));
+                out.push((list, dense.cholesky()?.inverse().transpose()));
             }
         }
         coupled.then_some(Preconditioner::MassGroups { groups, scale })

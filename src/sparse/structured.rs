@@ -4,6 +4,7 @@
 //! preconditioned conjugate gradients when large.
 
 use super::block::{BlockCsr, KroneckerSystem};
+use super::modes::ModeOperator;
 use super::precond::Preconditioner;
 use crate::integrate::{Operators, SolverStats};
 use nalgebra::{DMatrix, DVector, Matrix2};
@@ -13,6 +14,27 @@ use std::collections::BTreeMap;
 /// product with its dense inverse is faster (measured crossover ≈ 150 DOF on
 /// the benchmark machine, docs/performance.md).
 pub const DENSE_MAX_DOFS: usize = 160;
+
+/// From this many basis terms up, tensor-basis operators solved by PCG are
+/// applied factor by factor rather than as merged block-CSR matrices.
+const MODES_MIN_ROWS: usize = 256;
+
+/// What PCG needs of an operator: `out += alpha·A·x`.
+trait Product {
+    fn product(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>);
+}
+
+impl Product for BlockCsr {
+    fn product(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
+        self.apply(alpha, x, out);
+    }
+}
+
+impl Product for ModeOperator {
+    fn product(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
+        self.apply(alpha, x, out);
+    }
+}
 
 /// The extended system kept in its structure: `Σ G_e ⊗ B_e` applied as
 /// merged sparse block matrices; the effective stiffness solved with its
@@ -25,6 +47,10 @@ pub struct Structured {
     damping: BlockCsr,
     stiffness: BlockCsr,
     effective: Option<BlockCsr>,
+    /// M, C, K and the effective stiffness applied factor by factor, when
+    /// the patterns are Kronecker products and the system is solved by PCG.
+    by_modes: Option<[ModeOperator; 3]>,
+    effective_by_modes: Option<ModeOperator>,
     /// Inverse of the effective stiffness (from its Cholesky factor), for
     /// small systems: one matrix-vector product per step vectorises better
     /// than two dependent triangular solves.
@@ -68,13 +94,33 @@ impl Structured {
                 usize::from(coupled),
             ),
         };
+        let iterative = iterative || n > DENSE_MAX_DOFS;
+        let by_modes = match &system.factors {
+            Some(f) if iterative && system.rows >= MODES_MIN_ROWS => Some([
+                ModeOperator::new(f, &system.mass),
+                ModeOperator::new(f, &system.damping),
+                ModeOperator::new(f, &system.stiffness),
+            ]),
+            _ => None,
+        };
+        let stats = SolverStats {
+            fallbacks: mass_fallback,
+            products: if by_modes.is_some() {
+                "factor_by_factor"
+            } else {
+                "block_csr"
+            },
+            ..SolverStats::default()
+        };
         Ok(Self {
+            by_modes,
+            effective_by_modes: None,
             damping: BlockCsr::new(&system, &system.damping),
             stiffness: BlockCsr::new(&system, &system.stiffness),
             mass,
             effective: None,
             inverse: None,
-            iterative: iterative || n > DENSE_MAX_DOFS,
+            iterative,
             effective_precond: None,
             mass_precond,
             previous: [DVector::zeros(n), DVector::zeros(n)],
@@ -82,10 +128,7 @@ impl Structured {
             work: std::array::from_fn(|_| DVector::zeros(n)),
             tolerance: 1e-11,
             max_iterations: None,
-            stats: SolverStats {
-                fallbacks: mass_fallback,
-                ..SolverStats::default()
-            },
+            stats,
             total_iterations: 0,
             failure: None,
             system,
@@ -96,7 +139,7 @@ impl Structured {
     /// returns the iterations taken, the relative residual reached and
     /// whether it met `tolerance`.
     fn pcg(
-        a: &BlockCsr,
+        a: &dyn Product,
         precond: &Preconditioner,
         b: &DVector<f64>,
         x: &mut DVector<f64>,
@@ -107,7 +150,7 @@ impl Structured {
         let [r, z, p, ap] = work;
         let precondition = |r: &DVector<f64>, z: &mut DVector<f64>| precond.apply(r, z);
         r.copy_from(b);
-        a.apply(-1.0, x, r);
+        a.product(-1.0, x, r);
         let b_norm = b.norm().max(f64::MIN_POSITIVE);
         let mut residual = r.norm() / b_norm;
         if residual <= tolerance {
@@ -122,7 +165,7 @@ impl Structured {
         let mut rz = r.dot(z);
         for it in 1..=limit {
             ap.fill(0.0);
-            a.apply(1.0, p, ap);
+            a.product(1.0, p, ap);
             let step = rz / p.dot(ap);
             x.axpy(step, p, 1.0);
             r.axpy(-step, ap, 1.0);
@@ -176,13 +219,22 @@ impl Operators<nalgebra::Dyn> for Structured {
         nalgebra::Dyn(self.system.dofs())
     }
     fn mul_m(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
-        self.mass.apply(alpha, x, out);
+        match &self.by_modes {
+            Some([m, _, _]) => m.apply(alpha, x, out),
+            None => self.mass.apply(alpha, x, out),
+        }
     }
     fn mul_c(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
-        self.damping.apply(alpha, x, out);
+        match &self.by_modes {
+            Some([_, c, _]) => c.apply(alpha, x, out),
+            None => self.damping.apply(alpha, x, out),
+        }
     }
     fn mul_k(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
-        self.stiffness.apply(alpha, x, out);
+        match &self.by_modes {
+            Some([_, _, k]) => k.apply(alpha, x, out),
+            None => self.stiffness.apply(alpha, x, out),
+        }
     }
     fn prepare_effective(
         &mut self,
@@ -216,6 +268,10 @@ impl Operators<nalgebra::Dyn> for Structured {
                         Preconditioner::BlockJacobi(effective.diagonal_inverses().ok_or(singular)?)
                     }
                 });
+            if self.by_modes.is_some() {
+                let factors = self.system.factors.as_ref().expect("by_modes needs them");
+                self.effective_by_modes = Some(ModeOperator::new(factors, &terms));
+            }
             self.effective = Some(effective);
             self.stats.preconditioner = self.preconditioner();
         } else {
@@ -242,6 +298,10 @@ impl Operators<nalgebra::Dyn> for Structured {
         if self.stats.solves >= 2 {
             self.guess.axpy(-1.0, older, 2.0);
         }
+        let a: &dyn Product = match &self.effective_by_modes {
+            Some(modes) => modes,
+            None => a,
+        };
         let outcome = Self::pcg(
             a,
             self.effective_precond

@@ -13,7 +13,7 @@ use super::basis::{Basis, Family, RandomVariable};
 use super::poly::{Poly, PolyMatrix};
 use crate::config::{BasisKind, MatrixExpansion, Parameter, ParameterValues, PceConfig};
 use crate::model::car::car_matrices;
-use crate::sparse::KroneckerSystem;
+use crate::sparse::{KroneckerSystem, TensorFactors};
 use nalgebra::{DMatrix, Matrix2};
 use std::collections::BTreeMap;
 
@@ -101,12 +101,15 @@ impl ExtendedSystem {
                 .map(|(e, block)| (exponents.binary_search(e).expect("collected above"), *block))
                 .collect()
         };
+        let factors =
+            (basis.kind == BasisKind::Tensor).then(|| tensor_factors(&basis, &tables, &exponents));
         let operator = KroneckerSystem {
             rows: basis.len(),
             patterns,
             mass: refer(&car.mass),
             damping: refer(&car.damping),
             stiffness: refer(&car.stiffness),
+            factors,
         };
         Self {
             basis,
@@ -240,6 +243,47 @@ fn galerkin_matrix(
     }
     out.sort_by_key(|&(a, b, _)| (a, b));
     out
+}
+
+/// The patterns of a tensor basis as Kronecker products of the univariate
+/// tables (the factor of an exponent-0 variable is the identity and is left
+/// out); table entries below 1e-13 are zeros, as in `galerkin_matrix`.
+fn tensor_factors(
+    basis: &Basis,
+    tables: &[Vec<DMatrix<f64>>],
+    exponents: &[Vec<u8>],
+) -> TensorFactors {
+    let n = basis.order + 1;
+    let mut index: BTreeMap<(usize, u8), usize> = BTreeMap::new();
+    let mut flat = Vec::new();
+    let patterns = exponents
+        .iter()
+        .map(|e| {
+            e.iter()
+                .enumerate()
+                .filter(|&(_, &k)| k > 0)
+                .map(|(v, &k)| {
+                    let t = *index.entry((v, k)).or_insert_with(|| {
+                        let table = &tables[v][k as usize];
+                        flat.push(
+                            (0..n * n)
+                                .map(|i| table[(i / n, i % n)])
+                                .map(|g| if g.abs() >= 1e-13 { g } else { 0.0 })
+                                .collect(),
+                        );
+                        flat.len() - 1
+                    });
+                    (v, t)
+                })
+                .collect()
+        })
+        .collect();
+    TensorFactors {
+        radix: n,
+        modes: basis.dims(),
+        tables: flat,
+        patterns,
+    }
 }
 
 /// Build the extended system a scenario asks for.

@@ -31,7 +31,15 @@ pub struct TermMasks {
     pub involves: Vec<Vec<usize>>,
     /// Number of random variables.
     pub variables: usize,
+    /// Per term, the 0/1 weight of its energy in each sum `push` keeps:
+    /// total, rest, top, first-order share of each variable, total share of
+    /// each variable (padded to `lanes`), `[α][lane]` flattened.
+    weights: Vec<f64>,
+    lanes: usize,
 }
+
+/// The sums `CoefficientHistory::push` keeps besides the per-variable ones.
+const FIXED_SUMS: usize = 3;
 
 impl TermMasks {
     pub fn new(basis: &Basis, recorded: &[usize]) -> Self {
@@ -39,7 +47,7 @@ impl TermMasks {
         for &a in recorded {
             keep[a] = true;
         }
-        let top = basis
+        let top: Vec<bool> = basis
             .indices
             .iter()
             .map(|alpha| match basis.kind {
@@ -52,16 +60,32 @@ impl TermMasks {
             .iter()
             .map(|alpha| (0..alpha.len()).filter(|&i| alpha[i] > 0).collect())
             .collect();
-        let only = involves
+        let only: Vec<Option<usize>> = involves
             .iter()
             .map(|v| if v.len() == 1 { Some(v[0]) } else { None })
             .collect();
+        let variables = basis.dims();
+        let lanes = (FIXED_SUMS + 2 * variables).next_multiple_of(8);
+        let mut weights = vec![0.0; lanes * basis.len()];
+        for (a, w) in weights.chunks_exact_mut(lanes).enumerate().skip(1) {
+            w[0] = 1.0;
+            w[1] = f64::from(u8::from(!keep[a]));
+            w[2] = f64::from(u8::from(top[a]));
+            if let Some(i) = only[a] {
+                w[FIXED_SUMS + i] = 1.0;
+            }
+            for &i in &involves[a] {
+                w[FIXED_SUMS + variables + i] = 1.0;
+            }
+        }
         Self {
             keep,
             top,
             only,
             involves,
-            variables: basis.dims(),
+            variables,
+            weights,
+            lanes,
         }
     }
 }
@@ -108,30 +132,27 @@ impl CoefficientHistory {
         recorded: &[usize],
         coefficient: impl Fn(usize) -> f64,
     ) {
-        let (mut energy, mut rest, mut top) = (0.0, 0.0, 0.0);
-        let first_at = self.first_energy.len();
-        self.first_energy.resize(first_at + masks.variables, 0.0);
-        self.total_energy.resize(first_at + masks.variables, 0.0);
-        for (a, (&kept, &highest)) in masks.keep.iter().zip(&masks.top).enumerate().skip(1) {
+        // Every sum over α ascending, as one lane of `acc`: a weight of 1
+        // adds a_α² exactly, 0 adds +0, so each lane is the sum term by
+        // term in the order a scalar loop takes — and the lanes vectorise.
+        let lanes = masks.lanes;
+        let mut acc = vec![0.0; lanes];
+        for (a, w) in masks.weights.chunks_exact(lanes).enumerate().skip(1) {
             let c = coefficient(a);
-            energy += c * c;
-            if !kept {
-                rest += c * c;
-            }
-            if highest {
-                top += c * c;
-            }
-            if let Some(i) = masks.only[a] {
-                self.first_energy[first_at + i] += c * c;
-            }
-            for &i in &masks.involves[a] {
-                self.total_energy[first_at + i] += c * c;
+            let c2 = c * c;
+            for (s, w) in acc.iter_mut().zip(w) {
+                *s += w * c2;
             }
         }
+        let v = masks.variables;
         self.mean.push(coefficient(0));
-        self.sd.push(energy.sqrt());
-        self.rest_energy.push(rest);
-        self.top_energy.push(top);
+        self.sd.push(acc[0].sqrt());
+        self.rest_energy.push(acc[1]);
+        self.top_energy.push(acc[2]);
+        self.first_energy
+            .extend_from_slice(&acc[FIXED_SUMS..FIXED_SUMS + v]);
+        self.total_energy
+            .extend_from_slice(&acc[FIXED_SUMS + v..FIXED_SUMS + 2 * v]);
         self.recorded
             .extend(recorded.iter().map(|&a| coefficient(a)));
     }

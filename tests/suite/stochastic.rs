@@ -428,3 +428,104 @@ fn process_mode_with_four_random_variables_against_joint_monte_carlo() {
     let a = r.agreement().unwrap();
     assert!(a.sd_relative < 0.04 && a.mean_relative < 0.005, "{a:?}");
 }
+
+/// A tensor basis's patterns are the Kronecker products of its univariate
+/// tables: the factors the factor-by-factor products use expand to exactly
+/// the patterns the block-CSR products use (three families, exponents up
+/// to 3 from k·l1²·… terms).
+#[test]
+fn tensor_factors_expand_to_the_galerkin_patterns() {
+    use elevib::stochastic::galerkin::extended_system;
+    let s = Scenario::default()
+        .with_overrides(&[
+            "random.k.dist=uniform",
+            "random.k.cv=0.1",
+            "random.c.dist=exponential",
+            "random.c.cv=0.2",
+            "pce.order=2",
+        ])
+        .unwrap();
+    let vars = random_variables(&s);
+    let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
+    let factors = system.operator.factors.as_ref().expect("a tensor basis");
+    assert_eq!(system.basis.len(), 81);
+    assert!(system.operator.patterns.len() > 5);
+    for (i, pattern) in system.operator.patterns.iter().enumerate() {
+        let expanded = factors.expand(i);
+        assert_eq!(expanded.len(), pattern.len(), "pattern {i}");
+        for (a, b) in expanded.iter().zip(pattern) {
+            assert_eq!((a.0, a.1), (b.0, b.1), "pattern {i}");
+            // the same table entries multiplied, the identity's diagonal
+            // (1 ± 1e-16 by quadrature) left out
+            assert!(
+                (a.2 - b.2).abs() <= 1e-14 * b.2.abs(),
+                "pattern {i}: {a:?} {b:?}"
+            );
+        }
+    }
+}
+
+/// R = 6, tensor order 3 (8 192 DOF): PCG with the products made factor by
+/// factor integrates the same system as with merged block-CSR products, to
+/// rounding. The two sum the same products in other orders and PCG takes
+/// the same iterations; over 500 steps the displacements agree to 6e-13 of
+/// their peak (2e-12 allowed). The accelerations agree to 8e-12 (3e-11
+/// allowed): the scheme forms them as a4·(u(t+θdt) − u(t) − …) with
+/// a4 = 6/(θ³dt²) ≈ 2.2e6 s⁻², which magnifies the rounding of u by
+/// a4·|u|/|a| (the measured ratio of the two is ≈ 14).
+#[test]
+fn factor_by_factor_and_block_csr_products_agree_at_r6() {
+    use elevib::stochastic::galerkin::extended_system;
+    use elevib::stochastic::solve::{Assembly, BlockLoad, solve_with};
+    let s = Scenario::default()
+        .with_overrides(&[
+            "random.m.cv=0.05",
+            "random.J.cv=0.05",
+            "random.k.cv=0.05",
+            "random.c.cv=0.05",
+            "motion.duration=0.5",
+        ])
+        .unwrap();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
+    let vars = random_variables(&s);
+    let factored = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
+    assert_eq!(factored.dofs(), 8192);
+    let mut merged = factored.clone();
+    merged.operator.factors = None;
+    let e = &model.excitation;
+    let load = BlockLoad {
+        block: 0,
+        force_x: e.force_x.clone(),
+        moment: e.moment.clone(),
+    };
+    let run = |system| {
+        solve_with(
+            system,
+            std::slice::from_ref(&load),
+            -1.2,
+            1e-3,
+            model.scheme,
+            Assembly::Auto,
+        )
+        .unwrap()
+    };
+    let (a, b) = (run(&factored), run(&merged));
+    assert_eq!(a.solver.products, "factor_by_factor");
+    assert_eq!(b.solver.products, "block_csr");
+    assert_eq!(a.solver.max_iterations, b.solver.max_iterations);
+    for (name, x, y, allowed) in [
+        ("mean", &a.accel.mean, &b.accel.mean, 3e-11),
+        ("sd", &a.accel.sd, &b.accel.sd, 3e-11),
+        ("coefficients", &a.accel.recorded, &b.accel.recorded, 3e-11),
+        ("x mean", &a.x.mean, &b.x.mean, 2e-12),
+        ("x sd", &a.x.sd, &b.x.sd, 2e-12),
+        ("x coefficients", &a.x.recorded, &b.x.recorded, 2e-12),
+    ] {
+        let peak = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let worst = x
+            .iter()
+            .zip(y)
+            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(worst <= allowed * peak, "{name}: {worst:e} of {peak:e}");
+    }
+}
