@@ -46,7 +46,10 @@ fn scenario(overrides: &[String]) -> Scenario {
 
 /// Random variables in order of influence: l1, l2, k, c, m, J.
 fn random(r: usize) -> Vec<String> {
-    let names = ["l1", "l2", "k", "c", "m", "J"];
+    // the shoe's two enter the load, not the matrices: as variables of the
+    // operator they only widen the basis (the benchmark's load stays the
+    // deterministic one, which costs the same a step)
+    let names = ["l1", "l2", "k", "c", "m", "J", "shoe_E", "shoe_k"];
     let mut o: Vec<String> = names.iter().map(|n| format!("random.{n}.cv=0")).collect();
     for n in &names[..r] {
         o.push(format!("random.{n}.cv=0.05"));
@@ -266,8 +269,11 @@ fn scaling() {
         "| basis | R | p | terms | DOF | solver | pattern entries / merged 2×2 blocks | assemble (ms) | solve (ms) | µs/step | MCAP MB | peak RSS MiB |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for kind in [BasisKind::Total, BasisKind::Tensor] {
-        for r in 1..=6 {
+        for r in 1..=8 {
             for p in 1..=5 {
+                if r > 6 && only.is_none() {
+                    continue;
+                }
                 let terms = elevib::stochastic::basis::basis_size(r, p, kind);
                 let kind_name = if kind == BasisKind::Tensor {
                     "tensor"

@@ -40,7 +40,8 @@ impl Preconditioner {
                             *g = r[2 * b + dof];
                         }
                         // row i of the inverse is column i of its transpose
-                        for (row, &a) in by_rows.column_iter().zip(members) {
+                        let rows = by_rows.as_slice().chunks_exact(members.len());
+                        for (row, &a) in rows.zip(members) {
                             let mut sum = 0.0;
                             for (m, g) in row.iter().zip(g.iter()) {
                                 sum += m * g;

@@ -162,3 +162,56 @@ impl CoefficientHistory {
         &self.recorded[n * kept..(n + 1) * kept]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stochastic::basis::Family;
+
+    /// The lane sums equal, bit for bit, the sums a scalar loop over α
+    /// ascending takes, on bases with 2, 3 and 6 variables (7, 9 and 15
+    /// sums: one, two and two lanes of eight) and coefficients spanning
+    /// twelve orders of magnitude, some kept and some not.
+    #[test]
+    fn lane_sums_equal_the_scalar_sums_bit_for_bit() {
+        for (dims, order, kind) in [
+            (2, 3, BasisKind::Tensor),
+            (3, 4, BasisKind::Total),
+            (6, 2, BasisKind::Tensor),
+        ] {
+            let basis = Basis::new(vec![Family::Hermite; dims], order, kind);
+            let recorded: Vec<usize> = (0..basis.len()).step_by(3).collect();
+            let masks = TermMasks::new(&basis, &recorded);
+            let coefficient =
+                |a: usize| ((a * 7919) % 1013) as f64 / 1013.0 * 10f64.powi(-((a % 13) as i32));
+            let mut history = CoefficientHistory::default();
+            history.push(&masks, &recorded, coefficient);
+            let (mut energy, mut rest, mut top) = (0.0f64, 0.0f64, 0.0f64);
+            let mut first = vec![0.0f64; dims];
+            let mut total = vec![0.0f64; dims];
+            for a in 1..basis.len() {
+                let c2 = coefficient(a) * coefficient(a);
+                energy += c2;
+                if !masks.keep[a] {
+                    rest += c2;
+                }
+                if masks.top[a] {
+                    top += c2;
+                }
+                if let Some(i) = masks.only[a] {
+                    first[i] += c2;
+                }
+                for &i in &masks.involves[a] {
+                    total[i] += c2;
+                }
+            }
+            assert_eq!(history.sd[0].to_bits(), energy.sqrt().to_bits());
+            assert_eq!(history.rest_energy[0].to_bits(), rest.to_bits());
+            assert_eq!(history.top_energy[0].to_bits(), top.to_bits());
+            assert!(rest > 0.0 && top > 0.0);
+            assert_eq!(history.first_energy, first);
+            assert_eq!(history.total_energy, total);
+            assert_eq!(history.mean, vec![coefficient(0)]);
+        }
+    }
+}
