@@ -134,9 +134,6 @@ impl ModeOperator {
         for m in &node.mixings {
             match &m.last {
                 Some(columns) => mix_last(columns, alpha, 2 * self.radix, input, out),
-                None if self.inner(m.mode).is_multiple_of(8) => {
-                    mix_along_wide(&m.rows, alpha, self.inner(m.mode), input, out)
-                }
                 None => mix_along(&m.rows, alpha, self.inner(m.mode), input, out),
             }
         }
@@ -306,8 +303,14 @@ fn mix_pairs(out: &mut [f64], u: &[f64], w: [f64; 4]) {
     }
 }
 
+/// A block of a mixing row: column, diagonal and off-diagonal in 8 lanes.
+type WideBlock = (usize, [f64; 8], [f64; 8]);
+
 /// `out += alpha·(I ⊗ W ⊗ I)·u`, W of 2×2 blocks along the mode whose
-/// indices are `inner` doubles apart.
+/// indices are `inner` doubles apart: each eight-double chunk of an output
+/// row is summed over the row's blocks in registers and added once; a tail
+/// shorter than eight (radices whose powers are not multiples of four) pair
+/// by pair.
 #[multiversion::multiversion(targets = "simd")]
 fn mix_along(
     rows: &[Vec<(usize, [f64; 4])>],
@@ -317,34 +320,7 @@ fn mix_along(
     out: &mut [f64],
 ) {
     let n = rows.len();
-    for (src, dst) in u
-        .chunks_exact(n * inner)
-        .zip(out.chunks_exact_mut(n * inner))
-    {
-        for (a, row) in rows.iter().enumerate() {
-            let d = &mut dst[a * inner..(a + 1) * inner];
-            for &(b, w) in row {
-                mix_pairs(d, &src[b * inner..(b + 1) * inner], w.map(|v| alpha * v));
-            }
-        }
-    }
-}
-
-/// A block of a mixing row: column, diagonal and off-diagonal in 8 lanes.
-type WideBlock = (usize, [f64; 8], [f64; 8]);
-
-/// [`mix_along`] when the mode's index step is a multiple of eight
-/// doubles: each eight-double chunk of an output row is summed over the
-/// row's blocks in registers and added once.
-#[multiversion::multiversion(targets = "simd")]
-fn mix_along_wide(
-    rows: &[Vec<(usize, [f64; 4])>],
-    alpha: f64,
-    inner: usize,
-    u: &[f64],
-    out: &mut [f64],
-) {
-    let n = rows.len();
+    let full = inner / 8 * 8;
     // each block as its diagonal and off-diagonal spread over 8 lanes
     let wide: Vec<Vec<WideBlock>> = rows
         .iter()
@@ -365,7 +341,7 @@ fn mix_along_wide(
     {
         for (a, row) in wide.iter().enumerate() {
             let d = &mut dst[a * inner..(a + 1) * inner];
-            for (c, o) in d.chunks_exact_mut(8).enumerate() {
+            for (c, o) in d[..full].chunks_exact_mut(8).enumerate() {
                 let mut acc: [f64; 8] = o.try_into().expect("chunks of 8");
                 for (b, diagonal, off) in row {
                     let at = b * inner + 8 * c;
@@ -375,6 +351,14 @@ fn mix_along_wide(
                     }
                 }
                 o.copy_from_slice(&acc);
+            }
+            for (b, diagonal, off) in row.iter().filter(|_| full < inner) {
+                let w = [diagonal[0], off[0], off[1], diagonal[1]];
+                let x = &src[b * inner + full..(b + 1) * inner];
+                for (o, x) in d[full..].chunks_exact_mut(2).zip(x.chunks_exact(2)) {
+                    o[0] += w[0] * x[0] + w[1] * x[1];
+                    o[1] += w[2] * x[0] + w[3] * x[1];
+                }
             }
         }
     }
@@ -413,11 +397,13 @@ mod tests {
     use super::super::block::KroneckerSystem;
     use super::*;
 
-    /// A system of `modes` (≥ 2) modes of `radix`, patterns with no, one and two
-    /// factors (one of them along the last mode): the factor-by-factor
-    /// product equals the product by the expanded patterns. Radix 3 takes
-    /// the fixed-length last-mode kernel, 4 the eight-double kernel, 7 the
-    /// general ones.
+    /// A system of `modes` (≥ 2) modes of `radix`, unsymmetric blocks,
+    /// patterns with no, one and two factors (one of them along the last
+    /// mode) and, from three modes, a node whose own block has no mixing to
+    /// fold into: the factor-by-factor product equals the product by the
+    /// expanded patterns. Radix 3 takes the fixed-length last-mode kernel
+    /// and the pair-by-pair tail, 4 the eight-double chunks only, 7 both
+    /// and the general last-mode kernel.
     fn compare(radix: usize, modes: usize) {
         let nn = radix * radix;
         let t = |s: f64| -> Vec<f64> {
@@ -444,15 +430,31 @@ mod tests {
                 vec![(last, 1)],
             ],
         };
+        let mut factors = factors;
+        if modes >= 3 {
+            // a node with a block of its own and only deeper children: the
+            // block-diagonal pass
+            factors.patterns.push(vec![(0, 1)]);
+            factors.patterns.push(vec![(0, 1), (1, 0), (last, 0)]);
+        }
         let rows = radix.pow(modes as u32);
-        let patterns: Vec<_> = (0..5).map(|p| factors.expand(p)).collect();
+        let patterns: Vec<_> = (0..factors.patterns.len())
+            .map(|p| factors.expand(p))
+            .collect();
         let terms = vec![
-            (0, Matrix2::new(2.0, 0.1, 0.1, 3.0)),
-            (1, Matrix2::new(0.5, -0.2, -0.2, 0.4)),
-            (2, Matrix2::new(-1.0, 0.3, 0.3, 0.7)),
-            (3, Matrix2::new(0.2, 0.0, 0.0, -0.6)),
-            (4, Matrix2::new(0.9, 0.4, 0.4, 0.1)),
+            // unsymmetric blocks, so that a transposed block shows
+            (0, Matrix2::new(2.0, 0.1, -0.3, 3.0)),
+            (1, Matrix2::new(0.5, -0.2, 0.6, 0.4)),
+            (2, Matrix2::new(-1.0, 0.3, 0.8, 0.7)),
+            (3, Matrix2::new(0.2, 0.0, 0.5, -0.6)),
+            (4, Matrix2::new(0.9, 0.4, -0.7, 0.1)),
+            (5, Matrix2::new(0.3, -0.5, 0.2, 1.2)),
+            (6, Matrix2::new(-0.4, 0.1, 0.9, 0.6)),
         ];
+        let terms: Vec<_> = terms
+            .into_iter()
+            .filter(|(p, _)| *p < factors.patterns.len())
+            .collect();
         let system = KroneckerSystem {
             rows,
             patterns,
