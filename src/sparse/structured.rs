@@ -19,6 +19,22 @@ pub const DENSE_MAX_DOFS: usize = 160;
 /// applied factor by factor rather than as merged block-CSR matrices.
 const MODES_MIN_ROWS: usize = 256;
 
+/// How the products by C, K and the effective stiffness are made.
+enum Products {
+    /// Merged block-CSR matrices.
+    Csr {
+        damping: BlockCsr,
+        stiffness: BlockCsr,
+        effective: Option<BlockCsr>,
+    },
+    /// Factor by factor (tensor bases from `MODES_MIN_ROWS` terms): M, C, K
+    /// and the effective stiffness; no merged matrix is kept.
+    Modes {
+        operators: Box<[ModeOperator; 3]>,
+        effective: Option<Box<ModeOperator>>,
+    },
+}
+
 /// What PCG needs of an operator: `out += alpha·A·x`.
 trait Product {
     fn product(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>);
@@ -43,14 +59,10 @@ impl Product for ModeOperator {
 /// start from the previous step), never forming an (nP)² matrix.
 pub struct Structured {
     system: KroneckerSystem,
+    /// The mass as block-CSR whatever the products (its preconditioner
+    /// and the initial solve read it).
     mass: BlockCsr,
-    damping: BlockCsr,
-    stiffness: BlockCsr,
-    effective: Option<BlockCsr>,
-    /// M, C, K and the effective stiffness applied factor by factor, when
-    /// the patterns are Kronecker products and the system is solved by PCG.
-    by_modes: Option<[ModeOperator; 3]>,
-    effective_by_modes: Option<ModeOperator>,
+    products: Products,
     /// Inverse of the effective stiffness (from its Cholesky factor), for
     /// small systems: one matrix-vector product per step vectorises better
     /// than two dependent triangular solves.
@@ -95,30 +107,32 @@ impl Structured {
             ),
         };
         let iterative = iterative || n > DENSE_MAX_DOFS;
-        let by_modes = match &system.factors {
-            Some(f) if iterative && system.rows >= MODES_MIN_ROWS => Some([
-                ModeOperator::new(f, &system.mass),
-                ModeOperator::new(f, &system.damping),
-                ModeOperator::new(f, &system.stiffness),
-            ]),
-            _ => None,
+        let products = match &system.factors {
+            Some(f) if iterative && system.rows >= MODES_MIN_ROWS => Products::Modes {
+                operators: Box::new([
+                    ModeOperator::new(f, &system.mass),
+                    ModeOperator::new(f, &system.damping),
+                    ModeOperator::new(f, &system.stiffness),
+                ]),
+                effective: None,
+            },
+            _ => Products::Csr {
+                damping: BlockCsr::new(&system, &system.damping),
+                stiffness: BlockCsr::new(&system, &system.stiffness),
+                effective: None,
+            },
         };
         let stats = SolverStats {
             fallbacks: mass_fallback,
-            products: if by_modes.is_some() {
-                "factor_by_factor"
-            } else {
-                "block_csr"
+            products: match products {
+                Products::Modes { .. } => "factor_by_factor",
+                Products::Csr { .. } => "block_csr",
             },
             ..SolverStats::default()
         };
         Ok(Self {
-            by_modes,
-            effective_by_modes: None,
-            damping: BlockCsr::new(&system, &system.damping),
-            stiffness: BlockCsr::new(&system, &system.stiffness),
+            products,
             mass,
-            effective: None,
             inverse: None,
             iterative,
             effective_precond: None,
@@ -219,21 +233,21 @@ impl Operators<nalgebra::Dyn> for Structured {
         nalgebra::Dyn(self.system.dofs())
     }
     fn mul_m(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
-        match &self.by_modes {
-            Some([m, _, _]) => m.apply(alpha, x, out),
-            None => self.mass.apply(alpha, x, out),
+        match &self.products {
+            Products::Modes { operators, .. } => operators[0].apply(alpha, x, out),
+            Products::Csr { .. } => self.mass.apply(alpha, x, out),
         }
     }
     fn mul_c(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
-        match &self.by_modes {
-            Some([_, c, _]) => c.apply(alpha, x, out),
-            None => self.damping.apply(alpha, x, out),
+        match &self.products {
+            Products::Modes { operators, .. } => operators[1].apply(alpha, x, out),
+            Products::Csr { damping, .. } => damping.apply(alpha, x, out),
         }
     }
     fn mul_k(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
-        match &self.by_modes {
-            Some([_, _, k]) => k.apply(alpha, x, out),
-            None => self.stiffness.apply(alpha, x, out),
+        match &self.products {
+            Products::Modes { operators, .. } => operators[2].apply(alpha, x, out),
+            Products::Csr { stiffness, .. } => stiffness.apply(alpha, x, out),
         }
     }
     fn prepare_effective(
@@ -255,7 +269,10 @@ impl Operators<nalgebra::Dyn> for Structured {
         let terms: Vec<(usize, Matrix2<f64>)> = blocks.into_iter().collect();
         let singular = crate::integrate::IntegrateError::SingularEffectiveStiffness { dt };
         if self.iterative {
-            let effective = BlockCsr::new(&self.system, &terms);
+            let merged = match &self.products {
+                Products::Csr { .. } => Some(BlockCsr::new(&self.system, &terms)),
+                Products::Modes { .. } => None,
+            };
             // A random mass dominates the effective stiffness (c0 = 6/(θdt)² ≈
             // 3e6 s⁻²): invert it exactly; otherwise the block diagonal.
             self.effective_precond =
@@ -265,14 +282,21 @@ impl Operators<nalgebra::Dyn> for Structured {
                         if self.mass.couples_terms() {
                             self.stats.fallbacks += 1;
                         }
-                        Preconditioner::BlockJacobi(effective.diagonal_inverses().ok_or(singular)?)
+                        let inverses = match &merged {
+                            Some(m) => m.diagonal_inverses(),
+                            // factor-by-factor products keep no merged matrix
+                            None => BlockCsr::new(&self.system, &terms).diagonal_inverses(),
+                        };
+                        Preconditioner::BlockJacobi(inverses.ok_or(singular)?)
                     }
                 });
-            if self.by_modes.is_some() {
-                let factors = self.system.factors.as_ref().expect("by_modes needs them");
-                self.effective_by_modes = Some(ModeOperator::new(factors, &terms));
+            match &mut self.products {
+                Products::Csr { effective, .. } => *effective = merged,
+                Products::Modes { effective, .. } => {
+                    let factors = self.system.factors.as_ref().expect("modes need factors");
+                    *effective = Some(Box::new(ModeOperator::new(factors, &terms)));
+                }
             }
-            self.effective = Some(effective);
             self.stats.preconditioner = self.preconditioner();
         } else {
             let factor = nalgebra::Cholesky::new(self.system.dense(&terms)).ok_or(singular)?;
@@ -287,10 +311,15 @@ impl Operators<nalgebra::Dyn> for Structured {
             b.copy_from(out);
             return;
         }
-        let a = self
-            .effective
-            .as_ref()
-            .expect("prepared by Integrator::with_system");
+        let a: &dyn Product = match &self.products {
+            Products::Csr {
+                effective: Some(a), ..
+            } => a,
+            Products::Modes {
+                effective: Some(a), ..
+            } => a.as_ref(),
+            _ => unreachable!("prepared by Integrator::with_system"),
+        };
         let limit = self.limit(b.len());
         let [older, last] = &mut self.previous;
         // guess = 2·last − older (just `last` for the first solves)
@@ -298,10 +327,6 @@ impl Operators<nalgebra::Dyn> for Structured {
         if self.stats.solves >= 2 {
             self.guess.axpy(-1.0, older, 2.0);
         }
-        let a: &dyn Product = match &self.effective_by_modes {
-            Some(modes) => modes,
-            None => a,
-        };
         let outcome = Self::pcg(
             a,
             self.effective_precond
