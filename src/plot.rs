@@ -13,6 +13,8 @@ use crate::model::rail::joint_heights;
 use crate::report::Report;
 use plotters::prelude::*;
 
+pub mod sweep;
+
 #[derive(Debug, thiserror::Error)]
 #[error("cannot draw {what}: {message}")]
 pub struct PlotError {
@@ -729,62 +731,4 @@ pub fn distinct(i: usize) -> (RGBAColor, bool) {
         (b as f64 * shade) as u8,
     );
     (c.to_rgba(), (i / 10) % 2 == 1)
-}
-
-/// One line of an exceedance plot: runs that differ only in `path`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ExceedanceSeries {
-    /// The other overrides the runs share ("" when none).
-    pub label: String,
-    /// (value of the path, P(exceed), its 95 % interval), by value.
-    pub points: Vec<(f64, f64, [f64; 2])>,
-}
-
-/// P(exceed limit) against a swept value, with 95 % intervals as whiskers.
-pub fn exceedance_against(
-    path: &str,
-    limit_mg: Option<f64>,
-    series: &[ExceedanceSeries],
-) -> Result<String, PlotError> {
-    let what = "an exceedance plot";
-    let (x0, x1) = range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
-    let title = match limit_mg {
-        Some(l) => format!("P(max pk-pk > {} mg) against {path}", crate::text::num(l)),
-        None => format!("P(max pk-pk > limit) against {path}"),
-    };
-    // the legend sits above the data: one row per series
-    let top = 1.05 + 0.08 * series.len() as f64;
-    chart(
-        what,
-        SIZE,
-        &title,
-        (path, "probability of exceeding the limit"),
-        x0..x1,
-        -0.02..top,
-        SeriesLabelPosition::UpperLeft,
-        |chart| {
-            for (i, s) in series.iter().enumerate() {
-                let color = distinct(i).0;
-                let line: Vec<(f64, f64)> = s.points.iter().map(|p| (p.0, p.1)).collect();
-                chart
-                    .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))
-                    .map_err(err(what))?
-                    .label(if s.label.is_empty() {
-                        "P(exceed)".to_string()
-                    } else {
-                        s.label.clone()
-                    })
-                    .legend(line_key(color));
-                chart
-                    .draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))
-                    .map_err(err(what))?;
-                chart
-                    .draw_series(s.points.iter().map(|&(x, _, ci)| {
-                        PathElement::new([(x, ci[0]), (x, ci[1])], color.stroke_width(1))
-                    }))
-                    .map_err(err(what))?;
-            }
-            Ok(())
-        },
-    )
 }

@@ -22,4 +22,6 @@ pub use execute::{CampaignOptions, CampaignOutcome, Notice, max_jobs, run};
 pub use manifest::{KeyFigures, Manifest, ManifestFailure, ManifestRun, RideKey};
 pub use merge::{MergeOutcome, merge};
 pub use plan::{CampaignFile, PlannedRun, RunSpec, Shard, Study, is_safe_name, is_safe_run_file};
-pub use summary::{Finding, exceedance_sweeps, findings, summary_markdown, write_summary};
+pub use summary::{
+    Finding, exceedance_sweeps, findings, pkpk_sweeps, summary_markdown, write_summary,
+};

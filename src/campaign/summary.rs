@@ -3,10 +3,11 @@
 
 use super::error::CampaignError;
 use super::manifest::{CV_MEAN_FLOOR, cv_counts, mean_cv};
-use super::manifest::{KeyFigures, Manifest};
+use super::manifest::{KeyFigures, Manifest, RideKey};
 use super::plan::StudyKind;
 use crate::output::{Replace, write_atomically};
-use crate::plot::ExceedanceSeries;
+use crate::plot::PlotError;
+use crate::plot::sweep::{self, SweepSeries};
 use crate::record::{AccelerationMsg, RESPONSE_ACCELERATION, reader};
 use serde::Serialize;
 use serde_json::Value;
@@ -132,7 +133,31 @@ pub fn findings(m: &Manifest) -> Vec<Finding> {
 /// For every numeric path a campaign sweeps over at least three values,
 /// P(exceed) against it, one series per combination of the other
 /// overrides — e.g. against `motion.speed` per shoe law and mode.
-pub fn exceedance_sweeps(m: &Manifest) -> Vec<(String, Vec<ExceedanceSeries>)> {
+pub fn exceedance_sweeps(m: &Manifest) -> Vec<(String, Vec<SweepSeries>)> {
+    sweeps(m, |k| (k.p_exceed, k.p_exceed_ci95))
+}
+
+/// m/s² in mg.
+const MG: f64 = 9.80665e-3;
+
+/// The same sweeps for the rated max pk-pk: its P50 with the P5–P95 band
+/// over the run's parameter scatter, in mg.
+pub fn pkpk_sweeps(m: &Manifest) -> Vec<(String, Vec<SweepSeries>)> {
+    sweeps(m, |k| {
+        (
+            k.max_pkpk_p50 / MG,
+            [k.max_pkpk_p5 / MG, k.max_pkpk_p95 / MG],
+        )
+    })
+}
+
+/// A ride figure with its interval against every numeric path swept over
+/// at least three values, one series per combination of the other
+/// overrides.
+fn sweeps(
+    m: &Manifest,
+    figure: impl Fn(&RideKey) -> (f64, [f64; 2]),
+) -> Vec<(String, Vec<SweepSeries>)> {
     let mut paths: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for r in &m.runs {
         for (p, v) in &r.overrides {
@@ -174,16 +199,16 @@ pub fn exceedance_sweeps(m: &Manifest) -> Vec<(String, Vec<ExceedanceSeries>)> {
                 .filter(|(p, _)| **p != path && !shared.contains(p))
                 .map(|(p, v)| format!("{p}={}", v.as_str().map_or(v.to_string(), str::to_string)))
                 .collect();
-            groups
-                .entry(label.join(" "))
-                .or_default()
-                .push((x, ride.p_exceed, ride.p_exceed_ci95));
+            groups.entry(label.join(" ")).or_default().push({
+                let (y, interval) = figure(ride);
+                (x, y, interval)
+            });
         }
         let series = groups
             .into_iter()
             .map(|(label, mut points)| {
                 points.sort_by(|a, b| a.0.total_cmp(&b.0));
-                ExceedanceSeries { label, points }
+                SweepSeries { label, points }
             })
             .collect();
         out.push((path, series));
@@ -342,9 +367,9 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
         let _ = writeln!(
             s,
             "With {} runs the mean and SD histories are not overlaid (beyond \
-             {MAX_OVERLAID_RUNS} curves hide each other); the exceedance plots show P(exceed) \
-             against each swept value, at most {MAX_SERIES} series each, evenly spread over \
-             the others.\n",
+             {MAX_OVERLAID_RUNS} curves hide each other); the plots show the rated max pk-pk \
+             (P50 with its P5–P95 band) and P(exceed) against each swept value, at most \
+             {MAX_SERIES} series each, evenly spread over the others.\n",
             m.runs.len()
         );
     }
@@ -374,7 +399,15 @@ fn read_acceleration(path: &Path) -> Result<Vec<AccelerationMsg>, CampaignError>
 
 /// Most runs whose mean and SD histories are overlaid in one plot.
 pub const MAX_OVERLAID_RUNS: usize = 12;
-/// Most series of one exceedance plot.
+/// A swept path as an axis label: with its unit, when it has one.
+fn with_unit(path: &str) -> String {
+    match crate::config::paths::find(path) {
+        Some(spec) if !spec.unit.is_empty() => format!("{path} ({})", spec.unit),
+        _ => path.to_string(),
+    }
+}
+
+/// Most series of one plot against a swept value.
 pub const MAX_SERIES: usize = 8;
 
 /// At most [`MAX_SERIES`] of `series`, evenly spread over them (first and last kept).
@@ -423,14 +456,21 @@ pub fn write_summary(manifest: &Manifest, dir: &Path) -> Result<(), CampaignErro
         .runs
         .iter()
         .find_map(|r| r.key_figures.ride.as_ref().map(|k| k.limit_mg));
-    for (path, series) in exceedance_sweeps(manifest) {
-        // path is a scenario path the campaign file validated: [a-z_.0-9]
-        let name = format!("exceedance-vs-{}.svg", path.replace('.', "-"));
-        let series = thinned(series);
-        plots.push((
-            name,
-            crate::plot::exceedance_against(&path, limit, &series)?,
-        ));
+    type Against = fn(&str, Option<f64>, &[SweepSeries]) -> Result<String, PlotError>;
+    let figures: [(&str, _, Against); 2] = [
+        ("pkpk", pkpk_sweeps(manifest), sweep::pkpk_against),
+        (
+            "exceedance",
+            exceedance_sweeps(manifest),
+            sweep::exceedance_against,
+        ),
+    ];
+    for (figure, sweeps, against) in figures {
+        for (path, series) in sweeps {
+            // path is a scenario path the campaign file validated: [a-z_.0-9]
+            let name = format!("{figure}-vs-{}.svg", path.replace('.', "-"));
+            plots.push((name, against(&with_unit(&path), limit, &thinned(series))?));
+        }
     }
     for (name, svg) in &plots {
         write_atomically(&dir.join(name), Replace::Allowed, svg.as_bytes())?;

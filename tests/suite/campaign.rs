@@ -286,4 +286,39 @@ fn a_wide_sweep_keeps_its_summary_and_plots_readable() {
     let series = speed.matches("random.l1.cv=").count();
     assert_eq!(series, 8, "legend entries of 9 series thinned to 8");
     assert!(out.join("exceedance-vs-random-l1-cv.svg").exists());
+    // the rated max pk-pk against each swept value, thinned the same way,
+    // with the limit drawn
+    let pkpk = std::fs::read_to_string(out.join("pkpk-vs-motion-speed.svg")).unwrap();
+    assert_eq!(pkpk.matches("random.l1.cv=").count(), 8);
+    assert!(pkpk.contains("limit 15 mg (dashed)") && pkpk.contains("max pk-pk (mg)"));
+    assert!(out.join("pkpk-vs-random-l1-cv.svg").exists());
+    assert!(summary.contains("pkpk-vs-motion-speed.svg"), "{summary}");
+    // its points are each run's P50 and P5–P95 of the rated max pk-pk, in mg
+    let m: elevib::campaign::Manifest =
+        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    let sweeps = elevib::campaign::pkpk_sweeps(&m);
+    let (path, series) = sweeps
+        .iter()
+        .find(|(p, _)| p == "motion.speed")
+        .expect("motion.speed is swept");
+    assert_eq!(path, "motion.speed");
+    assert_eq!(series.len(), 9, "one series per CV of l1");
+    let mg = 9.80665e-3;
+    for s in series {
+        assert_eq!(s.points.len(), 3, "{}", s.label);
+        for &(speed, p50, [p5, p95]) in &s.points {
+            let run = m
+                .runs
+                .iter()
+                .find(|r| {
+                    r.overrides["motion.speed"].as_f64() == Some(speed)
+                        && s.label == format!("random.l1.cv={}", r.overrides["random.l1.cv"])
+                })
+                .expect("the series' run");
+            let ride = run.key_figures.ride.as_ref().unwrap();
+            assert_eq!(p50, ride.max_pkpk_p50 / mg);
+            assert_eq!([p5, p95], [ride.max_pkpk_p5 / mg, ride.max_pkpk_p95 / mg]);
+            assert!(p5 <= p50 && p50 <= p95);
+        }
+    }
 }
