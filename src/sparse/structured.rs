@@ -221,7 +221,9 @@ impl Structured {
     /// The preconditioner used for the effective stiffness, by name.
     pub fn preconditioner(&self) -> &'static str {
         match &self.effective_precond {
-            Some(Preconditioner::MassGroups { .. }) => "mass_inverse",
+            Some(Preconditioner::MassGroups { .. } | Preconditioner::MassByModes { .. }) => {
+                "mass_inverse"
+            }
             Some(Preconditioner::BlockJacobi(_)) => "block_jacobi",
             None => "none",
         }
@@ -275,8 +277,14 @@ impl Operators<nalgebra::Dyn> for Structured {
             };
             // A random mass dominates the effective stiffness (c0 = 6/(θdt)² ≈
             // 3e6 s⁻²): invert it exactly; otherwise the block diagonal.
-            self.effective_precond =
-                Some(match Preconditioner::mass_groups(&self.mass, 1.0 / c0) {
+            let by_modes = match (&self.products, &self.system.factors) {
+                (Products::Modes { .. }, Some(f)) => {
+                    Preconditioner::mass_by_modes(f, &self.system.mass, 1.0 / c0)
+                }
+                _ => None,
+            };
+            self.effective_precond = Some(
+                match by_modes.or_else(|| Preconditioner::mass_groups(&self.mass, 1.0 / c0)) {
                     Some(groups) => groups,
                     None => {
                         if self.mass.couples_terms() {
@@ -289,7 +297,8 @@ impl Operators<nalgebra::Dyn> for Structured {
                         };
                         Preconditioner::BlockJacobi(inverses.ok_or(singular)?)
                     }
-                });
+                },
+            );
             match &mut self.products {
                 Products::Csr { effective, .. } => *effective = merged,
                 Products::Modes { effective, .. } => {
