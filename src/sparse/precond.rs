@@ -100,6 +100,10 @@ impl Preconditioner {
                 }
             }
             match along {
+                // a DOF without mass is left to the block-Jacobi error path
+                None if m_d[(0, 0)].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) => {
+                    return None;
+                }
                 None => terms[0].1[(d, d)] = 1.0 / m_d[(0, 0)],
                 Some(v) => {
                     let inverse = m_d.cholesky()?.inverse();
@@ -191,7 +195,7 @@ mod tests {
     /// A mass varying along mode 0 in x and along mode 1 in θ (radix 3,
     /// two modes): its inverse factor by factor equals the group-by-group
     /// dense inverse; a mass varying along two modes in one DOF is not
-    /// taken.
+    /// taken, nor one without mass in a DOF.
     #[test]
     fn mass_inverse_by_modes_equals_the_group_inverse() {
         // symmetric tables, small next to the constant term
@@ -230,5 +234,8 @@ mod tests {
         // x varying along both modes: left to the groups
         let both = vec![mass[0], mass[1], (2, Matrix2::new(0.1, 0.0, 0.0, 0.7))];
         assert!(Preconditioner::mass_by_modes(&factors, &both, 0.5).is_none());
+        // a DOF without mass: no inverse (not an infinite one)
+        let massless = vec![(0, Matrix2::new(2.0, 0.0, 0.0, 0.0)), mass[1]];
+        assert!(Preconditioner::mass_by_modes(&factors, &massless, 0.5).is_none());
     }
 }

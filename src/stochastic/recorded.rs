@@ -41,6 +41,9 @@ pub struct TermMasks {
 /// The sums `CoefficientHistory::push` keeps besides the per-variable ones.
 const FIXED_SUMS: usize = 3;
 
+/// Room for the sums of up to 14 random variables (8 are accepted).
+const MAX_LANES: usize = 32;
+
 impl TermMasks {
     pub fn new(basis: &Basis, recorded: &[usize]) -> Self {
         let mut keep = vec![false; basis.len()];
@@ -66,6 +69,7 @@ impl TermMasks {
             .collect();
         let variables = basis.dims();
         let lanes = (FIXED_SUMS + 2 * variables).next_multiple_of(8);
+        assert!(lanes <= MAX_LANES, "{variables} random variables");
         let mut weights = vec![0.0; lanes * basis.len()];
         for (a, w) in weights.chunks_exact_mut(lanes).enumerate().skip(1) {
             w[0] = 1.0;
@@ -136,7 +140,9 @@ impl CoefficientHistory {
         // adds a_α² exactly, 0 adds +0, so each lane is the sum term by
         // term in the order a scalar loop takes — and the lanes vectorise.
         let lanes = masks.lanes;
-        let mut acc = vec![0.0; lanes];
+        // on the stack: this runs three times a step
+        let mut acc = [0.0f64; MAX_LANES];
+        let acc = &mut acc[..lanes];
         for (a, w) in masks.weights.chunks_exact(lanes).enumerate().skip(1) {
             let c = coefficient(a);
             let c2 = c * c;

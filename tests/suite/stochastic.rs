@@ -230,12 +230,30 @@ fn other_families_against_monte_carlo() {
     assert!(a.mean_relative < 0.005 && a.sd_relative < 0.03, "{a:?}");
 }
 
+/// An extended system integrated under the model's deterministic rail
+/// load (on the α = 0 block), observed 1.2 m below the centre.
+fn under_the_rail(
+    model: &Model,
+    system: &elevib::stochastic::galerkin::ExtendedSystem,
+    assembly: elevib::stochastic::solve::Assembly,
+) -> elevib::stochastic::solve::PceResponse {
+    let e = &model.excitation;
+    let load = elevib::stochastic::solve::BlockLoad {
+        block: 0,
+        force_x: e.force_x.clone(),
+        moment: e.moment.clone(),
+    };
+    let dt = model.scenario.solver.dt;
+    elevib::stochastic::solve::solve_with(system, &[load], -1.2, dt, model.scheme, assembly)
+        .unwrap()
+}
+
 /// The structured operator (sparse Σ G ⊗ B, PCG) integrates the same system
 /// as the dense factorisation: 4 random variables, total degree 3 (35 terms).
 #[test]
 fn structured_and_dense_extended_systems_agree() {
     use elevib::stochastic::galerkin::extended_system;
-    use elevib::stochastic::solve::{Assembly, solve_with};
+    use elevib::stochastic::solve::Assembly;
     let s = Scenario::default()
         .with_overrides(&[
             "random.m.cv=0.05",
@@ -251,23 +269,7 @@ fn structured_and_dense_extended_systems_agree() {
     let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
     assert_eq!(system.basis.len(), 35);
     // the Kronecker patterns reproduce the dense Galerkin matrices exactly
-    let e = &model.excitation;
-    let load = elevib::stochastic::solve::BlockLoad {
-        block: 0,
-        force_x: e.force_x.clone(),
-        moment: e.moment.clone(),
-    };
-    let run = |a| {
-        solve_with(
-            &system,
-            std::slice::from_ref(&load),
-            -1.2,
-            1e-3,
-            model.scheme,
-            a,
-        )
-        .unwrap()
-    };
+    let run = |a| under_the_rail(&model, &system, a);
     let (dense, structured) = (run(Assembly::Dense), run(Assembly::Structured));
     assert_eq!(dense.recorded.len(), 35, "every term kept below 64");
     // the random mass is inverted exactly in the preconditioner: ≈ 2 PCG
@@ -476,7 +478,7 @@ fn tensor_factors_expand_to_the_galerkin_patterns() {
 #[test]
 fn factor_by_factor_and_block_csr_products_agree_at_r6() {
     use elevib::stochastic::galerkin::extended_system;
-    use elevib::stochastic::solve::{Assembly, BlockLoad, solve_with};
+    use elevib::stochastic::solve::Assembly;
     let s = Scenario::default()
         .with_overrides(&[
             "random.m.cv=0.05",
@@ -492,24 +494,10 @@ fn factor_by_factor_and_block_csr_products_agree_at_r6() {
     assert_eq!(factored.dofs(), 8192);
     let mut merged = factored.clone();
     merged.operator.factors = None;
-    let e = &model.excitation;
-    let load = BlockLoad {
-        block: 0,
-        force_x: e.force_x.clone(),
-        moment: e.moment.clone(),
-    };
-    let run = |system| {
-        solve_with(
-            system,
-            std::slice::from_ref(&load),
-            -1.2,
-            1e-3,
-            model.scheme,
-            Assembly::Auto,
-        )
-        .unwrap()
-    };
-    let (a, b) = (run(&factored), run(&merged));
+    let (a, b) = (
+        under_the_rail(&model, &factored, Assembly::Auto),
+        under_the_rail(&model, &merged, Assembly::Auto),
+    );
     assert_eq!(a.solver.products, "factor_by_factor");
     assert_eq!(b.solver.products, "block_csr");
     assert_eq!(a.solver.max_iterations, b.solver.max_iterations);
