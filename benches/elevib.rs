@@ -175,6 +175,7 @@ fn montecarlo() {
         observation_accel(&model.car, &e.force_x, &e.moment, -1.2, model.scheme, 1e-3).unwrap()
     });
     println!("| one sample | {} | {} |", ms(a), ms(b));
+    montecarlo_stages(&model);
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -191,6 +192,72 @@ fn montecarlo() {
             ms(b)
         );
     }
+}
+
+/// 10⁴ samples on one thread, stage by stage: the cars, their statistics,
+/// the Wd filter and the ride figures (what a Monte Carlo run adds).
+fn montecarlo_stages(model: &Model) {
+    use elevib::model::batch::{Loads, observation_groups};
+    use elevib::stochastic::montecarlo::{Accumulator, ChunkHistories};
+    use elevib::stochastic::ride::RideContext;
+    let s = &model.scenario;
+    let vars = random_variables(s);
+    let cars: Vec<_> = (0..10_000)
+        .map(|i| {
+            let p = stochastic::montecarlo::sample_parameters(s.parameter_means(), &vars, 1, i)
+                .unwrap();
+            elevib::model::car::CarParameters::from_values(&p)
+        })
+        .collect();
+    let e = &model.excitation;
+    let loads = Loads::Shared {
+        force_x: &e.force_x,
+        moment: &e.moment,
+    };
+    let h = model.observation_height();
+    let ctx = RideContext::of(s);
+    let stepped = |cars: &[_], sections| {
+        observation_groups(cars, loads, h, model.scheme, s.solver.dt, sections).unwrap()
+    };
+    let (a, b) = time(3, || {
+        for chunk in cars.chunks(32) {
+            black_box(stepped(chunk, &[]));
+        }
+    });
+    println!("| 10⁴ samples, 1 thread: cars | {} | {} |", ms(a), ms(b));
+    let (a, b) = time(3, || {
+        for chunk in cars.chunks(32) {
+            black_box(stepped(chunk, &ctx.filter.sections));
+        }
+    });
+    println!(
+        "| 10⁴ samples, 1 thread: cars with their Wd filter | {} | {} |",
+        ms(a),
+        ms(b)
+    );
+    let groups = stepped(&cars[..32], &ctx.filter.sections);
+    let (a, b) = time(3, || {
+        for _ in 0..10_000 / 32 {
+            let mut acc = Accumulator::new(groups[0].accel.len());
+            groups.accumulate(&mut acc);
+            black_box(acc);
+        }
+    });
+    println!(
+        "| 10⁴ samples, 1 thread: statistics | {} | {} |",
+        ms(a),
+        ms(b)
+    );
+    let (a, b) = time(3, || {
+        for _ in 0..10_000 / 32 {
+            black_box(ctx.figures_groups(&groups));
+        }
+    });
+    println!(
+        "| 10⁴ samples, 1 thread: ride figures of the filtered histories | {} | {} |",
+        ms(a),
+        ms(b)
+    );
 }
 
 fn process_mode() {

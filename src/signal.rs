@@ -320,6 +320,49 @@ fn feed_scan(scan: &mut HalfCycleScan, x: &[f64]) {
     }
 }
 
+/// Peaks of the complete half-cycles of [`FILTER_LANES`] signals held in
+/// lane layout (`by_step[n][s]` is signal s at step n), one list per
+/// signal: each bit-identical to [`half_cycle_peaks_into`] of that signal.
+/// Steps where every signal keeps its half-cycle's sign only raise
+/// lane-wise maxima; any other step applies the rule lane by lane.
+pub fn half_cycle_peaks_lanes(by_step: &[[f64; FILTER_LANES]]) -> [Vec<f64>; FILTER_LANES] {
+    let mut scans: [HalfCycleScan; FILTER_LANES] = Default::default();
+    scan_lanes(&mut scans, by_step);
+    scans.map(|s| s.peaks)
+}
+
+// Lanes are indexed by position on purpose (see `filter_lanes`).
+#[allow(clippy::needless_range_loop)]
+#[multiversion::multiversion(targets = "simd")]
+fn scan_lanes(scans: &mut [HalfCycleScan; FILTER_LANES], by_step: &[[f64; FILTER_LANES]]) {
+    const L: usize = FILTER_LANES;
+    let mut sign: [f64; L] = std::array::from_fn(|s| scans[s].sign);
+    let mut peak: [f64; L] = std::array::from_fn(|s| scans[s].peak);
+    for v in by_step {
+        // sign · v > 0 exactly when v is non-zero and of the half-cycle's sign
+        let mut keeps = true;
+        for s in 0..L {
+            keeps &= sign[s] * v[s] > 0.0;
+        }
+        if keeps {
+            for s in 0..L {
+                let m = v[s].abs();
+                peak[s] = if m > peak[s] { m } else { peak[s] };
+            }
+        } else {
+            for s in 0..L {
+                let scan = &mut scans[s];
+                (scan.sign, scan.peak) = (sign[s], peak[s]);
+                scan.step(v[s]);
+                (sign[s], peak[s]) = (scan.sign, scan.peak);
+            }
+        }
+    }
+    for s in 0..L {
+        (scans[s].sign, scans[s].peak) = (sign[s], peak[s]);
+    }
+}
+
 /// Smallest and largest value of a block by halving trees (vectorises,
 /// unlike a fold).
 #[inline(always)]
@@ -611,6 +654,43 @@ mod tests {
             assert_eq!(scan.peaks, whole, "pieces of {piece}");
         }
         assert!(whole.len() > 10);
+    }
+
+    #[test]
+    fn lane_scan_is_bit_identical_to_the_scan_of_each_signal() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let n = 3000;
+        // lane 0 all zeros, lane 1 one sign, lane 2 leading zeros, the rest
+        // noise on slow waves of different frequencies with exact zeros
+        let signals: Vec<Vec<f64>> = (0..FILTER_LANES)
+            .map(|s| {
+                (0..n)
+                    .map(|i| match s {
+                        0 => 0.0,
+                        1 => 1.0 + rng.random_range(0.0..1.0),
+                        2 if i < 50 => 0.0,
+                        _ if i % (13 + s) == 0 => 0.0,
+                        _ => {
+                            let noise: f64 = rng.random_range(-0.3..0.3);
+                            noise + (i as f64 * 0.01 * s as f64).sin()
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let by_step: Vec<[f64; FILTER_LANES]> = (0..n)
+            .map(|i| std::array::from_fn(|s| signals[s][i]))
+            .collect();
+        let lanes = half_cycle_peaks_lanes(&by_step);
+        for (s, x) in signals.iter().enumerate() {
+            let mut one = Vec::new();
+            half_cycle_peaks_into(x, &mut one);
+            let bits = |p: &[f64]| p.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&lanes[s]), bits(&one), "lane {s}");
+            // the noisy lanes close many half-cycles, the first two none
+            assert_eq!(one.is_empty(), s < 2, "lane {s}");
+        }
     }
 
     #[test]

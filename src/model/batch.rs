@@ -15,9 +15,12 @@
 use super::ModelError;
 use super::car::CarParameters;
 use crate::integrate::Scheme;
+use crate::signal::Biquad;
+use nalgebra::DMatrix;
 
-/// Cars stepped together (two AVX2 vectors, one AVX-512 vector).
-pub const LANES: usize = 8;
+/// Cars stepped together (two AVX2 vectors, one AVX-512 vector); the lane
+/// width of the signal module's lane-wise filter and scan.
+pub const LANES: usize = crate::signal::FILTER_LANES;
 
 /// The generalized load of each car: one shared by all, or one per car.
 #[derive(Debug, Clone, Copy)]
@@ -38,10 +41,36 @@ impl Loads<'_> {
     }
 }
 
-type Lane = [f64; LANES];
+/// One value per lane.
+pub type Lane = [f64; LANES];
 
-/// Acceleration of the observation point of every car under its load; the
-/// error names the position of the car that failed.
+/// The histories of up to [`LANES`] cars in lane layout: step n's values of
+/// all of them side by side (what the lane-wise statistics and scans read
+/// without a transposition).
+#[derive(Debug, Clone, Default)]
+pub struct LaneGroup {
+    /// Cars in the group; lanes beyond hold copies of the last one.
+    pub cars: usize,
+    /// Observation acceleration, one entry per step.
+    pub accel: Vec<Lane>,
+    /// That acceleration filtered from rest (empty when no filter was given).
+    pub filtered: Vec<Lane>,
+}
+
+impl LaneGroup {
+    /// Car `s`'s acceleration history as one vector.
+    pub fn accel_of(&self, s: usize) -> Vec<f64> {
+        self.accel.iter().map(|a| a[s]).collect()
+    }
+
+    /// Car `s`'s filtered history as one vector.
+    pub fn filtered_of(&self, s: usize) -> Vec<f64> {
+        self.filtered.iter().map(|a| a[s]).collect()
+    }
+}
+
+/// Acceleration of the observation point of every car under its load, one
+/// history per car; the error names the position of the car that failed.
 pub fn observation_accels(
     cars: &[CarParameters],
     loads: Loads,
@@ -49,42 +78,93 @@ pub fn observation_accels(
     scheme: Scheme,
     dt: f64,
 ) -> Result<Vec<Vec<f64>>, (usize, ModelError)> {
-    let mut out = Vec::with_capacity(cars.len());
+    let groups = observation_groups(cars, loads, h_obs, scheme, dt, &[])?;
+    Ok(groups
+        .iter()
+        .flat_map(|g| (0..g.cars).map(|s| g.accel_of(s)))
+        .collect())
+}
+
+/// [`observation_accels`] in lane layout, [`LANES`] cars a group, with each
+/// acceleration also run through the cascade `sections` in the same pass
+/// when there are any: each car's filtered history is bit-identical to
+/// [`crate::signal::Filter::apply`] of its acceleration.
+pub fn observation_groups(
+    cars: &[CarParameters],
+    loads: Loads,
+    h_obs: f64,
+    scheme: Scheme,
+    dt: f64,
+    sections: &[Biquad],
+) -> Result<Vec<LaneGroup>, (usize, ModelError)> {
+    let mut out = Vec::with_capacity(cars.len().div_ceil(LANES));
     for (g, group) in cars.chunks(LANES).enumerate() {
         let first = g * LANES;
-        out.extend(group_accels(group, first, &loads, h_obs, scheme, dt)?);
+        let maps = group
+            .iter()
+            .enumerate()
+            .map(|(k, car)| {
+                let mut it = car
+                    .integrator(dt, scheme)
+                    .map_err(|e| (first + k, e.into()))?;
+                Ok(it.transition())
+            })
+            .collect::<Result<Vec<_>, (usize, ModelError)>>()?;
+        let loads: Vec<(&[f64], &[f64])> = (0..group.len()).map(|k| loads.of(first + k)).collect();
+        out.push(group_histories(group, &maps, &loads, h_obs, sections));
     }
     Ok(out)
 }
 
-/// Up to [`LANES`] cars (a short group repeats its last car in the spare lanes).
+type Map = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
+
+/// Where the step loop reads the lanes' load of step n.
+trait LaneLoad {
+    fn at(&self, n: usize) -> [Lane; 2];
+}
+
+/// One load for every lane: read once, broadcast.
+struct Broadcast<'a>(&'a [f64], &'a [f64]);
+
+impl LaneLoad for Broadcast<'_> {
+    #[inline(always)]
+    fn at(&self, n: usize) -> [Lane; 2] {
+        [[self.0[n]; LANES], [self.1[n]; LANES]]
+    }
+}
+
+/// A load per lane.
+struct Gather<'a>([&'a [f64]; LANES], [&'a [f64]; LANES]);
+
+impl LaneLoad for Gather<'_> {
+    #[inline(always)]
+    fn at(&self, n: usize) -> [Lane; 2] {
+        [
+            std::array::from_fn(|s| self.0[s][n]),
+            std::array::from_fn(|s| self.1[s][n]),
+        ]
+    }
+}
+
+/// Up to [`LANES`] cars with their maps and loads (a short group repeats its
+/// last car in the spare lanes). The step loop is compiled once per kind of
+/// load, so a shared load is a broadcast and nothing in it is a call.
 #[multiversion::multiversion(targets = "simd")]
-fn group_accels(
+fn group_histories(
     group: &[CarParameters],
-    first: usize,
-    loads: &Loads,
+    maps: &[Map],
+    loads: &[(&[f64], &[f64])],
     h_obs: f64,
-    scheme: Scheme,
-    dt: f64,
-) -> Result<Vec<Vec<f64>>, (usize, ModelError)> {
+    sections: &[Biquad],
+) -> LaneGroup {
     let mut t = [[[0.0; LANES]; 6]; 6];
     let mut l = [[[0.0; LANES]; 4]; 6];
     let mut z: [Lane; 6] = [[0.0; LANES]; 6];
-    let lane_car = |s: usize| s.min(group.len() - 1);
-    // each car's map once; spare lanes copy the last car's
-    let maps = group
-        .iter()
-        .enumerate()
-        .map(|(k, car)| {
-            let mut it = car
-                .integrator(dt, scheme)
-                .map_err(|e| (first + k, e.into()))?;
-            Ok(it.transition())
-        })
-        .collect::<Result<Vec<_>, (usize, ModelError)>>()?;
+    let steps = loads[0].0.len();
+    let mut force: [&[f64]; LANES] = [&[]; LANES];
+    let mut moment: [&[f64]; LANES] = [&[]; LANES];
     for s in 0..LANES {
-        let k = lane_car(s);
-        let car = &group[k];
+        let k = s.min(group.len() - 1);
         let (tm, l0, l1) = &maps[k];
         for i in 0..6 {
             for j in 0..6 {
@@ -95,39 +175,163 @@ fn group_accels(
             l[i][2][s] = l1[(i, 0)];
             l[i][3][s] = l1[(i, 1)];
         }
+        // every lane's load is as long as the first: indexing below is in range
+        force[s] = &loads[k].0[..steps];
+        moment[s] = &loads[k].1[..steps];
         // at rest, acceleration M⁻¹ r_0 (M is diagonal)
-        let (fx, mt) = loads.of(first + k);
-        z[4][s] = fx[0] / car.m;
-        z[5][s] = mt[0] / car.j;
+        z[4][s] = force[s][0] / group[k].m;
+        z[5][s] = moment[s][0] / group[k].j;
     }
-    // each lane's load, resolved once
-    let lane_loads: [(&[f64], &[f64]); LANES] =
-        std::array::from_fn(|s| loads.of(first + lane_car(s)));
-    let steps = lane_loads[0].0.len();
-    let load = |n: usize| -> [Lane; 2] {
-        let mut r = [[0.0; LANES]; 2];
-        for s in 0..LANES {
-            r[0][s] = lane_loads[s].0[n];
-            r[1][s] = lane_loads[s].1[n];
-        }
-        r
+    let shared = (1..group.len())
+        .all(|k| std::ptr::eq(loads[k].0, loads[0].0) && std::ptr::eq(loads[k].1, loads[0].1));
+    let mut out = LaneGroup {
+        cars: group.len(),
+        accel: spare_buffer(steps),
+        filtered: if sections.is_empty() {
+            Vec::new()
+        } else {
+            spare_buffer(steps)
+        },
     };
-    // the lanes' accelerations step by step, split into histories at the end
-    let mut by_step: Vec<Lane> = Vec::with_capacity(steps);
-    let observe = |z: &[Lane; 6]| -> Lane { std::array::from_fn(|s| z[4][s] - h_obs * z[5][s]) };
-    by_step.push(observe(&z));
-    let mut r_now = load(0);
-    for n in 1..steps {
-        let r_next = load(n);
-        let r = [r_now[0], r_now[1], r_next[0], r_next[1]];
-        z = advance(&t, &l, &z, &r);
-        by_step.push(observe(&z));
-        r_now = r_next;
+    let map = (&t, &l, h_obs, steps);
+    // the cascade's state in registers when its length is known here (the
+    // Wd filter has three sections), else filtered in a second pass
+    match (shared, <&[Biquad; 3]>::try_from(sections)) {
+        (true, Ok(wd)) => step_loop(map, &Broadcast(force[0], moment[0]), z, wd, &mut out),
+        (false, Ok(wd)) => step_loop(map, &Gather(force, moment), z, wd, &mut out),
+        (true, Err(_)) => step_loop(map, &Broadcast(force[0], moment[0]), z, &[], &mut out),
+        (false, Err(_)) => step_loop(map, &Gather(force, moment), z, &[], &mut out),
     }
-    let accel = (0..group.len())
-        .map(|s| by_step.iter().map(|a| a[s]).collect())
-        .collect();
-    Ok(accel)
+    if !sections.is_empty() && sections.len() != 3 {
+        let mut cascade = Cascade::any(sections);
+        out.filtered = out.accel.iter().map(|&a| cascade.next(a)).collect();
+    }
+    out
+}
+
+/// The lanes' map, observation height and step count.
+type LaneMap<'a> = (&'a [[Lane; 6]; 6], &'a [[Lane; 4]; 6], f64, usize);
+
+/// Every step of the lanes: advance, observe, filter through `sections`
+/// (none: no filtered history), append to the group's histories.
+#[inline(always)]
+fn step_loop<const S: usize>(
+    map: LaneMap,
+    load: &impl LaneLoad,
+    mut z: [Lane; 6],
+    sections: &[Biquad; S],
+    out: &mut LaneGroup,
+) {
+    let (t, l, h_obs, steps) = map;
+    // written by index into sized buffers: a push would put a (cold) call
+    // to grow the vector inside the loop, and the lanes' state on the stack
+    out.accel.resize(steps, [0.0; LANES]);
+    out.filtered
+        .resize(if S > 0 { steps } else { 0 }, [0.0; LANES]);
+    let accel = &mut out.accel[..steps];
+    let filtered = &mut out.filtered[..];
+    let mut cascade = Cascade::fixed(sections);
+    let mut r_now = load.at(0);
+    for n in 0..steps {
+        if n > 0 {
+            let r_next = load.at(n);
+            z = advance(t, l, &z, &[r_now[0], r_now[1], r_next[0], r_next[1]]);
+            r_now = r_next;
+        }
+        let a: Lane = std::array::from_fn(|s| z[4][s] - h_obs * z[5][s]);
+        accel[n] = a;
+        if S > 0 {
+            filtered[n] = cascade.next(a);
+        }
+    }
+}
+
+/// The lanes' cascade (transposed direct form II, the operations of
+/// [`crate::signal::Filter::apply`] in its order), its state in arrays the
+/// length of the cascade so the compiler can keep them in registers.
+struct Cascade<Q, Z> {
+    sections: Q,
+    z1: Z,
+    z2: Z,
+}
+
+impl<'a, const S: usize> Cascade<&'a [Biquad; S], [Lane; S]> {
+    fn fixed(sections: &'a [Biquad; S]) -> Self {
+        Self {
+            sections,
+            z1: [[0.0; LANES]; S],
+            z2: [[0.0; LANES]; S],
+        }
+    }
+
+    #[inline(always)]
+    fn next(&mut self, v: Lane) -> Lane {
+        section_pass(self.sections, &mut self.z1, &mut self.z2, v)
+    }
+}
+
+impl<'a> Cascade<&'a [Biquad], Vec<Lane>> {
+    fn any(sections: &'a [Biquad]) -> Self {
+        Self {
+            sections,
+            z1: vec![[0.0; LANES]; sections.len()],
+            z2: vec![[0.0; LANES]; sections.len()],
+        }
+    }
+
+    fn next(&mut self, v: Lane) -> Lane {
+        section_pass(self.sections, &mut self.z1, &mut self.z2, v)
+    }
+}
+
+/// One step of every section on every lane.
+#[inline(always)]
+fn section_pass(sections: &[Biquad], z1: &mut [Lane], z2: &mut [Lane], mut v: Lane) -> Lane {
+    for ((q, p), r) in sections.iter().zip(z1).zip(z2) {
+        for s in 0..LANES {
+            let o = q.b[0] * v[s] + p[s];
+            p[s] = q.b[1] * v[s] - q.a[0] * o + r[s];
+            r[s] = q.b[2] * v[s] - q.a[1] * o;
+            v[s] = o;
+        }
+    }
+    v
+}
+
+// A group's histories are 64 bytes a step each (400 kB for the default
+// run): large enough that a fresh allocation is mapped and faulted in page
+// by page. Buffers of dropped groups are kept per thread for the next one.
+thread_local! {
+    static SPARE: std::cell::RefCell<Vec<Vec<Lane>>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Buffers a thread keeps for reuse.
+const SPARE_BUFFERS: usize = 16;
+
+/// An empty buffer of at least `steps` entries, reused when one is spare.
+fn spare_buffer(steps: usize) -> Vec<Lane> {
+    let reused = SPARE.with(|spare| spare.borrow_mut().pop());
+    match reused {
+        Some(mut b) => {
+            b.clear();
+            b.reserve_exact(steps);
+            b
+        }
+        None => Vec::with_capacity(steps),
+    }
+}
+
+impl Drop for LaneGroup {
+    fn drop(&mut self) {
+        SPARE.with(|spare| {
+            let mut spare = spare.borrow_mut();
+            for b in [&mut self.accel, &mut self.filtered] {
+                if b.capacity() > 0 && spare.len() < SPARE_BUFFERS {
+                    spare.push(std::mem::take(b));
+                }
+            }
+        });
+    }
 }
 
 /// One step of every lane: `T z + L r`, each row summed left to right as in
@@ -199,6 +403,48 @@ mod tests {
         for ((car, history), [fx, mt]) in cars.iter().zip(&got).zip(&per) {
             let one = observation_accel(car, fx, mt, -1.2, model.scheme, 1e-3).unwrap();
             assert_eq!(history, &one);
+        }
+        // the filtered histories, per-car load: Wd (three sections, in the
+        // step loop) and a two-section cascade (a pass of its own)
+        let wd = crate::signal::Filter::wd(1e-3);
+        let two = crate::signal::Filter {
+            sections: wd.sections[..2].to_vec(),
+        };
+        for filter in [&wd, &two] {
+            for loads in [shared, Loads::PerCar(&per)] {
+                let groups =
+                    observation_groups(&cars, loads, -1.2, model.scheme, 1e-3, &filter.sections)
+                        .unwrap();
+                let accels: Vec<Vec<f64>> = groups
+                    .iter()
+                    .flat_map(|g| (0..g.cars).map(|s| g.accel_of(s)))
+                    .collect();
+                let filtered: Vec<Vec<f64>> = groups
+                    .iter()
+                    .flat_map(|g| (0..g.cars).map(|s| g.filtered_of(s)))
+                    .collect();
+                assert_eq!(filtered.len(), cars.len());
+                assert!(filtered.iter().all(|w| w.len() == e.force_x.len()));
+                for (a, w) in accels.iter().zip(&filtered) {
+                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(w), bits(&filter.apply(a)));
+                }
+            }
+        }
+        // a shorter run on the same thread reuses the buffers of the longer
+        // one: its histories are the longer's first steps, no more
+        let short = Loads::Shared {
+            force_x: &e.force_x[..100],
+            moment: &e.moment[..100],
+        };
+        let groups =
+            observation_groups(&cars, short, -1.2, model.scheme, 1e-3, &wd.sections).unwrap();
+        let full = observation_accels(&cars, shared, -1.2, model.scheme, 1e-3).unwrap();
+        for (k, g) in groups.iter().enumerate() {
+            assert_eq!((g.accel.len(), g.filtered.len()), (100, 100));
+            for s in 0..g.cars {
+                assert_eq!(g.accel_of(s), full[k * LANES + s][..100]);
+            }
         }
     }
 }

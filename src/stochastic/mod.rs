@@ -16,6 +16,7 @@ pub mod sizes;
 pub mod solve;
 
 use crate::config::StatsMode;
+use crate::model::batch::LaneGroup;
 use crate::model::{Model, ModelError};
 use crate::progress::{Progress, Stage};
 use basis::{Basis, RandomVariable, random_variables};
@@ -121,8 +122,8 @@ pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, St
             mean.len(),
             &draw,
             &vars,
-            |batch| sample_histories(model, noise, batch),
-            |_, histories| ctx.figures_many(histories),
+            |batch| sample_groups(model, noise, batch, &ctx.filter.sections),
+            |_, groups| ctx.figures_groups(groups),
             &|done| {
                 progress(Stage {
                     label: "Monte Carlo",
@@ -191,14 +192,29 @@ impl StochasticResult {
 /// Samples' observation accelerations, `(i, parameters)` each: on the run's
 /// load, on the load of random shoe parameters, or (process mode) on the
 /// deterministic profile plus rail noise stream i of `(purpose, seed)`.
-/// The cars are stepped together (`model::batch`); the error names the
-/// position in `samples` of the one that failed.
+/// The error names the position in `samples` of the one that failed.
 pub fn sample_histories(
     model: &Model,
     noise: Option<(&NoiseGrid, crate::random::Purpose, u64)>,
     samples: &[(usize, crate::config::ParameterValues)],
 ) -> Result<Vec<Vec<f64>>, (usize, ModelError)> {
-    use crate::model::batch::{Loads, observation_accels};
+    let groups = sample_groups(model, noise, samples, &[])?;
+    Ok(groups
+        .iter()
+        .flat_map(|g| (0..g.cars).map(|s| g.accel_of(s)))
+        .collect())
+}
+
+/// [`sample_histories`] in lane layout, the cars stepped together
+/// (`model::batch`), each acceleration also filtered through `sections`
+/// in the same pass.
+pub fn sample_groups(
+    model: &Model,
+    noise: Option<(&NoiseGrid, crate::random::Purpose, u64)>,
+    samples: &[(usize, crate::config::ParameterValues)],
+    sections: &[crate::signal::Biquad],
+) -> Result<Vec<LaneGroup>, (usize, ModelError)> {
+    use crate::model::batch::{Loads, observation_groups};
     let s = &model.scenario;
     let (h, dt) = (model.observation_height(), s.solver.dt);
     let cars: Vec<_> = samples
@@ -228,7 +244,7 @@ pub fn sample_histories(
             Loads::PerCar(&own)
         }
     };
-    observation_accels(&cars, loads, h, model.scheme, dt)
+    observation_groups(&cars, loads, h, model.scheme, dt, sections)
 }
 
 /// The run's verdict: ride quality, the acceleration's P5–P95 band and the
@@ -298,15 +314,16 @@ pub fn judge(
                 result.mean.len(),
                 &draw,
                 &result.variables,
-                |batch| sample_histories(model, noise, batch),
-                |samples, histories| {
-                    let figures = ctx.figures_many(histories);
+                |batch| sample_groups(model, noise, batch, &ctx.filter.sections),
+                |samples, groups| {
+                    let figures = ctx.figures_groups(groups);
+                    let lanes = groups.iter().flat_map(|g| (0..g.cars).map(move |s| (g, s)));
                     figures
                         .into_iter()
-                        .zip(samples.iter().zip(histories))
-                        .map(|(figures, (&(i, _), history))| {
+                        .zip(samples.iter().zip(lanes))
+                        .map(|(figures, (&(i, _), (g, s)))| {
                             let trace = (i < band_points)
-                                .then(|| history.iter().map(|&v| v as f32).collect::<Vec<f32>>());
+                                .then(|| g.accel.iter().map(|a| a[s] as f32).collect::<Vec<f32>>());
                             (figures, trace)
                         })
                         .collect()

@@ -9,6 +9,7 @@
 use super::basis::RandomVariable;
 use crate::config::PARAMETERS;
 use crate::model::ModelError;
+use crate::model::batch::{LANES, Lane, LaneGroup};
 use crate::random::Purpose;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -72,6 +73,13 @@ impl Accumulator {
         }
     }
 
+    /// [`Accumulator::push`] of the first `cars` lanes of a lane-layout
+    /// history, lane by lane: the same operations in the same order, so
+    /// the statistics are bit-identical to pushing each car's history.
+    pub fn push_lanes(&mut self, by_step: &[Lane], cars: usize) {
+        push_lanes(self, by_step, cars);
+    }
+
     pub fn merge(&mut self, other: &Accumulator) {
         if other.n == 0 {
             return;
@@ -115,6 +123,75 @@ impl Accumulator {
             mean: self.mean,
             sd,
         }
+    }
+}
+
+// Compiled per SIMD level: eight steps at a time, each lane's values
+// gathered into one vector, so the per-step recurrences of consecutive
+// steps (independent of each other) run side by side. Lanes and steps are
+// indexed by position on purpose: the same index across arrays is what
+// the compiler vectorises.
+#[allow(clippy::needless_range_loop)]
+#[multiversion::multiversion(targets = "simd")]
+fn push_lanes(acc: &mut Accumulator, by_step: &[Lane], cars: usize) {
+    const W: usize = LANES;
+    let len = acc.mean.len().min(by_step.len());
+    let blocks = len / W;
+    for b in 0..blocks {
+        let at = b * W..(b + 1) * W;
+        let steps: &[Lane; W] = by_step[at.clone()].try_into().expect("a whole block");
+        let mean: &mut [f64; W] = (&mut acc.mean[at.clone()])
+            .try_into()
+            .expect("a whole block");
+        let m2: &mut [f64; W] = (&mut acc.m2[at]).try_into().expect("a whole block");
+        for s in 0..cars {
+            let inv_n = 1.0 / (acc.n + s + 1) as f64;
+            for j in 0..W {
+                let v = steps[j][s];
+                let d = v - mean[j];
+                mean[j] += d * inv_n;
+                m2[j] += d * (v - mean[j]);
+            }
+        }
+    }
+    for n in blocks * W..len {
+        for s in 0..cars {
+            let inv_n = 1.0 / (acc.n + s + 1) as f64;
+            let v = by_step[n][s];
+            let d = v - acc.mean[n];
+            acc.mean[n] += d * inv_n;
+            acc.m2[n] += d * (v - acc.mean[n]);
+        }
+    }
+    acc.n += cars;
+}
+
+/// What a chunk's responses hand the statistics: every sample's history, in
+/// sample order.
+pub trait ChunkHistories {
+    /// Samples in the chunk.
+    fn samples(&self) -> usize;
+    /// Push every sample's history into `acc`, in sample order.
+    fn accumulate(&self, acc: &mut Accumulator);
+}
+
+impl ChunkHistories for Vec<Vec<f64>> {
+    fn samples(&self) -> usize {
+        self.len()
+    }
+
+    fn accumulate(&self, acc: &mut Accumulator) {
+        self.iter().for_each(|h| acc.push(h));
+    }
+}
+
+impl ChunkHistories for Vec<LaneGroup> {
+    fn samples(&self) -> usize {
+        self.iter().map(|g| g.cars).sum()
+    }
+
+    fn accumulate(&self, acc: &mut Accumulator) {
+        self.iter().for_each(|g| acc.push_lanes(&g.accel, g.cars));
     }
 }
 
@@ -173,7 +250,7 @@ pub fn run(
         seed,
         means,
     };
-    let ignore = |chunk: &[Sample], _: &[Vec<f64>]| vec![(); chunk.len()];
+    let ignore = |chunk: &[Sample], _: &Vec<Vec<f64>>| vec![(); chunk.len()];
     run_observed(samples, len, &draw, vars, responses, ignore, progress).map(|(mc, _)| mc)
 }
 
@@ -191,15 +268,16 @@ pub type Sample = (usize, [f64; PARAMETERS]);
 /// [`run`], also returning what `observe` makes of every sample, in sample
 /// order (the ride figures of each sample, say). `responses` and `observe`
 /// get the samples of a chunk at once (so they can work on them together):
-/// `responses` returns their histories in order, or the position of the one
-/// that failed; `observe(samples, histories)` one value per sample.
-pub fn run_observed<O: Send>(
+/// `responses` returns their histories in order (as vectors, or in lane
+/// layout), or the position of the one that failed; `observe(samples,
+/// histories)` one value per sample.
+pub fn run_observed<O: Send, H: ChunkHistories>(
     samples: usize,
     len: usize,
     draw: &Draw,
     vars: &[RandomVariable],
-    responses: impl Fn(&[Sample]) -> Result<Vec<Vec<f64>>, (usize, ModelError)> + Sync,
-    observe: impl Fn(&[Sample], &[Vec<f64>]) -> Vec<O> + Sync,
+    responses: impl Fn(&[Sample]) -> Result<H, (usize, ModelError)> + Sync,
+    observe: impl Fn(&[Sample], &H) -> Vec<O> + Sync,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<(McResult, Vec<O>), MonteCarloError> {
     let chunks = samples.div_ceil(CHUNK);
@@ -225,9 +303,8 @@ pub fn run_observed<O: Send>(
                     sample: chunk[k].0,
                     message: e.to_string(),
                 })?;
-                for history in &histories {
-                    acc.push(history);
-                }
+                debug_assert_eq!(histories.samples(), chunk.len());
+                histories.accumulate(&mut acc);
                 seen.extend(observe(&chunk, &histories));
                 let n = done.fetch_add(acc.n, std::sync::atomic::Ordering::Relaxed) + acc.n;
                 progress(n);
@@ -245,6 +322,30 @@ pub fn run_observed<O: Send>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lane_pushes_are_bit_identical_to_pushing_each_history() {
+        // 11 steps (a block of 8 and a remainder), two groups: 8 cars and 5
+        let steps = 11;
+        let value = |car: usize, n: usize| ((car * 31 + n * 7) as f64 * 0.37).sin() * 1e-2;
+        let group = |first: usize, cars: usize| -> Vec<Lane> {
+            (0..steps)
+                .map(|n| std::array::from_fn(|s| value(first + s.min(cars - 1), n)))
+                .collect()
+        };
+        let mut by_lanes = Accumulator::new(steps);
+        by_lanes.push_lanes(&group(0, 8), 8);
+        by_lanes.push_lanes(&group(8, 5), 5);
+        let mut one_by_one = Accumulator::new(steps);
+        for car in 0..13 {
+            one_by_one.push(&(0..steps).map(|n| value(car, n)).collect::<Vec<_>>());
+        }
+        assert_eq!(by_lanes.n, 13);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&by_lanes.mean), bits(&one_by_one.mean));
+        assert_eq!(bits(&by_lanes.m2), bits(&one_by_one.m2));
+        assert!(one_by_one.m2.iter().all(|&m| m > 0.0));
+    }
 
     #[test]
     fn chunked_merge_equals_direct_statistics() {

@@ -16,10 +16,11 @@
 use super::basis::{Basis, RandomVariable};
 use super::solve::PceResponse;
 use crate::config::{MILLI_G, RideWeighting, Scenario};
+use crate::model::batch::LaneGroup;
 use crate::random::Purpose;
 use crate::signal::{
-    Filter, HalfCycleScan, PeakToPeak, Spread, peak_to_peak_of_peaks, peak_to_peak_with,
-    wilson_interval,
+    Filter, HalfCycleScan, PeakToPeak, Spread, half_cycle_peaks_lanes, peak_to_peak_of_peaks,
+    peak_to_peak_with, wilson_interval,
 };
 use nalgebra::DMatrix;
 use rayon::prelude::*;
@@ -218,7 +219,7 @@ impl RideContext {
         }
     }
 
-    fn slice<'a>(&self, x: &'a [f64]) -> &'a [f64] {
+    fn slice<'a, T>(&self, x: &'a [T]) -> &'a [T] {
         &x[self.first..=self.last]
     }
 
@@ -238,6 +239,30 @@ impl RideContext {
             .zip(&weighted)
             .map(|(a, w)| self.figures_of(self.slice(a), self.slice(w), &mut scratch))
             .collect()
+    }
+
+    /// Figures of every car of lane-layout groups whose filtered histories
+    /// are the Wd-weighted ones (`model::batch::observation_groups` with
+    /// this context's filter), in car order: bit-identical to
+    /// [`RideContext::figures_many`] of their accelerations.
+    pub fn figures_groups(&self, groups: &[LaneGroup]) -> Vec<Option<RideFigures>> {
+        let mut values = Vec::new();
+        let mut out = Vec::with_capacity(groups.iter().map(|g| g.cars).sum());
+        for g in groups {
+            let weighted = half_cycle_peaks_lanes(self.slice(&g.filtered));
+            let raw = half_cycle_peaks_lanes(self.slice(&g.accel));
+            out.extend((0..g.cars).map(|s| {
+                let w = peak_to_peak_of_peaks(&weighted[s], &mut values)?;
+                let u = peak_to_peak_of_peaks(&raw[s], &mut values)?;
+                Some(RideFigures {
+                    max_pkpk: w.max,
+                    a95_pkpk: w.a95,
+                    max_pkpk_unweighted: u.max,
+                    a95_pkpk_unweighted: u.a95,
+                })
+            }));
+        }
+        out
     }
 
     /// Figures of window slices already weighted.

@@ -73,6 +73,39 @@ fn the_default_runs_figures_at_the_mean_agree_with_a_brute_force_scan() {
 /// Percentiles within 2 % (the sampling error of a P5 from 10⁴ samples is
 /// ≈ 0.3 %; the expansion's truncation adds ≈ 0.6 % of the SD); the
 /// exceedance at a limit near the median: the two Wilson intervals overlap.
+/// Monte Carlo's per-sample figures come from the cars' histories in lane
+/// layout, filtered in the step loop and scanned lane by lane: the same
+/// bits as filtering and scanning each history on its own.
+#[test]
+fn lane_figures_equal_the_figures_of_each_history() {
+    use elevib::stochastic::basis::random_variables;
+    use elevib::stochastic::montecarlo::sample_parameters;
+    use elevib::stochastic::ride::RideContext;
+    for overrides in [&[][..], &["random.shoe_E.cv=0.05"][..]] {
+        let s = scenario(overrides);
+        let model = Model::build(&s.validate().unwrap(), None).unwrap();
+        let vars = random_variables(&s);
+        // 13 samples: a full group of 8 and a short one
+        let samples: Vec<_> = (0..13)
+            .map(|i| {
+                (
+                    i,
+                    sample_parameters(s.parameter_means(), &vars, 3, i).unwrap(),
+                )
+            })
+            .collect();
+        let ctx = RideContext::of(&s);
+        let groups =
+            stochastic::sample_groups(&model, None, &samples, &ctx.filter.sections).unwrap();
+        let histories = stochastic::sample_histories(&model, None, &samples).unwrap();
+        let lanes = ctx.figures_groups(&groups);
+        let one_by_one = ctx.figures_many(&histories);
+        assert_eq!(lanes.len(), 13);
+        assert!(lanes.iter().all(Option::is_some));
+        assert_eq!(lanes, one_by_one, "{overrides:?}");
+    }
+}
+
 #[test]
 fn the_surrogate_distribution_matches_monte_carlo() {
     let probe = report(&[]);
