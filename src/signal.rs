@@ -137,54 +137,9 @@ impl Filter {
     }
 }
 
-/// Signals filtered together by [`Filter::apply_many`].
+/// Signals held side by side in lane layout (`model::batch` steps its cars
+/// in lanes of this width; [`half_cycle_peaks_lanes`] scans them).
 pub const FILTER_LANES: usize = 8;
-
-impl Filter {
-    /// [`Filter::apply`] of many signals of one length, [`FILTER_LANES`] at a
-    /// time in lane arrays: the same operations in the same order for each
-    /// signal (so each output is bit-identical to `apply`), with the
-    /// recurrences of the lanes in one SIMD register instead of waiting on
-    /// one chain at a time.
-    pub fn apply_many(&self, xs: &[&[f64]]) -> Vec<Vec<f64>> {
-        let mut out = Vec::with_capacity(xs.len());
-        for group in xs.chunks(FILTER_LANES) {
-            out.extend(filter_lanes(&self.sections, group));
-        }
-        out
-    }
-}
-
-// Lanes are indexed by position on purpose: the same index across arrays is
-// what the compiler vectorises.
-#[allow(clippy::needless_range_loop)]
-#[multiversion::multiversion(targets = "simd")]
-fn filter_lanes(sections: &[Biquad], group: &[&[f64]]) -> Vec<Vec<f64>> {
-    const L: usize = FILTER_LANES;
-    let len = group.iter().map(|x| x.len()).min().unwrap_or(0);
-    let mut z1 = vec![[0.0f64; L]; sections.len()];
-    let mut z2 = vec![[0.0f64; L]; sections.len()];
-    let mut out: Vec<Vec<f64>> = group.iter().map(|_| Vec::with_capacity(len)).collect();
-    for n in 0..len {
-        let mut v = [0.0f64; L];
-        for (s, x) in group.iter().enumerate() {
-            v[s] = x[n];
-        }
-        for (k, q) in sections.iter().enumerate() {
-            let (a, b) = (&mut z1[k], &mut z2[k]);
-            for s in 0..L {
-                let o = q.b[0] * v[s] + a[s];
-                a[s] = q.b[1] * v[s] - q.a[0] * o + b[s];
-                b[s] = q.b[2] * v[s] - q.a[1] * o;
-                v[s] = o;
-            }
-        }
-        for (s, o) in out.iter_mut().enumerate() {
-            o.push(v[s]);
-        }
-    }
-    out
-}
 
 /// The peak-to-peak figures of one signal over a window.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -497,25 +452,6 @@ pub fn wilson_interval(hits: usize, n: usize) -> [f64; 2] {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn filtering_many_signals_at_once_is_bit_identical_to_one_at_a_time() {
-        let f = Filter::wd(1e-3);
-        // 11 signals: a full group of lanes and a short one
-        let xs: Vec<Vec<f64>> = (0..11)
-            .map(|k| {
-                (0..3000)
-                    .map(|n| ((n * (k + 3)) as f64 * 0.013).sin() + 0.1 * k as f64)
-                    .collect()
-            })
-            .collect();
-        let views: Vec<&[f64]> = xs.iter().map(Vec::as_slice).collect();
-        let many = f.apply_many(&views);
-        assert_eq!(many.len(), xs.len());
-        for (x, y) in xs.iter().zip(&many) {
-            assert_eq!(&f.apply(x), y);
-        }
-    }
 
     /// MODEL's tabulated |Wd| values: the analog design reproduces them.
     #[test]

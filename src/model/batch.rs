@@ -63,6 +63,14 @@ impl LaneGroup {
         self.accel.iter().map(|a| a[s]).collect()
     }
 
+    /// Every car's acceleration history of `groups`, in car order.
+    pub fn accels(groups: &[LaneGroup]) -> Vec<Vec<f64>> {
+        groups
+            .iter()
+            .flat_map(|g| (0..g.cars).map(|s| g.accel_of(s)))
+            .collect()
+    }
+
     /// Car `s`'s filtered history as one vector.
     pub fn filtered_of(&self, s: usize) -> Vec<f64> {
         self.filtered.iter().map(|a| a[s]).collect()
@@ -79,10 +87,7 @@ pub fn observation_accels(
     dt: f64,
 ) -> Result<Vec<Vec<f64>>, (usize, ModelError)> {
     let groups = observation_groups(cars, loads, h_obs, scheme, dt, &[])?;
-    Ok(groups
-        .iter()
-        .flat_map(|g| (0..g.cars).map(|s| g.accel_of(s)))
-        .collect())
+    Ok(LaneGroup::accels(&groups))
 }
 
 /// [`observation_accels`] in lane layout, [`LANES`] cars a group, with each
@@ -415,10 +420,7 @@ mod tests {
                 let groups =
                     observation_groups(&cars, loads, -1.2, model.scheme, 1e-3, &filter.sections)
                         .unwrap();
-                let accels: Vec<Vec<f64>> = groups
-                    .iter()
-                    .flat_map(|g| (0..g.cars).map(|s| g.accel_of(s)))
-                    .collect();
+                let accels = LaneGroup::accels(&groups);
                 let filtered: Vec<Vec<f64>> = groups
                     .iter()
                     .flat_map(|g| (0..g.cars).map(|s| g.filtered_of(s)))

@@ -198,11 +198,12 @@ pub fn sample_histories(
     noise: Option<(&NoiseGrid, crate::random::Purpose, u64)>,
     samples: &[(usize, crate::config::ParameterValues)],
 ) -> Result<Vec<Vec<f64>>, (usize, ModelError)> {
-    let groups = sample_groups(model, noise, samples, &[])?;
-    Ok(groups
-        .iter()
-        .flat_map(|g| (0..g.cars).map(|s| g.accel_of(s)))
-        .collect())
+    Ok(LaneGroup::accels(&sample_groups(
+        model,
+        noise,
+        samples,
+        &[],
+    )?))
 }
 
 /// [`sample_histories`] in lane layout, the cars stepped together

@@ -65,6 +65,19 @@ pub struct RideFigures {
     pub a95_pkpk_unweighted: f64,
 }
 
+impl RideFigures {
+    /// The figures of a history from the peak-to-peak figures of its
+    /// weighted and unweighted signals.
+    pub fn of(weighted: &PeakToPeak, unweighted: &PeakToPeak) -> Self {
+        Self {
+            max_pkpk: weighted.max,
+            a95_pkpk: weighted.a95,
+            max_pkpk_unweighted: unweighted.max,
+            a95_pkpk_unweighted: unweighted.a95,
+        }
+    }
+}
+
 /// Where a distribution of ride figures came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -229,22 +242,10 @@ impl RideContext {
         self.figures_of(self.slice(accel), self.slice(&weighted), scratch)
     }
 
-    /// [`RideContext::figures`] of many full histories (filtered together).
-    pub fn figures_many(&self, accels: &[Vec<f64>]) -> Vec<Option<RideFigures>> {
-        let views: Vec<&[f64]> = accels.iter().map(Vec::as_slice).collect();
-        let weighted = self.filter.apply_many(&views);
-        let mut scratch = Scratch::default();
-        accels
-            .iter()
-            .zip(&weighted)
-            .map(|(a, w)| self.figures_of(self.slice(a), self.slice(w), &mut scratch))
-            .collect()
-    }
-
     /// Figures of every car of lane-layout groups whose filtered histories
     /// are the Wd-weighted ones (`model::batch::observation_groups` with
     /// this context's filter), in car order: bit-identical to
-    /// [`RideContext::figures_many`] of their accelerations.
+    /// [`RideContext::figures`] of each acceleration.
     pub fn figures_groups(&self, groups: &[LaneGroup]) -> Vec<Option<RideFigures>> {
         let mut values = Vec::new();
         let mut out = Vec::with_capacity(groups.iter().map(|g| g.cars).sum());
@@ -254,12 +255,7 @@ impl RideContext {
             out.extend((0..g.cars).map(|s| {
                 let w = peak_to_peak_of_peaks(&weighted[s], &mut values)?;
                 let u = peak_to_peak_of_peaks(&raw[s], &mut values)?;
-                Some(RideFigures {
-                    max_pkpk: w.max,
-                    a95_pkpk: w.a95,
-                    max_pkpk_unweighted: u.max,
-                    a95_pkpk_unweighted: u.a95,
-                })
+                Some(RideFigures::of(&w, &u))
             }));
         }
         out
@@ -269,12 +265,7 @@ impl RideContext {
     fn figures_of(&self, raw: &[f64], weighted: &[f64], s: &mut Scratch) -> Option<RideFigures> {
         let w = peak_to_peak_with(weighted, &mut s.peaks, &mut s.values)?;
         let u = peak_to_peak_with(raw, &mut s.peaks, &mut s.values)?;
-        Some(RideFigures {
-            max_pkpk: w.max,
-            a95_pkpk: w.a95,
-            max_pkpk_unweighted: u.max,
-            a95_pkpk_unweighted: u.a95,
-        })
+        Some(RideFigures::of(&w, &u))
     }
 
     /// Figures at the mean parameters. When the window holds too few
@@ -320,13 +311,7 @@ impl RideContext {
             }
         }
         let [w, u] = figures;
-        let figures = RideFigures {
-            max_pkpk: w.max,
-            a95_pkpk: w.a95,
-            max_pkpk_unweighted: u.max,
-            a95_pkpk_unweighted: u.a95,
-        };
-        Ok((figures, short))
+        Ok((RideFigures::of(&w, &u), short))
     }
 
     /// The distribution and exceedance of per-sample figures.
@@ -464,12 +449,7 @@ impl<'a> Surrogate<'a> {
                     .map(|(u, w)| {
                         let w = peak_to_peak_of_peaks(&w.peaks, &mut values)?;
                         let u = peak_to_peak_of_peaks(&u.peaks, &mut values)?;
-                        Some(RideFigures {
-                            max_pkpk: w.max,
-                            a95_pkpk: w.a95,
-                            max_pkpk_unweighted: u.max,
-                            a95_pkpk_unweighted: u.a95,
-                        })
+                        Some(RideFigures::of(&w, &u))
                     })
                     .collect::<Vec<_>>()
             })

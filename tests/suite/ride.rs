@@ -99,7 +99,11 @@ fn lane_figures_equal_the_figures_of_each_history() {
             stochastic::sample_groups(&model, None, &samples, &ctx.filter.sections).unwrap();
         let histories = stochastic::sample_histories(&model, None, &samples).unwrap();
         let lanes = ctx.figures_groups(&groups);
-        let one_by_one = ctx.figures_many(&histories);
+        let mut scratch = Default::default();
+        let one_by_one: Vec<_> = histories
+            .iter()
+            .map(|h| ctx.figures(h, &mut scratch))
+            .collect();
         assert_eq!(lanes.len(), 13);
         assert!(lanes.iter().all(Option::is_some));
         assert_eq!(lanes, one_by_one, "{overrides:?}");
