@@ -291,21 +291,37 @@ fn structured_and_dense_extended_systems_agree() {
     assert!(worst < 1e-6 * peak, "worst {worst} of peak {peak}");
 }
 
+/// The extended system at order 2 of the default scenario with k as
+/// `k_overrides` say and an exponential c (CV 0.2) random as well.
+fn order_two_system(
+    k_overrides: &[&str],
+) -> (
+    Scenario,
+    Vec<elevib::stochastic::basis::RandomVariable>,
+    elevib::stochastic::galerkin::ExtendedSystem,
+) {
+    let mut overrides = k_overrides.to_vec();
+    overrides.extend([
+        "random.c.dist=exponential",
+        "random.c.cv=0.2",
+        "pce.order=2",
+    ]);
+    let s = Scenario::default().with_overrides(&overrides).unwrap();
+    let vars = random_variables(&s);
+    let system = elevib::stochastic::galerkin::extended_system(
+        &s.parameter_means(),
+        &vars,
+        &s.pce,
+        s.pce.first_order(),
+    );
+    (s, vars, system)
+}
+
 /// The sparse patterns equal a brute-force projection by tensor Gauss
 /// quadrature of the same polynomial matrix.
 #[test]
 fn sparse_galerkin_patterns_match_brute_force_quadrature() {
-    use elevib::stochastic::galerkin::extended_system;
-    let s = Scenario::default()
-        .with_overrides(&[
-            "random.k.cv=0.1",
-            "random.c.dist=exponential",
-            "random.c.cv=0.2",
-            "pce.order=2",
-        ])
-        .unwrap();
-    let vars = random_variables(&s);
-    let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
+    let (s, vars, system) = order_two_system(&["random.k.cv=0.1"]);
     let k = system.dense(&system.operator.stiffness);
     // brute force: E[ψ_α K(ξ) ψ_β] by a 6-point rule per variable
     let rules: Vec<_> = vars.iter().map(|v| v.family.gauss(6)).collect();
@@ -437,18 +453,7 @@ fn process_mode_with_four_random_variables_against_joint_monte_carlo() {
 /// to 3 from k·l1²·… terms).
 #[test]
 fn tensor_factors_expand_to_the_galerkin_patterns() {
-    use elevib::stochastic::galerkin::extended_system;
-    let s = Scenario::default()
-        .with_overrides(&[
-            "random.k.dist=uniform",
-            "random.k.cv=0.1",
-            "random.c.dist=exponential",
-            "random.c.cv=0.2",
-            "pce.order=2",
-        ])
-        .unwrap();
-    let vars = random_variables(&s);
-    let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
+    let (_, _, system) = order_two_system(&["random.k.dist=uniform", "random.k.cv=0.1"]);
     let factors = system.operator.factors.as_ref().expect("a tensor basis");
     assert_eq!(system.basis.len(), 81);
     assert!(system.operator.patterns.len() > 5);
