@@ -293,24 +293,38 @@ fn scan_lanes(scans: &mut [HalfCycleScan; FILTER_LANES], by_step: &[[f64; FILTER
     const L: usize = FILTER_LANES;
     let mut sign: [f64; L] = std::array::from_fn(|s| scans[s].sign);
     let mut peak: [f64; L] = std::array::from_fn(|s| scans[s].peak);
-    for v in by_step {
-        // sign · v > 0 exactly when v is non-zero and of the half-cycle's sign
-        let mut keeps = true;
-        for s in 0..L {
-            keeps &= sign[s] * v[s] > 0.0;
-        }
-        if keeps {
+    let mut rest = by_step;
+    while !rest.is_empty() {
+        // the steps where every lane keeps its half-cycle's sign only raise
+        // the peaks: a run of them works on a copy the compiler keeps in a
+        // register (the peaks' own array is in memory for the lane-by-lane
+        // rule below, and a round trip through it every step is slow)
+        let mut run_peak = peak;
+        let mut kept = 0;
+        for v in rest {
+            // sign · v > 0 exactly when v is non-zero and of the half-cycle's sign
+            let mut keeps = true;
             for s in 0..L {
-                let m = v[s].abs();
-                peak[s] = if m > peak[s] { m } else { peak[s] };
+                keeps &= sign[s] * v[s] > 0.0;
             }
-        } else {
+            if !keeps {
+                break;
+            }
+            for s in 0..L {
+                run_peak[s] = run_peak[s].max(v[s].abs());
+            }
+            kept += 1;
+        }
+        peak = run_peak;
+        rest = &rest[kept..];
+        if let Some((v, after)) = rest.split_first() {
             for s in 0..L {
                 let scan = &mut scans[s];
                 (scan.sign, scan.peak) = (sign[s], peak[s]);
                 scan.step(v[s]);
                 (sign[s], peak[s]) = (scan.sign, scan.peak);
             }
+            rest = after;
         }
     }
     for s in 0..L {

@@ -299,13 +299,19 @@ pub fn run_observed<O: Send, H: ChunkHistories>(
                             .map(|p| (i, p))
                     })
                     .collect::<Result<_, _>>()?;
-                let histories = responses(&chunk).map_err(|(k, e)| MonteCarloError::Model {
-                    sample: chunk[k].0,
-                    message: e.to_string(),
-                })?;
-                debug_assert_eq!(histories.samples(), chunk.len());
-                histories.accumulate(&mut acc);
-                seen.extend(observe(&chunk, &histories));
+                // a lane group at a time, so its histories (800 kB for the
+                // default run) are still in the core's cache when the
+                // statistics and `observe` read them; samples are pushed in
+                // the same order as a whole chunk at once would be
+                for part in chunk.chunks(LANES) {
+                    let histories = responses(part).map_err(|(k, e)| MonteCarloError::Model {
+                        sample: part[k].0,
+                        message: e.to_string(),
+                    })?;
+                    debug_assert_eq!(histories.samples(), part.len());
+                    histories.accumulate(&mut acc);
+                    seen.extend(observe(part, &histories));
+                }
                 let n = done.fetch_add(acc.n, std::sync::atomic::Ordering::Relaxed) + acc.n;
                 progress(n);
                 Ok((acc, seen))
