@@ -217,61 +217,90 @@ impl HalfCycleScan {
 }
 
 // Compiled for each SIMD level and picked at run time: the surrogate scans
-// 10⁴–10⁵ traces a run. Blocks whose samples all share the current
-// half-cycle's sign (the common case: sign changes are rare) only raise
-// lane-wise maxima; a block with a change or an exact zero is walked
-// sample by sample.
+// 10⁴–10⁵ traces a run. A run of blocks whose samples all share the current
+// half-cycle's sign (the common case: sign changes are rare) only raises
+// lane-wise maxima, kept in registers and folded into the peak when the run
+// ends (a maximum is exact, so the grouping does not change it); a block
+// with a change or an exact zero is walked as below.
 #[multiversion::multiversion(targets = "simd")]
 fn feed_scan(scan: &mut HalfCycleScan, x: &[f64]) {
     let mut blocks = x.chunks_exact(LANES);
-    for block in blocks.by_ref() {
-        let block: &[f64; LANES] = block.try_into().expect("chunks_exact");
-        let sign_bits = scan.sign.to_bits();
-        let (lo, hi) = block_min_max(block);
-        // strictly one sign (an exact zero fails both tests)
-        let stays = if scan.sign > 0.0 {
-            (lo > 0.0).then_some(hi)
-        } else if scan.sign < 0.0 {
-            (hi < 0.0).then_some(-lo)
-        } else {
-            None
-        };
-        let zero = lo <= 0.0 && hi >= 0.0 && block.contains(&0.0);
-        if let Some(m) = stays {
-            scan.peak = if m > scan.peak { m } else { scan.peak };
-        } else if scan.sign != 0.0 && !zero {
-            // sign changes where a sample's sign bit differs from the one
-            // before it (the first compares with the current half-cycle)
-            let mut flips = 0u32;
-            let mut before = sign_bits;
-            for (j, &v) in block.iter().enumerate() {
-                flips |= (((v.to_bits() ^ before) >> 63) as u32) << j;
-                before = v.to_bits();
-            }
-            let mut start = 0;
-            while flips != 0 {
-                let j = flips.trailing_zeros() as usize;
-                let m = block[start..j]
-                    .iter()
-                    .fold(scan.peak, |m, v| m.max(v.abs()));
-                if scan.complete {
-                    scan.peaks.push(m);
-                }
-                scan.complete = true;
-                scan.peak = 0.0;
-                start = j;
-                flips &= flips - 1;
-            }
-            scan.peak = block[start..].iter().fold(scan.peak, |m, v| m.max(v.abs()));
-            scan.sign = if block[LANES - 1] > 0.0 { 1.0 } else { -1.0 };
-        } else {
+    loop {
+        let sign = scan.sign;
+        let mut run = [0.0f64; LANES];
+        let mut stopped = None;
+        for block in blocks.by_ref() {
+            let block: &[f64; LANES] = block.try_into().expect("chunks_exact");
+            // sign · v > 0 exactly when v is non-zero and of the half-cycle's
+            // sign (never before the first non-zero sample: sign is 0)
+            let mut keeps = true;
             for &v in block {
-                scan.step(v);
+                keeps &= sign * v > 0.0;
             }
+            if !keeps {
+                stopped = Some(block);
+                break;
+            }
+            for (m, &v) in run.iter_mut().zip(block) {
+                *m = larger(*m, v.abs());
+            }
+        }
+        let (_, m) = block_min_max(&run);
+        scan.peak = scan.peak.max(m);
+        match stopped {
+            Some(block) => scan_changing_block(scan, block),
+            None => break,
         }
     }
     for &v in blocks.remainder() {
         scan.step(v);
+    }
+}
+
+/// The larger of a running peak `m` (never NaN) and `v`: `f64::max` there,
+/// as one machine max (`f64::max`'s NaN handling costs two more
+/// dependent instructions in a chain of maxima).
+#[inline(always)]
+fn larger(m: f64, v: f64) -> f64 {
+    if v > m { v } else { m }
+}
+
+/// One block in which the half-cycle's sign changes or a sample is an
+/// exact zero (or the first non-zero sample arrives).
+#[inline(always)]
+fn scan_changing_block(scan: &mut HalfCycleScan, block: &[f64; LANES]) {
+    let zero = block.contains(&0.0);
+    if scan.sign != 0.0 && !zero {
+        // sign changes where a sample's sign bit differs from the one
+        // before it (the first compares with the current half-cycle)
+        let mut flips = 0u32;
+        let mut before = scan.sign.to_bits();
+        for (j, &v) in block.iter().enumerate() {
+            flips |= (((v.to_bits() ^ before) >> 63) as u32) << j;
+            before = v.to_bits();
+        }
+        let mut start = 0;
+        while flips != 0 {
+            let j = flips.trailing_zeros() as usize;
+            let m = block[start..j]
+                .iter()
+                .fold(scan.peak, |m, v| larger(m, v.abs()));
+            if scan.complete {
+                scan.peaks.push(m);
+            }
+            scan.complete = true;
+            scan.peak = 0.0;
+            start = j;
+            flips &= flips - 1;
+        }
+        scan.peak = block[start..]
+            .iter()
+            .fold(scan.peak, |m, v| larger(m, v.abs()));
+        scan.sign = if block[LANES - 1] > 0.0 { 1.0 } else { -1.0 };
+    } else {
+        for &v in block {
+            scan.step(v);
+        }
     }
 }
 
