@@ -311,19 +311,24 @@ pub fn collocate_reporting(
     }
     let recorded = recorded_terms(basis);
     let masks = TermMasks::new(basis, &recorded);
-    let history = |q: usize| {
-        let mut h = CoefficientHistory::with_capacity(steps, recorded.len());
-        for n in 0..steps {
-            let row = &coeff[q][n * terms..(n + 1) * terms];
-            h.push(&masks, &recorded, |a| row[a]);
-        }
-        h
-    };
+    let mut histories: [CoefficientHistory; 3] =
+        std::array::from_fn(|_| CoefficientHistory::with_capacity(steps, recorded.len()));
+    for n in 0..steps {
+        let row = |q: usize| &coeff[q][n * terms..(n + 1) * terms];
+        let [accel, x, theta] = &mut histories;
+        CoefficientHistory::push_step(
+            [accel, x, theta],
+            &masks,
+            &recorded,
+            [row(0), row(1), row(2)],
+        );
+    }
+    let [accel, x, theta] = histories;
     let out = PceResponse {
         terms,
-        accel: history(0),
-        x: history(1),
-        theta: history(2),
+        accel,
+        x,
+        theta,
         mean_xdd: (0..steps).map(|n| coeff[3][n * terms]).collect(),
         mean_thetadd: (0..steps).map(|n| coeff[4][n * terms]).collect(),
         recorded,

@@ -129,38 +129,27 @@ impl CoefficientHistory {
         }
     }
 
-    /// Add one step: `coefficient(α)` for every α.
-    pub(crate) fn push(
-        &mut self,
+    /// Add one step of each of the three quantities `histories`,
+    /// `coefficients[q][α]` quantity q's coefficient of term α.
+    pub(crate) fn push_step(
+        histories: [&mut CoefficientHistory; 3],
         masks: &TermMasks,
         recorded: &[usize],
-        coefficient: impl Fn(usize) -> f64,
+        coefficients: [&[f64]; 3],
     ) {
-        // Every sum over α ascending, as one lane of `acc`: a weight of 1
-        // adds a_α² exactly, 0 adds +0, so each lane is the sum term by
-        // term in the order a scalar loop takes — and the lanes vectorise.
-        let lanes = masks.lanes;
-        // on the stack: this runs three times a step
-        let mut acc = [0.0f64; MAX_LANES];
-        let acc = &mut acc[..lanes];
-        for (a, w) in masks.weights.chunks_exact(lanes).enumerate().skip(1) {
-            let c = coefficient(a);
-            let c2 = c * c;
-            for (s, w) in acc.iter_mut().zip(w) {
-                *s += w * c2;
-            }
-        }
+        let sums = energy_sums(&masks.weights, masks.lanes, coefficients);
         let v = masks.variables;
-        self.mean.push(coefficient(0));
-        self.sd.push(acc[0].sqrt());
-        self.rest_energy.push(acc[1]);
-        self.top_energy.push(acc[2]);
-        self.first_energy
-            .extend_from_slice(&acc[FIXED_SUMS..FIXED_SUMS + v]);
-        self.total_energy
-            .extend_from_slice(&acc[FIXED_SUMS + v..FIXED_SUMS + 2 * v]);
-        self.recorded
-            .extend(recorded.iter().map(|&a| coefficient(a)));
+        for ((h, c), acc) in histories.into_iter().zip(coefficients).zip(&sums) {
+            h.mean.push(c[0]);
+            h.sd.push(acc[0].sqrt());
+            h.rest_energy.push(acc[1]);
+            h.top_energy.push(acc[2]);
+            h.first_energy
+                .extend_from_slice(&acc[FIXED_SUMS..FIXED_SUMS + v]);
+            h.total_energy
+                .extend_from_slice(&acc[FIXED_SUMS + v..FIXED_SUMS + 2 * v]);
+            h.recorded.extend(recorded.iter().map(|&a| c[a]));
+        }
     }
 
     /// The kept coefficients of step n.
@@ -169,55 +158,113 @@ impl CoefficientHistory {
     }
 }
 
+/// Every energy sum of the three quantities at once: lane j of quantity
+/// q is Σ_{α≥1} w_α,j · c_q,α² over α ascending, the order a scalar loop
+/// takes (a weight of 1 adds c² exactly, 0 adds +0). The lane count is a
+/// constant of each kernel, so the lanes are whole vectors, and the three
+/// quantities' chains of additions overlap instead of running one after
+/// another.
+#[multiversion::multiversion(targets = "simd")]
+fn energy_sums(weights: &[f64], lanes: usize, coefficients: [&[f64]; 3]) -> [[f64; MAX_LANES]; 3] {
+    match lanes {
+        8 => lane_sums::<8>(weights, coefficients),
+        16 => lane_sums::<16>(weights, coefficients),
+        24 => lane_sums::<24>(weights, coefficients),
+        _ => lane_sums::<MAX_LANES>(weights, coefficients),
+    }
+}
+
+#[inline(always)]
+fn lane_sums<const L: usize>(weights: &[f64], coefficients: [&[f64]; 3]) -> [[f64; MAX_LANES]; 3] {
+    let mut acc = [[0.0f64; L]; 3];
+    let terms = weights.len() / L;
+    let c = coefficients.map(|c| &c[..terms]);
+    for (a, w) in weights.chunks_exact(L).enumerate().skip(1) {
+        let w: &[f64; L] = w.try_into().expect("chunks of L");
+        for (acc, c) in acc.iter_mut().zip(&c) {
+            let c2 = c[a] * c[a];
+            for (s, w) in acc.iter_mut().zip(w) {
+                *s += w * c2;
+            }
+        }
+    }
+    acc.map(|lanes| {
+        let mut all = [0.0; MAX_LANES];
+        all[..L].copy_from_slice(&lanes);
+        all
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::stochastic::basis::Family;
 
     /// The lane sums equal, bit for bit, the sums a scalar loop over α
-    /// ascending takes, on bases with 2, 3 and 6 variables (7, 9 and 15
-    /// sums: one, two and two lanes of eight) and coefficients spanning
-    /// twelve orders of magnitude, some kept and some not.
+    /// ascending takes, on bases with 2, 3, 6 and 8 variables (7, 9, 15 and
+    /// 19 sums: one, two, two and three lanes of eight) and coefficients
+    /// spanning twelve orders of magnitude, some kept and some not.
     #[test]
     fn lane_sums_equal_the_scalar_sums_bit_for_bit() {
         for (dims, order, kind) in [
             (2, 3, BasisKind::Tensor),
             (3, 4, BasisKind::Total),
             (6, 2, BasisKind::Tensor),
+            (8, 1, BasisKind::Tensor),
         ] {
             let basis = Basis::new(vec![Family::Hermite; dims], order, kind);
             let recorded: Vec<usize> = (0..basis.len()).step_by(3).collect();
             let masks = TermMasks::new(&basis, &recorded);
-            let coefficient =
-                |a: usize| ((a * 7919) % 1013) as f64 / 1013.0 * 10f64.powi(-((a % 13) as i32));
-            let mut history = CoefficientHistory::default();
-            history.push(&masks, &recorded, coefficient);
-            let (mut energy, mut rest, mut top) = (0.0f64, 0.0f64, 0.0f64);
-            let mut first = vec![0.0f64; dims];
-            let mut total = vec![0.0f64; dims];
-            for a in 1..basis.len() {
-                let c2 = coefficient(a) * coefficient(a);
-                energy += c2;
-                if !masks.keep[a] {
-                    rest += c2;
+            // three quantities with different coefficients: each one's sums
+            // are its own
+            let coefficients: Vec<Vec<f64>> = (0..3)
+                .map(|q| {
+                    (0..basis.len())
+                        .map(|a| {
+                            ((a * 7919 + q * 311) % 1013) as f64 / 1013.0
+                                * 10f64.powi(-(((a + q) % 13) as i32))
+                        })
+                        .collect()
+                })
+                .collect();
+            let mut histories: [CoefficientHistory; 3] = Default::default();
+            let [h0, h1, h2] = &mut histories;
+            CoefficientHistory::push_step(
+                [h0, h1, h2],
+                &masks,
+                &recorded,
+                [&coefficients[0], &coefficients[1], &coefficients[2]],
+            );
+            for (history, c) in histories.iter().zip(&coefficients) {
+                let (mut energy, mut rest, mut top) = (0.0f64, 0.0f64, 0.0f64);
+                let mut first = vec![0.0f64; dims];
+                let mut total = vec![0.0f64; dims];
+                for (a, &ca) in c.iter().enumerate().skip(1) {
+                    let c2 = ca * ca;
+                    energy += c2;
+                    if !masks.keep[a] {
+                        rest += c2;
+                    }
+                    if masks.top[a] {
+                        top += c2;
+                    }
+                    if let Some(i) = masks.only[a] {
+                        first[i] += c2;
+                    }
+                    for &i in &masks.involves[a] {
+                        total[i] += c2;
+                    }
                 }
-                if masks.top[a] {
-                    top += c2;
-                }
-                if let Some(i) = masks.only[a] {
-                    first[i] += c2;
-                }
-                for &i in &masks.involves[a] {
-                    total[i] += c2;
-                }
+                assert_eq!(history.sd[0].to_bits(), energy.sqrt().to_bits());
+                assert_eq!(history.rest_energy[0].to_bits(), rest.to_bits());
+                assert_eq!(history.top_energy[0].to_bits(), top.to_bits());
+                assert!(rest > 0.0 && top > 0.0);
+                assert_eq!(history.first_energy, first);
+                assert_eq!(history.total_energy, total);
+                assert_eq!(history.mean, vec![c[0]]);
+                let kept: Vec<f64> = recorded.iter().map(|&a| c[a]).collect();
+                assert_eq!(history.recorded, kept);
             }
-            assert_eq!(history.sd[0].to_bits(), energy.sqrt().to_bits());
-            assert_eq!(history.rest_energy[0].to_bits(), rest.to_bits());
-            assert_eq!(history.top_energy[0].to_bits(), top.to_bits());
-            assert!(rest > 0.0 && top > 0.0);
-            assert_eq!(history.first_energy, first);
-            assert_eq!(history.total_energy, total);
-            assert_eq!(history.mean, vec![coefficient(0)]);
         }
     }
 }

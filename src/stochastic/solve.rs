@@ -190,12 +190,21 @@ pub fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
         solver: SolverStats::default(),
         solver_report: None,
     };
+    // each step's coefficients of the three quantities, term by term
+    let mut step_coefficients = [vec![0.0; p], vec![0.0; p], vec![0.0; p]];
     let mut record = |s: &crate::integrate::State<nalgebra::Dyn>| {
-        let rec = &out.recorded;
-        out.accel
-            .push(&masks, rec, |a| s.a[2 * a] - h_obs * s.a[2 * a + 1]);
-        out.x.push(&masks, rec, |a| s.u[2 * a]);
-        out.theta.push(&masks, rec, |a| s.u[2 * a + 1]);
+        let [accel, x, theta] = &mut step_coefficients;
+        for a in 0..p {
+            accel[a] = s.a[2 * a] - h_obs * s.a[2 * a + 1];
+            x[a] = s.u[2 * a];
+            theta[a] = s.u[2 * a + 1];
+        }
+        CoefficientHistory::push_step(
+            [&mut out.accel, &mut out.x, &mut out.theta],
+            &masks,
+            &out.recorded,
+            [accel, x, theta],
+        );
         out.mean_xdd.push(s.a[0]);
         out.mean_thetadd.push(s.a[1]);
     };
