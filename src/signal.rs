@@ -340,7 +340,7 @@ fn scan_lanes(scans: &mut [HalfCycleScan; FILTER_LANES], by_step: &[[f64; FILTER
                 break;
             }
             for s in 0..L {
-                run_peak[s] = run_peak[s].max(v[s].abs());
+                run_peak[s] = larger(run_peak[s], v[s].abs());
             }
             kept += 1;
         }
