@@ -260,6 +260,25 @@ pub fn collocate(
     collocate_reporting(model, vars, basis, force_x, moment, &|_| {})
 }
 
+/// The histories of acceleration, displacement and rotation from the
+/// coefficient arrays `coeff[q][step · terms + α]` (q = 0, 1, 2 for them).
+fn coefficient_histories(
+    coeff: &[Vec<f64>],
+    steps: usize,
+    masks: &TermMasks,
+    recorded: &[usize],
+) -> [CoefficientHistory; 3] {
+    let terms = masks.keep.len();
+    let mut histories: [CoefficientHistory; 3] =
+        std::array::from_fn(|_| CoefficientHistory::with_capacity(steps, recorded.len()));
+    for n in 0..steps {
+        let row = |q: usize| &coeff[q][n * terms..(n + 1) * terms];
+        let [accel, x, theta] = &mut histories;
+        CoefficientHistory::push_step([accel, x, theta], masks, recorded, [row(0), row(1), row(2)]);
+    }
+    histories
+}
+
 /// [`collocate`], reporting `(runs done, runs)` after each batch of nodes.
 pub fn collocate_reporting(
     model: &Model,
@@ -311,19 +330,7 @@ pub fn collocate_reporting(
     }
     let recorded = recorded_terms(basis);
     let masks = TermMasks::new(basis, &recorded);
-    let mut histories: [CoefficientHistory; 3] =
-        std::array::from_fn(|_| CoefficientHistory::with_capacity(steps, recorded.len()));
-    for n in 0..steps {
-        let row = |q: usize| &coeff[q][n * terms..(n + 1) * terms];
-        let [accel, x, theta] = &mut histories;
-        CoefficientHistory::push_step(
-            [accel, x, theta],
-            &masks,
-            &recorded,
-            [row(0), row(1), row(2)],
-        );
-    }
-    let [accel, x, theta] = histories;
+    let [accel, x, theta] = coefficient_histories(&coeff, steps, &masks, &recorded);
     let out = PceResponse {
         terms,
         accel,
