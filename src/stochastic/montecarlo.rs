@@ -126,15 +126,17 @@ impl Accumulator {
     }
 }
 
-// Compiled per SIMD level: eight steps at a time, each lane's values
-// gathered into one vector, so the per-step recurrences of consecutive
-// steps (independent of each other) run side by side. Lanes and steps are
-// indexed by position on purpose: the same index across arrays is what
-// the compiler vectorises.
+// Compiled per SIMD level: sixteen steps at a time, each car's values of
+// them gathered side by side, so the per-step recurrences of consecutive
+// steps (independent of each other) run as vectors. Each step's chain over
+// the cars is a subtract, a multiply and an add long; two vectors of steps
+// keep two chains in flight (52 → 23 ms for 10⁴ samples; four vectors are
+// slower again). Lanes and steps are indexed by position on purpose: the
+// same index across arrays is what the compiler vectorises.
 #[allow(clippy::needless_range_loop)]
 #[multiversion::multiversion(targets = "simd")]
 fn push_lanes(acc: &mut Accumulator, by_step: &[Lane], cars: usize) {
-    const W: usize = LANES;
+    const W: usize = 2 * LANES;
     let len = acc.mean.len().min(by_step.len());
     let blocks = len / W;
     for b in 0..blocks {
@@ -144,15 +146,20 @@ fn push_lanes(acc: &mut Accumulator, by_step: &[Lane], cars: usize) {
             .try_into()
             .expect("a whole block");
         let m2: &mut [f64; W] = (&mut acc.m2[at]).try_into().expect("a whole block");
-        for s in 0..cars {
+        // the block's statistics in registers, its values turned car by car
+        // (a car's eight steps side by side) before the recurrences
+        let (mut m, mut q) = (*mean, *m2);
+        let by_car: [[f64; W]; LANES] =
+            std::array::from_fn(|s| std::array::from_fn(|j| steps[j][s]));
+        for (s, v) in by_car.iter().enumerate().take(cars) {
             let inv_n = 1.0 / (acc.n + s + 1) as f64;
             for j in 0..W {
-                let v = steps[j][s];
-                let d = v - mean[j];
-                mean[j] += d * inv_n;
-                m2[j] += d * (v - mean[j]);
+                let d = v[j] - m[j];
+                m[j] += d * inv_n;
+                q[j] += d * (v[j] - m[j]);
             }
         }
+        (*mean, *m2) = (m, q);
     }
     for n in blocks * W..len {
         for s in 0..cars {
@@ -331,8 +338,8 @@ mod tests {
 
     #[test]
     fn lane_pushes_are_bit_identical_to_pushing_each_history() {
-        // 11 steps (a block of 8 and a remainder), two groups: 8 cars and 5
-        let steps = 11;
+        // 37 steps (two blocks of 16 and a remainder), two groups: 8 cars and 5
+        let steps = 37;
         let value = |car: usize, n: usize| ((car * 31 + n * 7) as f64 * 0.37).sin() * 1e-2;
         let group = |first: usize, cars: usize| -> Vec<Lane> {
             (0..steps)
