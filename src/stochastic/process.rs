@@ -59,11 +59,15 @@ impl NoiseGrid {
 
     /// Interval (index into the field) and weight λ of height y. The grid
     /// covers every height a shoe reaches (with a step of margin), so the
-    /// clamp only guards against rounding at its ends.
+    /// clamp only guards against rounding at its ends. (Always inlined: the
+    /// load kernel below needs it compiled with its SIMD level.)
+    #[inline(always)]
     pub fn locate(&self, y: f64) -> (usize, f64) {
         let u = y / self.grid;
         let j = u.floor();
-        let idx = (j as i64 - self.first).clamp(0, self.count as i64 - 2) as usize;
+        // the clamp as an unsigned minimum, which the compiler can carry
+        // into the bounds of `field[idx + 1]`
+        let idx = ((j as i64 - self.first).max(0) as usize).min(self.count - 2);
         (idx, u - j)
     }
 
@@ -83,6 +87,7 @@ impl NoiseGrid {
     }
 
     /// Interpolated field value at y (mm).
+    #[inline(always)]
     pub fn at(&self, field: &[f64], y: f64) -> f64 {
         let (j, l) = self.locate(y);
         (1.0 - l) * field[j] + l * field[j + 1]
@@ -92,19 +97,48 @@ impl NoiseGrid {
 /// Generalized load of the deterministic profile plus one noise realization.
 pub fn noisy_load(model: &Model, noise: &NoiseGrid, field: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let e = &model.excitation;
-    let mut fx = Vec::with_capacity(e.t.len());
-    let mut mt = Vec::with_capacity(e.t.len());
-    for n in 0..e.t.len() {
-        let (yu, yl) = (e.y_upper[n], e.y_lower[n]);
-        let du = e.d_upper_mm[n] + noise.at(field, yu);
-        let dl = e.d_lower_mm[n] + noise.at(field, yl);
+    let steps = e.t.len();
+    let mut fx = vec![0.0; steps];
+    let mut mt = vec![0.0; steps];
+    let profile = [
+        &e.y_upper[..steps],
+        &e.y_lower[..steps],
+        &e.d_upper_mm[..steps],
+        &e.d_lower_mm[..steps],
+    ];
+    noisy_load_into(model, noise, field, profile, &mut fx, &mut mt);
+    (fx, mt)
+}
+
+// Compiled per SIMD level: process mode builds 10⁴ such loads, and every
+// step's divisions, square roots and floors are independent of the
+// others'. (Without the level's features `floor` is a library call and the
+// loop stays scalar.) Vector division, square root and rounding are exact
+// to the same bits as the scalar ones.
+#[multiversion::multiversion(targets = "simd")]
+fn noisy_load_into(
+    model: &Model,
+    noise: &NoiseGrid,
+    field: &[f64],
+    [y_upper, y_lower, d_upper_mm, d_lower_mm]: [&[f64]; 4],
+    fx: &mut [f64],
+    mt: &mut [f64],
+) {
+    // every index below in range, checked once: the loop has no branch in it
+    assert!(noise.count >= 2 && field.len() >= noise.count);
+    let steps = fx.len();
+    let (mt, y_upper, y_lower) = (&mut mt[..steps], &y_upper[..steps], &y_lower[..steps]);
+    let (d_upper_mm, d_lower_mm) = (&d_upper_mm[..steps], &d_lower_mm[..steps]);
+    let field = &field[..noise.count];
+    for n in 0..steps {
+        let du = d_upper_mm[n] + noise.at(field, y_upper[n]);
+        let dl = d_lower_mm[n] + noise.at(field, y_lower[n]);
         let [a, b] = model
             .stations
             .generalized(model.law.force(du * 1e-3), model.law.force(dl * 1e-3));
-        fx.push(a);
-        mt.push(b);
+        fx[n] = a;
+        mt[n] = b;
     }
-    (fx, mt)
 }
 
 /// The chaos of the generalized load: its mean and, per step, the load of
@@ -385,6 +419,36 @@ mod tests {
         let s = Scenario::default().with_overrides(overrides).unwrap();
         s.validate().unwrap();
         Model::build(&s.validate().unwrap(), None).unwrap()
+    }
+
+    /// The load kernel (vectorised per SIMD level) gives, bit for bit, the
+    /// load of each step evaluated one at a time in plain code, and the
+    /// field interpolates to its own values at the grid points.
+    #[test]
+    fn noisy_load_equals_the_load_step_by_step() {
+        for law in ["nonlinear", "linear"] {
+            let m = model(&[&format!("shoe.model={law}")]);
+            let grid = NoiseGrid::of(&m);
+            let field = grid.sample(7, 3);
+            let (fx, mt) = noisy_load(&m, &grid, &field);
+            let e = &m.excitation;
+            assert_eq!((fx.len(), mt.len()), (e.t.len(), e.t.len()));
+            for n in 0..e.t.len() {
+                let du = e.d_upper_mm[n] + grid.at(&field, e.y_upper[n]);
+                let dl = e.d_lower_mm[n] + grid.at(&field, e.y_lower[n]);
+                let [a, b] = m
+                    .stations
+                    .generalized(m.law.force(du * 1e-3), m.law.force(dl * 1e-3));
+                assert_eq!(
+                    (fx[n].to_bits(), mt[n].to_bits()),
+                    (a.to_bits(), b.to_bits())
+                );
+            }
+            for k in 1..grid.count - 1 {
+                let y = (grid.first + k as i64) as f64 * grid.grid;
+                assert!((grid.at(&field, y) - field[k]).abs() <= 1e-12 * field[k].abs().max(1.0));
+            }
+        }
     }
 
     /// Feature tracking with folding into one covariance equals the sum of
