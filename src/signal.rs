@@ -245,8 +245,7 @@ fn feed_scan(scan: &mut HalfCycleScan, x: &[f64]) {
                 *m = larger(*m, v.abs());
             }
         }
-        let (_, m) = block_min_max(&run);
-        scan.peak = scan.peak.max(m);
+        scan.peak = scan.peak.max(block_max(&run));
         match stopped {
             Some(block) => scan_changing_block(scan, block),
             None => break,
@@ -315,7 +314,8 @@ pub fn half_cycle_peaks_lanes(by_step: &[[f64; FILTER_LANES]]) -> [Vec<f64>; FIL
     scans.map(|s| s.peaks)
 }
 
-// Lanes are indexed by position on purpose (see `filter_lanes`).
+// Lanes are indexed by position on purpose: the same index across arrays
+// is what the compiler vectorises.
 #[allow(clippy::needless_range_loop)]
 #[multiversion::multiversion(targets = "simd")]
 fn scan_lanes(scans: &mut [HalfCycleScan; FILTER_LANES], by_step: &[[f64; FILTER_LANES]]) {
@@ -361,34 +361,19 @@ fn scan_lanes(scans: &mut [HalfCycleScan; FILTER_LANES], by_step: &[[f64; FILTER
     }
 }
 
-/// Smallest and largest value of a block by halving trees (vectorises,
-/// unlike a fold).
+/// Largest value of a block of magnitudes (never NaN) by a halving tree
+/// (vectorises, unlike a fold).
 #[inline(always)]
-fn block_min_max(b: &[f64; LANES]) -> (f64, f64) {
-    let mut lo = [0.0f64; LANES / 2];
-    let mut hi = [0.0f64; LANES / 2];
-    for j in 0..LANES / 2 {
-        let (a, c) = (b[j], b[j + LANES / 2]);
-        lo[j] = if a < c { a } else { c };
-        hi[j] = if a > c { a } else { c };
-    }
-    let mut width = LANES / 2;
+fn block_max(b: &[f64; LANES]) -> f64 {
+    let mut hi = *b;
+    let mut width = LANES;
     while width > 1 {
         width /= 2;
         for j in 0..width {
-            lo[j] = if lo[j] < lo[j + width] {
-                lo[j]
-            } else {
-                lo[j + width]
-            };
-            hi[j] = if hi[j] > hi[j + width] {
-                hi[j]
-            } else {
-                hi[j + width]
-            };
+            hi[j] = larger(hi[j], hi[j + width]);
         }
     }
-    (lo[0], hi[0])
+    hi[0]
 }
 
 /// Peak-to-peak figures from the peaks of consecutive complete half-cycles.

@@ -192,10 +192,11 @@ fn group_histories(
     let mut out = LaneGroup {
         cars: group.len(),
         accel: spare_buffer(steps),
-        filtered: if sections.is_empty() {
-            Vec::new()
-        } else {
+        // other cascades than the Wd filter's get a buffer of their own below
+        filtered: if sections.len() == 3 {
             spare_buffer(steps)
+        } else {
+            Vec::new()
         },
     };
     let map = (&t, &l, h_obs, steps);

@@ -147,7 +147,7 @@ fn push_lanes(acc: &mut Accumulator, by_step: &[Lane], cars: usize) {
             .expect("a whole block");
         let m2: &mut [f64; W] = (&mut acc.m2[at]).try_into().expect("a whole block");
         // the block's statistics in registers, its values turned car by car
-        // (a car's eight steps side by side) before the recurrences
+        // (a car's sixteen steps side by side) before the recurrences
         let (mut m, mut q) = (*mean, *m2);
         let by_car: [[f64; W]; LANES] =
             std::array::from_fn(|s| std::array::from_fn(|j| steps[j][s]));

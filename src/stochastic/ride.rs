@@ -76,6 +76,15 @@ impl RideFigures {
             a95_pkpk_unweighted: unweighted.a95,
         }
     }
+
+    /// The figures from the half-cycle peaks of the weighted and unweighted
+    /// signals (`values` is scratch), or `None` with fewer than two
+    /// complete half-cycles in either.
+    fn of_peaks(weighted: &[f64], unweighted: &[f64], values: &mut Vec<f64>) -> Option<Self> {
+        let w = peak_to_peak_of_peaks(weighted, values)?;
+        let u = peak_to_peak_of_peaks(unweighted, values)?;
+        Some(Self::of(&w, &u))
+    }
 }
 
 /// Where a distribution of ride figures came from.
@@ -252,11 +261,9 @@ impl RideContext {
         for g in groups {
             let weighted = half_cycle_peaks_lanes(self.slice(&g.filtered));
             let raw = half_cycle_peaks_lanes(self.slice(&g.accel));
-            out.extend((0..g.cars).map(|s| {
-                let w = peak_to_peak_of_peaks(&weighted[s], &mut values)?;
-                let u = peak_to_peak_of_peaks(&raw[s], &mut values)?;
-                Some(RideFigures::of(&w, &u))
-            }));
+            out.extend(
+                (0..g.cars).map(|s| RideFigures::of_peaks(&weighted[s], &raw[s], &mut values)),
+            );
         }
         out
     }
@@ -446,11 +453,7 @@ impl<'a> Surrogate<'a> {
                 let mut values = Vec::new();
                 raw.iter()
                     .zip(&weighted)
-                    .map(|(u, w)| {
-                        let w = peak_to_peak_of_peaks(&w.peaks, &mut values)?;
-                        let u = peak_to_peak_of_peaks(&u.peaks, &mut values)?;
-                        Some(RideFigures::of(&w, &u))
-                    })
+                    .map(|(u, w)| RideFigures::of_peaks(&w.peaks, &u.peaks, &mut values))
                     .collect::<Vec<_>>()
             })
             .collect()
