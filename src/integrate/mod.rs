@@ -313,30 +313,22 @@ where
         let c = self.coef;
         match self.scheme {
             Scheme::Wilson { theta } => {
-                // R̂ = R_t + θ(R_{t+dt} − R_t) + M(a0 u + a2 v + 2a) + C(a1 u + 2v + a3 a)
-                self.rhs.copy_from(r_now);
-                self.rhs.axpy(theta, r_next, 1.0 - theta);
-                self.work.copy_from(&s.u);
-                self.work.axpy(c[2], &s.v, c[0]);
-                self.work.axpy(2.0, &s.a, 1.0);
+                // R̂ = R_t + θ(R_{t+dt} − R_t) + M(a0 u + a2 v + 2a) + C(a1 u + 2v + a3 a),
+                // each vector phase one pass (vector.rs: the same arithmetic
+                // as the axpy sequence it replaces)
+                let (u, v, a) = (s.u.as_slice(), s.v.as_slice(), s.a.as_slice());
+                let operands = [r_now.as_slice(), r_next.as_slice(), u, v, a];
+                let (rhs, work) = (self.rhs.as_mut_slice(), self.work.as_mut_slice());
+                vector::wilson_load(rhs, work, operands, theta, c[0], c[2]);
                 self.system.mul_m(1.0, &self.work, &mut self.rhs);
-                self.work.copy_from(&s.u);
-                self.work.axpy(2.0, &s.v, c[1]);
-                self.work.axpy(c[3], &s.a, 1.0);
+                vector::wilson_damping(self.work.as_mut_slice(), [u, v, a], c[1], c[3]);
                 self.system.mul_c(1.0, &self.work, &mut self.rhs);
                 self.system.solve_effective(&mut self.rhs);
-                // rhs = u(t + θdt); a_new = a4(u_θ − u) + a5 v + a6 a
-                self.rhs.axpy(-1.0, &s.u, 1.0);
-                self.work.copy_from(&s.a);
-                self.work.axpy(c[4], &self.rhs, c[6]);
-                self.work.axpy(c[5], &s.v, 1.0);
+                // rhs = u(t + θdt); a_new = a4(u_θ − u) + a5 v + a6 a;
                 // u += dt v + a8 (a_new + 2a); v += a7 (a_new + a)
-                s.u.axpy(self.dt, &s.v, 1.0);
-                s.u.axpy(c[8], &self.work, 1.0);
-                s.u.axpy(2.0 * c[8], &s.a, 1.0);
-                s.v.axpy(c[7], &self.work, 1.0);
-                s.v.axpy(c[7], &s.a, 1.0);
-                s.a.copy_from(&self.work);
+                let state = [s.u.as_mut_slice(), s.v.as_mut_slice(), s.a.as_mut_slice()];
+                let (rhs, work) = (self.rhs.as_mut_slice(), self.work.as_mut_slice());
+                vector::wilson_update(rhs, work, state, self.dt, &c);
             }
             Scheme::Newmark { gamma, .. } => {
                 // R̂ = R_{t+dt} + M(c0 u + c2 v + c3 a) + C(c1 u + c4 v + c5 a)
@@ -417,3 +409,4 @@ where
 
 #[cfg(test)]
 mod tests;
+pub(crate) mod vector;

@@ -283,3 +283,71 @@ fn transition_map_reproduces_the_step() {
         );
     }
 }
+
+/// The Wilson-θ step as a sequence of nalgebra calls, as it was written
+/// before its vector phases were fused (vector.rs).
+fn wilson_by_nalgebra(
+    it: &mut Integrator<nalgebra::Dyn>,
+    s: &mut State<nalgebra::Dyn>,
+    r_now: &nalgebra::DVector<f64>,
+    r_next: &nalgebra::DVector<f64>,
+    theta: f64,
+) {
+    let c = it.coef;
+    it.rhs.copy_from(r_now);
+    it.rhs.axpy(theta, r_next, 1.0 - theta);
+    it.work.copy_from(&s.u);
+    it.work.axpy(c[2], &s.v, c[0]);
+    it.work.axpy(2.0, &s.a, 1.0);
+    it.system.mul_m(1.0, &it.work, &mut it.rhs);
+    it.work.copy_from(&s.u);
+    it.work.axpy(2.0, &s.v, c[1]);
+    it.work.axpy(c[3], &s.a, 1.0);
+    it.system.mul_c(1.0, &it.work, &mut it.rhs);
+    it.system.solve_effective(&mut it.rhs);
+    it.rhs.axpy(-1.0, &s.u, 1.0);
+    it.work.copy_from(&s.a);
+    it.work.axpy(c[4], &it.rhs, c[6]);
+    it.work.axpy(c[5], &s.v, 1.0);
+    s.u.axpy(it.dt, &s.v, 1.0);
+    s.u.axpy(c[8], &it.work, 1.0);
+    s.u.axpy(2.0 * c[8], &s.a, 1.0);
+    s.v.axpy(c[7], &it.work, 1.0);
+    s.v.axpy(c[7], &s.a, 1.0);
+    s.a.copy_from(&it.work);
+}
+
+/// The fused Wilson-θ step is the nalgebra sequence bit for bit: 11 DOF
+/// (a remainder past the vector width), 200 steps of a changing load, at
+/// θ = 1.4 and at θ = 3, where a6 = 1 − 3/θ is zero and axpy takes its
+/// `b = 0` branch.
+#[test]
+fn fused_wilson_step_equals_the_nalgebra_sequence_bit_for_bit() {
+    use nalgebra::{DMatrix, DVector};
+    let n = 11;
+    let m = DMatrix::from_fn(n, n, |i, j| if i == j { 2.0 + i as f64 } else { 0.0 });
+    let k = DMatrix::from_fn(n, n, |i, j| match i.abs_diff(j) {
+        0 => 400.0 + 10.0 * i as f64,
+        1 => -150.0,
+        _ => 0.0,
+    });
+    let c = 0.01 * &k + 0.3 * &m;
+    for theta in [1.4, 3.0] {
+        let scheme = Scheme::Wilson { theta };
+        let mut fused = Integrator::new(m.clone(), c.clone(), k.clone(), 1e-3, scheme).unwrap();
+        let mut reference = Integrator::new(m.clone(), c.clone(), k.clone(), 1e-3, scheme).unwrap();
+        let load = |t: usize| DVector::from_fn(n, |i, _| ((t * 7 + i * 3) as f64 * 0.37).sin());
+        let mut s1 = fused.rest(&load(0));
+        let mut s2 = reference.rest(&load(0));
+        for t in 1..200 {
+            fused.step(&mut s1, &load(t - 1), &load(t));
+            wilson_by_nalgebra(&mut reference, &mut s2, &load(t - 1), &load(t), theta);
+            assert_eq!(
+                (&s1.u, &s1.v, &s1.a),
+                (&s2.u, &s2.v, &s2.a),
+                "θ {theta}, step {t}"
+            );
+        }
+        assert!(s1.u.amax() > 0.0);
+    }
+}

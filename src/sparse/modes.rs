@@ -5,7 +5,12 @@
 //! matrix along one mode at a time, so it reads the vectors and a few
 //! (radix × radix) tables instead of the expanded pattern.
 
+mod kernels;
+
 use super::block::TensorFactors;
+use kernels::{
+    TAIL_RADICES, WideBlock, along_mode, mix_along, mix_last, mix_pairs, mix_tail, widen,
+};
 use nalgebra::{DVector, Matrix2};
 use std::sync::Mutex;
 
@@ -26,6 +31,9 @@ struct Mixing {
     /// Along the last mode, W as a dense (2n × 2n) matrix by columns: its
     /// segments of 2n doubles are contiguous and too short for `rows`.
     last: Option<Vec<f64>>,
+    /// `rows` in lane layout for `mix_along` (alpha = 1, the products'
+    /// usual scale, so that most products build nothing).
+    wide: Vec<Vec<WideBlock>>,
 }
 
 /// A trie node compiled for products. Its input is the operand with the
@@ -38,6 +46,9 @@ struct Node {
     /// The node's own block when there is no mixing to fold it into.
     block: Option<[f64; 4]>,
     mixings: Vec<Mixing>,
+    /// `i` when mixings `i` and `i + 1` run along the last two modes and
+    /// are applied in one pass ([`mix_tail`]).
+    tail: Option<usize>,
     deeper: Vec<(usize, usize, Node)>,
 }
 
@@ -131,11 +142,39 @@ impl ModeOperator {
         if let Some(b) = node.block {
             mix_pairs(out, input, b.map(|v| alpha * v));
         }
-        for m in &node.mixings {
+        let mut i = 0;
+        while i < node.mixings.len() {
+            if node.tail == Some(i) {
+                let (first, second) = (&node.mixings[i], &node.mixings[i + 1]);
+                let last_first = first.last.is_some();
+                let (last, along) = if last_first {
+                    (first, second)
+                } else {
+                    (second, first)
+                };
+                let columns = last
+                    .last
+                    .as_deref()
+                    .expect("one of the pair is the last mode");
+                mix_tail(
+                    columns,
+                    &along.rows,
+                    last_first,
+                    alpha,
+                    self.radix,
+                    input,
+                    out,
+                );
+                i += 2;
+                continue;
+            }
+            let m = &node.mixings[i];
             match &m.last {
                 Some(columns) => mix_last(columns, alpha, 2 * self.radix, input, out),
-                None => mix_along(&m.rows, alpha, self.inner(m.mode), input, out),
+                None if alpha == 1.0 => mix_along(&m.wide, self.inner(m.mode), input, out),
+                None => mix_along(&widen(&m.rows, alpha), self.inner(m.mode), input, out),
             }
+            i += 1;
         }
         if node.deeper.is_empty() {
             return;
@@ -172,6 +211,7 @@ fn compile(node: PathNode, rows: &[Vec<Vec<(usize, f64)>>], n: usize, modes: usi
                     mode,
                     rows: vec![Vec::new(); n],
                     last: None,
+                    wide: Vec::new(),
                 });
                 mixings.len() - 1
             }
@@ -192,11 +232,21 @@ fn compile(node: PathNode, rows: &[Vec<Vec<(usize, f64)>>], n: usize, modes: usi
     for m in &mut mixings {
         if m.mode + 1 == modes {
             m.last = Some(dense_columns(&m.rows));
+        } else {
+            m.wide = widen(&m.rows, 1.0);
         }
     }
+    let tail = (TAIL_RADICES.contains(&n) && modes >= 2)
+        .then(|| {
+            mixings
+                .windows(2)
+                .position(|w| w[0].mode.min(w[1].mode) + 2 == modes && w[0].mode != w[1].mode)
+        })
+        .flatten();
     Node {
         block,
         mixings,
+        tail,
         deeper,
     }
 }
@@ -214,50 +264,6 @@ fn dense_columns(rows: &[Vec<(usize, [f64; 4])>]) -> Vec<f64> {
         }
     }
     out
-}
-
-/// `out += alpha·(I ⊗ W)·u` along the last mode: each segment of `m`
-/// doubles plus a dense (m × m) matrix, column by column (the segment
-/// length fixed at compile time for the common radices, so each column
-/// is a few full vector operations).
-fn mix_last(columns: &[f64], alpha: f64, m: usize, u: &[f64], out: &mut [f64]) {
-    match m {
-        4 => mix_last_fixed::<4>(columns, alpha, u, out),
-        6 => mix_last_fixed::<6>(columns, alpha, u, out),
-        8 => mix_last_fixed::<8>(columns, alpha, u, out),
-        10 => mix_last_fixed::<10>(columns, alpha, u, out),
-        12 => mix_last_fixed::<12>(columns, alpha, u, out),
-        _ => mix_last_any(columns, alpha, m, u, out),
-    }
-}
-
-#[multiversion::multiversion(targets = "simd")]
-fn mix_last_fixed<const M: usize>(columns: &[f64], alpha: f64, u: &[f64], out: &mut [f64]) {
-    let columns: Vec<[f64; M]> = columns
-        .chunks_exact(M)
-        .map(|c| std::array::from_fn(|r| alpha * c[r]))
-        .collect();
-    for (src, dst) in u.chunks_exact(M).zip(out.chunks_exact_mut(M)) {
-        let mut acc: [f64; M] = dst.try_into().expect("chunks of M");
-        for (column, &s) in columns.iter().zip(src) {
-            for r in 0..M {
-                acc[r] += column[r] * s;
-            }
-        }
-        dst.copy_from_slice(&acc);
-    }
-}
-
-#[multiversion::multiversion(targets = "simd")]
-fn mix_last_any(columns: &[f64], alpha: f64, m: usize, u: &[f64], out: &mut [f64]) {
-    for (src, dst) in u.chunks_exact(m).zip(out.chunks_exact_mut(m)) {
-        for (column, &s) in columns.chunks_exact(m).zip(src) {
-            let s = alpha * s;
-            for (d, c) in dst.iter_mut().zip(column) {
-                *d += c * s;
-            }
-        }
-    }
 }
 
 fn add_to(row: &mut Vec<(usize, [f64; 4])>, b: usize, scale: f64, block: &[f64; 4]) {
@@ -278,118 +284,6 @@ fn depth(node: &Node) -> usize {
         .map(|(_, _, c)| 1 + depth(c))
         .max()
         .unwrap_or(0)
-}
-
-/// `out[k] += W·u[k]` for every 2-vector k (vectorised eight doubles at a
-/// time: the diagonal of W times u, its off-diagonal times u pair-swapped).
-#[inline(always)]
-fn mix_pairs(out: &mut [f64], u: &[f64], w: [f64; 4]) {
-    let diagonal = [w[0], w[3]];
-    let off = [w[1], w[2]];
-    let mut o8 = out.chunks_exact_mut(8);
-    let mut u8 = u.chunks_exact(8);
-    for (o, u) in (&mut o8).zip(&mut u8) {
-        for j in 0..8 {
-            o[j] += diagonal[j & 1] * u[j] + off[j & 1] * u[j ^ 1];
-        }
-    }
-    for (o, u) in o8
-        .into_remainder()
-        .chunks_exact_mut(2)
-        .zip(u8.remainder().chunks_exact(2))
-    {
-        o[0] += w[0] * u[0] + w[1] * u[1];
-        o[1] += w[2] * u[0] + w[3] * u[1];
-    }
-}
-
-/// A block of a mixing row: column, diagonal and off-diagonal in 8 lanes.
-type WideBlock = (usize, [f64; 8], [f64; 8]);
-
-/// `out += alpha·(I ⊗ W ⊗ I)·u`, W of 2×2 blocks along the mode whose
-/// indices are `inner` doubles apart: each eight-double chunk of an output
-/// row is summed over the row's blocks in registers and added once; a tail
-/// shorter than eight (radices whose powers are not multiples of four) pair
-/// by pair.
-#[multiversion::multiversion(targets = "simd")]
-fn mix_along(
-    rows: &[Vec<(usize, [f64; 4])>],
-    alpha: f64,
-    inner: usize,
-    u: &[f64],
-    out: &mut [f64],
-) {
-    let n = rows.len();
-    let full = inner / 8 * 8;
-    // each block as its diagonal and off-diagonal spread over 8 lanes
-    let wide: Vec<Vec<WideBlock>> = rows
-        .iter()
-        .map(|row| {
-            row.iter()
-                .map(|&(b, w)| {
-                    let w = w.map(|v| alpha * v);
-                    let diagonal = std::array::from_fn(|j| if j % 2 == 0 { w[0] } else { w[3] });
-                    let off = std::array::from_fn(|j| if j % 2 == 0 { w[1] } else { w[2] });
-                    (b, diagonal, off)
-                })
-                .collect()
-        })
-        .collect();
-    for (src, dst) in u
-        .chunks_exact(n * inner)
-        .zip(out.chunks_exact_mut(n * inner))
-    {
-        for (a, row) in wide.iter().enumerate() {
-            let d = &mut dst[a * inner..(a + 1) * inner];
-            for (c, o) in d[..full].chunks_exact_mut(8).enumerate() {
-                let mut acc: [f64; 8] = o.try_into().expect("chunks of 8");
-                for (b, diagonal, off) in row {
-                    let at = b * inner + 8 * c;
-                    let x: &[f64; 8] = src[at..at + 8].try_into().expect("8 doubles");
-                    for j in 0..8 {
-                        acc[j] += diagonal[j] * x[j] + off[j] * x[j ^ 1];
-                    }
-                }
-                o.copy_from_slice(&acc);
-            }
-            for (b, diagonal, off) in row.iter().filter(|_| full < inner) {
-                let w = [diagonal[0], off[0], off[1], diagonal[1]];
-                let x = &src[b * inner + full..(b + 1) * inner];
-                for (o, x) in d[full..].chunks_exact_mut(2).zip(x.chunks_exact(2)) {
-                    o[0] += w[0] * x[0] + w[1] * x[1];
-                    o[1] += w[2] * x[0] + w[3] * x[1];
-                }
-            }
-        }
-    }
-}
-
-/// `output = (I ⊗ T ⊗ I)·input` with T along the mode whose indices are
-/// `inner` doubles apart.
-#[multiversion::multiversion(targets = "simd")]
-fn along_mode(t: &[Vec<(usize, f64)>], inner: usize, input: &[f64], output: &mut [f64]) {
-    let n = t.len();
-    for (src, dst) in input
-        .chunks_exact(n * inner)
-        .zip(output.chunks_exact_mut(n * inner))
-    {
-        for (a, row) in t.iter().enumerate() {
-            let d = &mut dst[a * inner..(a + 1) * inner];
-            match row.split_first() {
-                None => d.fill(0.0),
-                Some((&(b, g), rest)) => {
-                    for (d, s) in d.iter_mut().zip(&src[b * inner..(b + 1) * inner]) {
-                        *d = g * s;
-                    }
-                    for &(b, g) in rest {
-                        for (d, s) in d.iter_mut().zip(&src[b * inner..(b + 1) * inner]) {
-                            *d += g * s;
-                        }
-                    }
-                }
-            }
-        }
-    }
 }
 
 #[cfg(test)]
@@ -476,6 +370,70 @@ mod tests {
             "radix {radix}, {modes} modes: {}",
             (got - expected).amax()
         );
+    }
+
+    impl Node {
+        fn without_tails(mut self) -> Self {
+            self.tail = None;
+            self.deeper = self
+                .deeper
+                .into_iter()
+                .map(|(m, t, c)| (m, t, c.without_tails()))
+                .collect();
+            self
+        }
+    }
+
+    /// The fused pass over the last two modes adds exactly what the two
+    /// separate passes add, bit for bit: radices 2 to 6 (every fixed
+    /// segment length), both orders of the pair, at the root and below a
+    /// factor along mode 0, with a node block folded into the pair's first
+    /// mixing, and for alpha = 1 (the cached lane layout) and 0.7.
+    #[test]
+    fn fused_last_two_modes_equal_the_separate_passes_bit_for_bit() {
+        for radix in 2..=6 {
+            let nn = radix * radix;
+            let t =
+                |s: f64| -> Vec<f64> { (0..nn).map(|i| s * (1.0 + (i * 7 % 5) as f64)).collect() };
+            let factors = TensorFactors {
+                radix,
+                modes: 3,
+                tables: vec![t(0.3), t(-0.7)],
+                patterns: vec![
+                    vec![],
+                    vec![(2, 0)],
+                    vec![(1, 1)],
+                    vec![(0, 0), (1, 0)],
+                    vec![(0, 0), (2, 1)],
+                ],
+            };
+            let terms = vec![
+                (0, Matrix2::new(2.0, 0.1, -0.3, 3.0)),
+                (1, Matrix2::new(0.5, -0.2, 0.6, 0.4)),
+                (2, Matrix2::new(-1.0, 0.3, 0.8, 0.7)),
+                (3, Matrix2::new(0.2, 0.0, 0.5, -0.6)),
+                (4, Matrix2::new(0.9, 0.4, -0.7, 0.1)),
+            ];
+            // the pair in both orders: last mode first, then second to last
+            for order in [terms.clone(), terms.iter().rev().cloned().collect()] {
+                let fused = ModeOperator::new(&factors, &order);
+                assert!(
+                    fused.root.tail.is_some(),
+                    "radix {radix}: fused at the root"
+                );
+                let n = 2 * radix.pow(3);
+                let x = DVector::from_fn(n, |i, _| ((i * 37) % 23) as f64 / 23.0 - 0.4);
+                let mut separate = ModeOperator::new(&factors, &order);
+                separate.root = std::mem::take(&mut separate.root).without_tails();
+                for alpha in [1.0, 0.7] {
+                    let mut a = DVector::from_element(n, 0.5);
+                    let mut b = a.clone();
+                    fused.apply(alpha, &x, &mut a);
+                    separate.apply(alpha, &x, &mut b);
+                    assert_eq!(a, b, "radix {radix}, alpha {alpha}");
+                }
+            }
+        }
     }
 
     #[test]

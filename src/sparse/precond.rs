@@ -40,7 +40,7 @@ impl Preconditioner {
                 }
             }
             Preconditioner::MassByModes { inverse, scale } => {
-                z.fill(0.0);
+                z.as_mut_slice().fill(0.0);
                 inverse.apply(*scale, r, z);
             }
             Preconditioner::MassGroups { groups, scale } => {

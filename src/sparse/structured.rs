@@ -6,7 +6,7 @@
 use super::block::{BlockCsr, KroneckerSystem};
 use super::modes::ModeOperator;
 use super::precond::Preconditioner;
-use crate::integrate::{Operators, SolverStats};
+use crate::integrate::{Operators, SolverStats, vector};
 use nalgebra::{DMatrix, DVector, Matrix2};
 use std::collections::BTreeMap;
 
@@ -163,10 +163,10 @@ impl Structured {
     ) -> PcgOutcome {
         let [r, z, p, ap] = work;
         let precondition = |r: &DVector<f64>, z: &mut DVector<f64>| precond.apply(r, z);
-        r.copy_from(b);
+        r.as_mut_slice().copy_from_slice(b.as_slice());
         a.product(-1.0, x, r);
-        let b_norm = b.norm().max(f64::MIN_POSITIVE);
-        let mut residual = r.norm() / b_norm;
+        let b_norm = vector::norm(b.as_slice()).max(f64::MIN_POSITIVE);
+        let mut residual = vector::norm(r.as_slice()) / b_norm;
         if residual <= tolerance {
             return PcgOutcome {
                 iterations: 0,
@@ -175,15 +175,14 @@ impl Structured {
             };
         }
         precondition(r, z);
-        p.copy_from(z);
-        let mut rz = r.dot(z);
+        p.as_mut_slice().copy_from_slice(z.as_slice());
+        let mut rz = vector::dot(r.as_slice(), z.as_slice());
         for it in 1..=limit {
-            ap.fill(0.0);
+            ap.as_mut_slice().fill(0.0);
             a.product(1.0, p, ap);
-            let step = rz / p.dot(ap);
-            x.axpy(step, p, 1.0);
-            r.axpy(-step, ap, 1.0);
-            residual = r.norm() / b_norm;
+            let step = rz / vector::dot(p.as_slice(), ap.as_slice());
+            let (xs, rs) = (x.as_mut_slice(), r.as_mut_slice());
+            residual = vector::step_and_norm(xs, rs, step, p.as_slice(), ap.as_slice()) / b_norm;
             if residual <= tolerance {
                 return PcgOutcome {
                     iterations: it,
@@ -192,8 +191,8 @@ impl Structured {
                 };
             }
             precondition(r, z);
-            let rz_next = r.dot(z);
-            p.axpy(1.0, z, rz_next / rz);
+            let rz_next = vector::dot(r.as_slice(), z.as_slice());
+            vector::axpy_into(p.as_mut_slice(), 1.0, z.as_slice(), rz_next / rz);
             rz = rz_next;
         }
         PcgOutcome {
@@ -332,9 +331,9 @@ impl Operators<nalgebra::Dyn> for Structured {
         let limit = self.limit(b.len());
         let [older, last] = &mut self.previous;
         // guess = 2·last − older (just `last` for the first solves)
-        self.guess.copy_from(last);
+        self.guess.as_mut_slice().copy_from_slice(last.as_slice());
         if self.stats.solves >= 2 {
-            self.guess.axpy(-1.0, older, 2.0);
+            vector::axpy_into(self.guess.as_mut_slice(), -1.0, older.as_slice(), 2.0);
         }
         let outcome = Self::pcg(
             a,
@@ -360,9 +359,9 @@ impl Operators<nalgebra::Dyn> for Structured {
                 outcome.residual, self.tolerance
             ));
         }
-        b.copy_from(&self.guess);
+        b.as_mut_slice().copy_from_slice(self.guess.as_slice());
         std::mem::swap(older, last);
-        last.copy_from(&self.guess);
+        last.as_mut_slice().copy_from_slice(self.guess.as_slice());
     }
     fn solve_mass(&self, b: &mut DVector<f64>) {
         let mut x = DVector::zeros(b.len());

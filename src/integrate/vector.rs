@@ -1,0 +1,194 @@
+//! Vector kernels of the time step and of conjugate gradients on slices,
+//! compiled per SIMD level: each computes what the sequence of nalgebra
+//! calls it replaces computes, element by element in the same order (and
+//! reductions with nalgebra's eight partial sums), so results are bit for
+//! bit those calls' — in one pass over memory instead of several, and at
+//! the machine's vector width instead of the baseline's two lanes.
+
+/// `b·y + a·x` as nalgebra's `axpy` forms it: `a·x` alone when `b` is zero
+/// (`y` is then not read).
+#[inline(always)]
+fn axpy(a: f64, x: f64, b: f64, y: f64) -> f64 {
+    if b == 0.0 { a * x } else { a * x + b * y }
+}
+
+/// Wilson-θ's step before the mass product: `rhs = θ·r_next + (1 − θ)·r_now`
+/// and `work = 2a + (c2·v + c0·u)`.
+#[multiversion::multiversion(targets = "simd")]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn wilson_load(
+    rhs: &mut [f64],
+    work: &mut [f64],
+    [r_now, r_next, u, v, a]: [&[f64]; 5],
+    theta: f64,
+    c0: f64,
+    c2: f64,
+) {
+    for i in 0..rhs.len().min(work.len()) {
+        rhs[i] = axpy(theta, r_next[i], 1.0 - theta, r_now[i]);
+        work[i] = axpy(2.0, a[i], 1.0, axpy(c2, v[i], c0, u[i]));
+    }
+}
+
+/// Wilson-θ's operand of the damping product: `work = c3·a + (2v + c1·u)`.
+#[multiversion::multiversion(targets = "simd")]
+pub(crate) fn wilson_damping(work: &mut [f64], [u, v, a]: [&[f64]; 3], c1: f64, c3: f64) {
+    for i in 0..work.len() {
+        work[i] = axpy(c3, a[i], 1.0, axpy(2.0, v[i], c1, u[i]));
+    }
+}
+
+/// Wilson-θ's update from `u_θ` (in `rhs`, left as `u_θ − u`): the new
+/// acceleration `a4(u_θ − u) + a5·v + a6·a` (into `work` and `a`), then
+/// `u += dt·v + a8(a_new + 2a)` and `v += a7(a_new + a)`, each term added
+/// in the order the scheme writes it.
+#[multiversion::multiversion(targets = "simd")]
+pub(crate) fn wilson_update(
+    rhs: &mut [f64],
+    work: &mut [f64],
+    [u, v, a]: [&mut [f64]; 3],
+    dt: f64,
+    c: &[f64; 9],
+) {
+    let twice_c8 = 2.0 * c[8];
+    for i in 0..rhs.len() {
+        rhs[i] = axpy(-1.0, u[i], 1.0, rhs[i]);
+        let a_new = axpy(c[5], v[i], 1.0, axpy(c[4], rhs[i], c[6], a[i]));
+        work[i] = a_new;
+        let mut ui = axpy(dt, v[i], 1.0, u[i]);
+        ui = axpy(c[8], a_new, 1.0, ui);
+        u[i] = axpy(twice_c8, a[i], 1.0, ui);
+        v[i] = axpy(c[7], a[i], 1.0, axpy(c[7], a_new, 1.0, v[i]));
+        a[i] = a_new;
+    }
+}
+
+/// `x·y` summed as nalgebra's `dot` sums a dynamic vector: eight partial
+/// sums over the chunks of eight, folded `(0 + 4) + (1 + 5) + …`, then the
+/// remainder one by one.
+#[inline(always)]
+fn dot_inline(x: &[f64], y: &[f64]) -> f64 {
+    let mut acc = [0.0; 8];
+    let (xc, yc) = (x.chunks_exact(8), y.chunks_exact(8));
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (x, y) in xc.zip(yc) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    fold(acc, xr, yr)
+}
+
+/// nalgebra's fold of the eight partial sums and the remainder.
+#[inline(always)]
+fn fold(acc: [f64; 8], xr: &[f64], yr: &[f64]) -> f64 {
+    let mut res = 0.0;
+    res += acc[0] + acc[4];
+    res += acc[1] + acc[5];
+    res += acc[2] + acc[6];
+    res += acc[3] + acc[7];
+    for (x, y) in xr.iter().zip(yr) {
+        res += x * y;
+    }
+    res
+}
+
+/// [`dot_inline`] at the machine's vector width.
+#[multiversion::multiversion(targets = "simd")]
+pub(crate) fn dot(x: &[f64], y: &[f64]) -> f64 {
+    dot_inline(x, y)
+}
+
+/// The Euclidean norm as nalgebra's `norm` forms it (`√(0 + x·x)`).
+pub(crate) fn norm(x: &[f64]) -> f64 {
+    (0.0 + dot(x, x)).sqrt()
+}
+
+/// `y = a·x + b·y`, nalgebra's `axpy`.
+#[multiversion::multiversion(targets = "simd")]
+pub(crate) fn axpy_into(y: &mut [f64], a: f64, x: &[f64], b: f64) {
+    for (y, x) in y.iter_mut().zip(x) {
+        *y = axpy(a, *x, b, *y);
+    }
+}
+
+/// One conjugate-gradient update: `x += step·p`, `r −= step·ap`, and
+/// `|r|` of the updated `r` summed in the same pass.
+#[multiversion::multiversion(targets = "simd")]
+pub(crate) fn step_and_norm(x: &mut [f64], r: &mut [f64], step: f64, p: &[f64], ap: &[f64]) -> f64 {
+    let n = x.len().min(r.len()).min(p.len()).min(ap.len());
+    let full = n / 8 * 8;
+    let mut acc = [0.0; 8];
+    let chunks = x[..full]
+        .chunks_exact_mut(8)
+        .zip(r[..full].chunks_exact_mut(8))
+        .zip(p.chunks_exact(8).zip(ap.chunks_exact(8)));
+    for ((x, r), (p, ap)) in chunks {
+        for k in 0..8 {
+            x[k] = axpy(step, p[k], 1.0, x[k]);
+            r[k] = axpy(-step, ap[k], 1.0, r[k]);
+            acc[k] += r[k] * r[k];
+        }
+    }
+    for i in full..n {
+        x[i] = axpy(step, p[i], 1.0, x[i]);
+        r[i] = axpy(-step, ap[i], 1.0, r[i]);
+    }
+    (0.0 + fold(acc, &r[full..n], &r[full..n])).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DVector;
+
+    /// Values of mixed signs and magnitudes, with a zero, so that the order
+    /// of additions shows in the last bits.
+    fn values(n: usize, seed: u64) -> Vec<f64> {
+        (0..n as u64)
+            .map(|i| {
+                let h = (i + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ seed;
+                if i == 3 {
+                    0.0
+                } else {
+                    ((h >> 11) as f64 / (1u64 << 53) as f64 - 0.45) * 10f64.powi((h % 7) as i32 - 3)
+                }
+            })
+            .collect()
+    }
+
+    /// Each kernel equals, bit for bit, the nalgebra calls it replaces, on
+    /// lengths with and without a remainder of eight and with the `b = 0`
+    /// branch of axpy.
+    #[test]
+    fn kernels_equal_the_nalgebra_calls_bit_for_bit() {
+        for n in [2, 7, 8, 37, 8192] {
+            let [x, y, z] = [1, 2, 3].map(|s| DVector::from_vec(values(n, s)));
+            assert_eq!(
+                dot(x.as_slice(), y.as_slice()).to_bits(),
+                x.dot(&y).to_bits()
+            );
+            assert_eq!(norm(x.as_slice()).to_bits(), x.norm().to_bits());
+            for b in [1.0, 0.0, -0.4] {
+                let mut mine = y.clone();
+                axpy_into(mine.as_mut_slice(), 1.7, x.as_slice(), b);
+                let mut theirs = y.clone();
+                theirs.axpy(1.7, &x, b);
+                assert_eq!(mine, theirs, "n {n}, b {b}");
+            }
+            let (mut x1, mut r1) = (x.clone(), y.clone());
+            let got = step_and_norm(
+                x1.as_mut_slice(),
+                r1.as_mut_slice(),
+                0.3,
+                z.as_slice(),
+                x.as_slice(),
+            );
+            let (mut x2, mut r2) = (x.clone(), y.clone());
+            x2.axpy(0.3, &z, 1.0);
+            r2.axpy(-0.3, &x, 1.0);
+            assert_eq!((x1, r1), (x2, r2.clone()));
+            assert_eq!(got.to_bits(), r2.norm().to_bits());
+        }
+    }
+}
