@@ -142,39 +142,19 @@ impl ModeOperator {
         if let Some(b) = node.block {
             mix_pairs(out, input, b.map(|v| alpha * v));
         }
-        let mut i = 0;
-        while i < node.mixings.len() {
+        let mut mixings = node.mixings.iter().enumerate();
+        while let Some((i, m)) = mixings.next() {
+            let inner = self.inner(m.mode);
             if node.tail == Some(i) {
-                let (first, second) = (&node.mixings[i], &node.mixings[i + 1]);
-                let last_first = first.last.is_some();
-                let (last, along) = if last_first {
-                    (first, second)
-                } else {
-                    (second, first)
-                };
-                let columns = last
-                    .last
-                    .as_deref()
-                    .expect("one of the pair is the last mode");
-                mix_tail(
-                    columns,
-                    &along.rows,
-                    last_first,
-                    alpha,
-                    self.radix,
-                    input,
-                    out,
-                );
-                i += 2;
+                let (_, other) = mixings.next().expect("a tail is a pair");
+                self.mix_tail([m, other], alpha, input, out);
                 continue;
             }
-            let m = &node.mixings[i];
             match &m.last {
                 Some(columns) => mix_last(columns, alpha, 2 * self.radix, input, out),
-                None if alpha == 1.0 => mix_along(&m.wide, self.inner(m.mode), input, out),
-                None => mix_along(&widen(&m.rows, alpha), self.inner(m.mode), input, out),
+                None if alpha == 1.0 => mix_along(&m.wide, inner, input, out),
+                None => mix_along(&widen(&m.rows, alpha), inner, input, out),
             }
-            i += 1;
         }
         if node.deeper.is_empty() {
             return;
@@ -186,6 +166,26 @@ impl ModeOperator {
             along_mode(&self.rows[*table], self.inner(*mode), input, here);
             self.visit(child, alpha, here, below, out);
         }
+    }
+
+    /// A node's mixings along the last two modes, in their order, in one
+    /// pass.
+    fn mix_tail(&self, pair: [&Mixing; 2], alpha: f64, input: &[f64], out: &mut [f64]) {
+        let last_first = pair[0].last.is_some();
+        let [last, along] = if last_first { pair } else { [pair[1], pair[0]] };
+        let columns = last
+            .last
+            .as_deref()
+            .expect("one of a tail is the last mode");
+        mix_tail(
+            columns,
+            &along.rows,
+            last_first,
+            alpha,
+            self.radix,
+            input,
+            out,
+        );
     }
 
     /// Doubles from one index of `mode` to the next.
@@ -240,7 +240,7 @@ fn compile(node: PathNode, rows: &[Vec<Vec<(usize, f64)>>], n: usize, modes: usi
         .then(|| {
             mixings
                 .windows(2)
-                .position(|w| w[0].mode.min(w[1].mode) + 2 == modes && w[0].mode != w[1].mode)
+                .position(|w| w[0].mode.min(w[1].mode) + 2 == modes)
         })
         .flatten();
     Node {
@@ -291,6 +291,20 @@ mod tests {
     use super::super::block::KroneckerSystem;
     use super::*;
 
+    /// Terms for patterns 0 to 6 with unsymmetric blocks, so that a
+    /// transposed block shows.
+    fn unsymmetric_terms() -> Vec<(usize, Matrix2<f64>)> {
+        vec![
+            (0, Matrix2::new(2.0, 0.1, -0.3, 3.0)),
+            (1, Matrix2::new(0.5, -0.2, 0.6, 0.4)),
+            (2, Matrix2::new(-1.0, 0.3, 0.8, 0.7)),
+            (3, Matrix2::new(0.2, 0.0, 0.5, -0.6)),
+            (4, Matrix2::new(0.9, 0.4, -0.7, 0.1)),
+            (5, Matrix2::new(0.3, -0.5, 0.2, 1.2)),
+            (6, Matrix2::new(-0.4, 0.1, 0.9, 0.6)),
+        ]
+    }
+
     /// A system of `modes` (≥ 2) modes of `radix`, unsymmetric blocks,
     /// patterns with no, one and two factors (one of them along the last
     /// mode) and, from three modes, a node whose own block has no mixing to
@@ -335,17 +349,7 @@ mod tests {
         let patterns: Vec<_> = (0..factors.patterns.len())
             .map(|p| factors.expand(p))
             .collect();
-        let terms = vec![
-            // unsymmetric blocks, so that a transposed block shows
-            (0, Matrix2::new(2.0, 0.1, -0.3, 3.0)),
-            (1, Matrix2::new(0.5, -0.2, 0.6, 0.4)),
-            (2, Matrix2::new(-1.0, 0.3, 0.8, 0.7)),
-            (3, Matrix2::new(0.2, 0.0, 0.5, -0.6)),
-            (4, Matrix2::new(0.9, 0.4, -0.7, 0.1)),
-            (5, Matrix2::new(0.3, -0.5, 0.2, 1.2)),
-            (6, Matrix2::new(-0.4, 0.1, 0.9, 0.6)),
-        ];
-        let terms: Vec<_> = terms
+        let terms: Vec<_> = unsymmetric_terms()
             .into_iter()
             .filter(|(p, _)| *p < factors.patterns.len())
             .collect();
@@ -407,13 +411,7 @@ mod tests {
                     vec![(0, 0), (2, 1)],
                 ],
             };
-            let terms = vec![
-                (0, Matrix2::new(2.0, 0.1, -0.3, 3.0)),
-                (1, Matrix2::new(0.5, -0.2, 0.6, 0.4)),
-                (2, Matrix2::new(-1.0, 0.3, 0.8, 0.7)),
-                (3, Matrix2::new(0.2, 0.0, 0.5, -0.6)),
-                (4, Matrix2::new(0.9, 0.4, -0.7, 0.1)),
-            ];
+            let terms: Vec<_> = unsymmetric_terms().into_iter().take(5).collect();
             // the pair in both orders: last mode first, then second to last
             for order in [terms.clone(), terms.iter().rev().cloned().collect()] {
                 let fused = ModeOperator::new(&factors, &order);
