@@ -19,7 +19,10 @@ pub(super) fn mix_last(columns: &[f64], alpha: f64, m: usize, u: &[f64], out: &m
 
 #[multiversion::multiversion(targets = "simd")]
 fn mix_last_fixed<const M: usize>(columns: &[f64], alpha: f64, u: &[f64], out: &mut [f64]) {
-    let columns = scaled_columns::<M>(columns, alpha);
+    let columns: Vec<[f64; M]> = columns
+        .chunks_exact(M)
+        .map(|c| std::array::from_fn(|r| alpha * c[r]))
+        .collect();
     for (src, dst) in u.chunks_exact(M).zip(out.chunks_exact_mut(M)) {
         let mut acc: [f64; M] = dst.try_into().expect("chunks of M");
         for (column, &s) in columns.iter().zip(src) {
@@ -29,18 +32,6 @@ fn mix_last_fixed<const M: usize>(columns: &[f64], alpha: f64, u: &[f64], out: &
         }
         dst.copy_from_slice(&acc);
     }
-}
-
-/// `alpha` times the (M × M) columns of a last-mode mixing, on the stack.
-#[inline(always)]
-fn scaled_columns<const M: usize>(columns: &[f64], alpha: f64) -> [[f64; M]; M] {
-    let mut scaled = [[0.0; M]; M];
-    for (to, column) in scaled.iter_mut().zip(columns.chunks_exact(M)) {
-        for r in 0..M {
-            to[r] = alpha * column[r];
-        }
-    }
-    scaled
 }
 
 #[multiversion::multiversion(targets = "simd")]
@@ -103,7 +94,14 @@ fn mix_tail_fixed<const N: usize, const M: usize, const LAST_FIRST: bool>(
     u: &[f64],
     out: &mut [f64],
 ) {
-    let scaled = scaled_columns::<M>(columns, alpha);
+    // the scaled columns as a local array (built by a helper returning the
+    // array, the kernel measured 7 % slower at R = 6)
+    let mut scaled = [[0.0; M]; M];
+    for (to, column) in scaled.iter_mut().zip(columns.chunks_exact(M)) {
+        for r in 0..M {
+            to[r] = alpha * column[r];
+        }
+    }
     let mut wide: [[TailBlock<M>; N]; N] = [[(0, [0.0; M], [0.0; M]); N]; N];
     let mut count = [0usize; N];
     for ((to, n), row) in wide.iter_mut().zip(&mut count).zip(rows) {
