@@ -137,6 +137,46 @@ pub(crate) fn step_and_norm(x: &mut [f64], r: &mut [f64], step: f64, p: &[f64], 
     (0.0 + fold(acc, &r[full..n], &r[full..n])).sqrt()
 }
 
+/// `y = alpha·A·x` for a column-major `A` of `y.len()` rows, as nalgebra's
+/// `gemv` with beta = 0 forms it: `y = (alpha·A[:, 0])·x0`, then
+/// `y = (alpha·A[:, j])·x_j + y` column by column. Rows go in blocks of 32
+/// held in registers across the columns (four independent chains of
+/// additions at eight lanes), the rest one by one in the same order.
+#[multiversion::multiversion(targets = "simd")]
+pub(crate) fn gemv(y: &mut [f64], alpha: f64, a: &[f64], x: &[f64]) {
+    const BLOCK: usize = 32;
+    let rows = y.len();
+    if rows == 0 {
+        return;
+    }
+    let Some((&x0, rest)) = x.split_first() else {
+        y.fill(0.0);
+        return;
+    };
+    let full = rows / BLOCK * BLOCK;
+    for start in (0..full).step_by(BLOCK) {
+        let mut acc = [0.0; BLOCK];
+        let first = &a[start..start + BLOCK];
+        for k in 0..BLOCK {
+            acc[k] = alpha * first[k] * x0;
+        }
+        for (column, &xj) in a[rows..].chunks_exact(rows).zip(rest) {
+            let c = &column[start..start + BLOCK];
+            for k in 0..BLOCK {
+                acc[k] += alpha * c[k] * xj;
+            }
+        }
+        y[start..start + BLOCK].copy_from_slice(&acc);
+    }
+    for (i, yi) in y.iter_mut().enumerate().skip(full) {
+        let mut sum = alpha * a[i] * x0;
+        for (column, &xj) in a[rows..].chunks_exact(rows).zip(rest) {
+            sum += alpha * column[i] * xj;
+        }
+        *yi = sum;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -158,8 +198,8 @@ mod tests {
     }
 
     /// Each kernel equals, bit for bit, the nalgebra calls it replaces, on
-    /// lengths with and without a remainder of eight and with the `b = 0`
-    /// branch of axpy.
+    /// lengths with and without a remainder of eight (and, for gemv, of its
+    /// 32-row blocks) and with the `b = 0` branch of axpy.
     #[test]
     fn kernels_equal_the_nalgebra_calls_bit_for_bit() {
         for n in [2, 7, 8, 37, 8192] {
@@ -175,6 +215,14 @@ mod tests {
                 let mut theirs = y.clone();
                 theirs.axpy(1.7, &x, b);
                 assert_eq!(mine, theirs, "n {n}, b {b}");
+            }
+            for rows in [1, 5, 32, 50, 70] {
+                let a = nalgebra::DMatrix::from_vec(rows, n, values(rows * n, 4));
+                let mut theirs = DVector::from_element(rows, f64::NAN);
+                theirs.gemv(1.3, &a, &x, 0.0);
+                let mut mine = vec![f64::NAN; rows];
+                gemv(&mut mine, 1.3, a.as_slice(), x.as_slice());
+                assert_eq!(mine.as_slice(), theirs.as_slice(), "{rows} × {n}");
             }
             let (mut x1, mut r1) = (x.clone(), y.clone());
             let got = step_and_norm(

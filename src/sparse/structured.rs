@@ -315,8 +315,8 @@ impl Operators<nalgebra::Dyn> for Structured {
     fn solve_effective(&mut self, b: &mut DVector<f64>) {
         if let Some(inverse) = &self.inverse {
             let out = &mut self.work[0];
-            out.gemv(1.0, inverse, b, 0.0);
-            b.copy_from(out);
+            vector::gemv(out.as_mut_slice(), 1.0, inverse.as_slice(), b.as_slice());
+            b.as_mut_slice().copy_from_slice(out.as_slice());
             return;
         }
         let a: &dyn Product = match &self.products {
