@@ -321,7 +321,7 @@ where
                 let (rhs, work) = (self.rhs.as_mut_slice(), self.work.as_mut_slice());
                 vector::wilson_load(rhs, work, operands, theta, c[0], c[2]);
                 self.system.mul_m(1.0, &self.work, &mut self.rhs);
-                vector::wilson_damping(self.work.as_mut_slice(), [u, v, a], c[1], c[3]);
+                vector::operand(self.work.as_mut_slice(), [u, v, a], [c[1], 2.0, c[3]]);
                 self.system.mul_c(1.0, &self.work, &mut self.rhs);
                 self.system.solve_effective(&mut self.rhs);
                 // rhs = u(t + θdt); a_new = a4(u_θ − u) + a5 v + a6 a;
@@ -332,26 +332,18 @@ where
             }
             Scheme::Newmark { gamma, .. } => {
                 // R̂ = R_{t+dt} + M(c0 u + c2 v + c3 a) + C(c1 u + c4 v + c5 a)
-                self.rhs.copy_from(r_next);
-                self.work.copy_from(&s.u);
-                self.work.axpy(c[2], &s.v, c[0]);
-                self.work.axpy(c[3], &s.a, 1.0);
+                let (u, v, a) = (s.u.as_slice(), s.v.as_slice(), s.a.as_slice());
+                self.rhs.as_mut_slice().copy_from_slice(r_next.as_slice());
+                vector::operand(self.work.as_mut_slice(), [u, v, a], [c[0], c[2], c[3]]);
                 self.system.mul_m(1.0, &self.work, &mut self.rhs);
-                self.work.copy_from(&s.u);
-                self.work.axpy(c[4], &s.v, c[1]);
-                self.work.axpy(c[5], &s.a, 1.0);
+                vector::operand(self.work.as_mut_slice(), [u, v, a], [c[1], c[4], c[5]]);
                 self.system.mul_c(1.0, &self.work, &mut self.rhs);
                 self.system.solve_effective(&mut self.rhs);
-                // a_new = c0 (u_new − u) − c2 v − c3 a
-                self.work.copy_from(&self.rhs);
-                self.work.axpy(-1.0, &s.u, 1.0);
-                self.work.scale_mut(c[0]);
-                self.work.axpy(-c[2], &s.v, 1.0);
-                self.work.axpy(-c[3], &s.a, 1.0);
-                s.v.axpy(self.dt * (1.0 - gamma), &s.a, 1.0);
-                s.v.axpy(self.dt * gamma, &self.work, 1.0);
-                s.u.copy_from(&self.rhs);
-                s.a.copy_from(&self.work);
+                // a_new = c0 (u_new − u) − c2 v − c3 a; v += dt((1 − γ) a + γ a_new)
+                let state = [s.u.as_mut_slice(), s.v.as_mut_slice(), s.a.as_mut_slice()];
+                let coefficients = [c[0], c[2], c[3]];
+                let (rhs, work) = (self.rhs.as_slice(), self.work.as_mut_slice());
+                vector::newmark_update(rhs, work, state, coefficients, self.dt, gamma);
             }
         }
     }

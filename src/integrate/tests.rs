@@ -284,16 +284,19 @@ fn transition_map_reproduces_the_step() {
     }
 }
 
-/// The Wilson-θ step as a sequence of nalgebra calls, as it was written
-/// before its vector phases were fused (vector.rs).
-fn wilson_by_nalgebra(
+/// The step as a sequence of nalgebra calls, as it was written before its
+/// vector phases were fused (vector.rs).
+fn step_by_nalgebra(
     it: &mut Integrator<nalgebra::Dyn>,
     s: &mut State<nalgebra::Dyn>,
     r_now: &nalgebra::DVector<f64>,
     r_next: &nalgebra::DVector<f64>,
-    theta: f64,
 ) {
     let c = it.coef;
+    let theta = match it.scheme {
+        Scheme::Wilson { theta } => theta,
+        Scheme::Newmark { gamma, .. } => return newmark_by_nalgebra(it, s, r_next, gamma),
+    };
     it.rhs.copy_from(r_now);
     it.rhs.axpy(theta, r_next, 1.0 - theta);
     it.work.copy_from(&s.u);
@@ -317,12 +320,40 @@ fn wilson_by_nalgebra(
     s.a.copy_from(&it.work);
 }
 
-/// The fused Wilson-θ step is the nalgebra sequence bit for bit: 11 DOF
-/// (a remainder past the vector width), 200 steps of a changing load, at
-/// θ = 1.4 and at θ = 3, where a6 = 1 − 3/θ is zero and axpy takes its
-/// `b = 0` branch.
+fn newmark_by_nalgebra(
+    it: &mut Integrator<nalgebra::Dyn>,
+    s: &mut State<nalgebra::Dyn>,
+    r_next: &nalgebra::DVector<f64>,
+    gamma: f64,
+) {
+    let c = it.coef;
+    it.rhs.copy_from(r_next);
+    it.work.copy_from(&s.u);
+    it.work.axpy(c[2], &s.v, c[0]);
+    it.work.axpy(c[3], &s.a, 1.0);
+    it.system.mul_m(1.0, &it.work, &mut it.rhs);
+    it.work.copy_from(&s.u);
+    it.work.axpy(c[4], &s.v, c[1]);
+    it.work.axpy(c[5], &s.a, 1.0);
+    it.system.mul_c(1.0, &it.work, &mut it.rhs);
+    it.system.solve_effective(&mut it.rhs);
+    it.work.copy_from(&it.rhs);
+    it.work.axpy(-1.0, &s.u, 1.0);
+    it.work.scale_mut(c[0]);
+    it.work.axpy(-c[2], &s.v, 1.0);
+    it.work.axpy(-c[3], &s.a, 1.0);
+    s.v.axpy(it.dt * (1.0 - gamma), &s.a, 1.0);
+    s.v.axpy(it.dt * gamma, &it.work, 1.0);
+    s.u.copy_from(&it.rhs);
+    s.a.copy_from(&it.work);
+}
+
+/// The fused steps are the nalgebra sequences bit for bit: 11 DOF (a
+/// remainder past the vector width), 200 steps of a changing load, Wilson-θ
+/// at θ = 1.4 and at θ = 3 (where a6 = 1 − 3/θ is zero and axpy takes its
+/// `b = 0` branch), Newmark's average and linear acceleration.
 #[test]
-fn fused_wilson_step_equals_the_nalgebra_sequence_bit_for_bit() {
+fn fused_steps_equal_the_nalgebra_sequences_bit_for_bit() {
     use nalgebra::{DMatrix, DVector};
     let n = 11;
     let m = DMatrix::from_fn(n, n, |i, j| if i == j { 2.0 + i as f64 } else { 0.0 });
@@ -332,8 +363,12 @@ fn fused_wilson_step_equals_the_nalgebra_sequence_bit_for_bit() {
         _ => 0.0,
     });
     let c = 0.01 * &k + 0.3 * &m;
-    for theta in [1.4, 3.0] {
-        let scheme = Scheme::Wilson { theta };
+    let linear = Scheme::Newmark {
+        beta: 1.0 / 6.0,
+        gamma: 0.5,
+    };
+    let schemes = [1.4, 3.0].map(|theta| Scheme::Wilson { theta });
+    for scheme in schemes.into_iter().chain([Scheme::NEWMARK_AVERAGE, linear]) {
         let mut fused = Integrator::new(m.clone(), c.clone(), k.clone(), 1e-3, scheme).unwrap();
         let mut reference = Integrator::new(m.clone(), c.clone(), k.clone(), 1e-3, scheme).unwrap();
         let load = |t: usize| DVector::from_fn(n, |i, _| ((t * 7 + i * 3) as f64 * 0.37).sin());
@@ -341,11 +376,11 @@ fn fused_wilson_step_equals_the_nalgebra_sequence_bit_for_bit() {
         let mut s2 = reference.rest(&load(0));
         for t in 1..200 {
             fused.step(&mut s1, &load(t - 1), &load(t));
-            wilson_by_nalgebra(&mut reference, &mut s2, &load(t - 1), &load(t), theta);
+            step_by_nalgebra(&mut reference, &mut s2, &load(t - 1), &load(t));
             assert_eq!(
                 (&s1.u, &s1.v, &s1.a),
                 (&s2.u, &s2.v, &s2.a),
-                "θ {theta}, step {t}"
+                "{scheme:?}, step {t}"
             );
         }
         assert!(s1.u.amax() > 0.0);

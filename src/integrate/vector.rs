@@ -13,7 +13,7 @@ fn axpy(a: f64, x: f64, b: f64, y: f64) -> f64 {
 }
 
 /// Wilson-θ's step before the mass product: `rhs = θ·r_next + (1 − θ)·r_now`
-/// and `work = 2a + (c2·v + c0·u)`.
+/// and the mass product's operand `work = 2a + (c2·v + c0·u)`.
 #[multiversion::multiversion(targets = "simd")]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn wilson_load(
@@ -30,11 +30,13 @@ pub(crate) fn wilson_load(
     }
 }
 
-/// Wilson-θ's operand of the damping product: `work = c3·a + (2v + c1·u)`.
+/// The operand of a mass or damping product, `work = ca·a + (cv·v + cu·u)`
+/// (Wilson-θ's damping: `c3·a + (2v + c1·u)`; Newmark's mass and damping:
+/// `c3·a + (c2·v + c0·u)` and `c5·a + (c4·v + c1·u)`).
 #[multiversion::multiversion(targets = "simd")]
-pub(crate) fn wilson_damping(work: &mut [f64], [u, v, a]: [&[f64]; 3], c1: f64, c3: f64) {
+pub(crate) fn operand(work: &mut [f64], [u, v, a]: [&[f64]; 3], [cu, cv, ca]: [f64; 3]) {
     for i in 0..work.len() {
-        work[i] = axpy(c3, a[i], 1.0, axpy(2.0, v[i], c1, u[i]));
+        work[i] = axpy(ca, a[i], 1.0, axpy(cv, v[i], cu, u[i]));
     }
 }
 
@@ -59,6 +61,29 @@ pub(crate) fn wilson_update(
         ui = axpy(c[8], a_new, 1.0, ui);
         u[i] = axpy(twice_c8, a[i], 1.0, ui);
         v[i] = axpy(c[7], a[i], 1.0, axpy(c[7], a_new, 1.0, v[i]));
+        a[i] = a_new;
+    }
+}
+
+/// Newmark's update from `u_new` (in `rhs`): `a_new = c0(u_new − u) − c2·v
+/// − c3·a` (into `work` and `a`), `v += dt(1 − γ)·a + dtγ·a_new`, `u = u_new`.
+#[multiversion::multiversion(targets = "simd")]
+pub(crate) fn newmark_update(
+    rhs: &[f64],
+    work: &mut [f64],
+    [u, v, a]: [&mut [f64]; 3],
+    [c0, c2, c3]: [f64; 3],
+    dt: f64,
+    gamma: f64,
+) {
+    let (before, after) = (dt * (1.0 - gamma), dt * gamma);
+    for i in 0..rhs.len() {
+        let mut a_new = axpy(-1.0, u[i], 1.0, rhs[i]) * c0;
+        a_new = axpy(-c2, v[i], 1.0, a_new);
+        a_new = axpy(-c3, a[i], 1.0, a_new);
+        work[i] = a_new;
+        v[i] = axpy(after, a_new, 1.0, axpy(before, a[i], 1.0, v[i]));
+        u[i] = rhs[i];
         a[i] = a_new;
     }
 }
