@@ -1,5 +1,5 @@
-//! Vector kernels of the time step and of conjugate gradients on slices,
-//! compiled per SIMD level: each computes what the sequence of nalgebra
+//! Vector kernels of the time step, of conjugate gradients and of the dense
+//! inverse's product, on slices, compiled per SIMD level: each computes what the sequence of nalgebra
 //! calls it replaces computes, element by element in the same order (and
 //! reductions with nalgebra's eight partial sums), so results are bit for
 //! bit those calls' — in one pass over memory instead of several, and at
