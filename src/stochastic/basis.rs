@@ -212,23 +212,41 @@ impl Basis {
 
     /// ψ_α(ξ) for every α.
     pub fn evaluate(&self, xi: &[f64]) -> Vec<f64> {
-        let tables: Vec<Vec<f64>> = self
-            .families
+        let tables = self.univariate(xi);
+        self.indices
+            .iter()
+            .map(|alpha| product(&tables, alpha))
+            .collect()
+    }
+
+    /// ψ_α(ξ) for the terms `which` only, in that order: the values
+    /// [`Basis::evaluate`] gives them (a sampler that keeps 64 of 4 096 terms
+    /// forms 64 products, not 4 096).
+    pub fn evaluate_terms(&self, xi: &[f64], which: &[usize]) -> Vec<f64> {
+        let tables = self.univariate(xi);
+        which
+            .iter()
+            .map(|&a| product(&tables, &self.indices[a]))
+            .collect()
+    }
+
+    /// Each variable's orthonormal polynomials at its ξ, to the basis order.
+    fn univariate(&self, xi: &[f64]) -> Vec<Vec<f64>> {
+        self.families
             .iter()
             .zip(xi)
             .map(|(f, &x)| f.orthonormal(self.order, x))
-            .collect();
-        self.indices
-            .iter()
-            .map(|alpha| {
-                alpha
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &a)| tables[i][a])
-                    .product()
-            })
             .collect()
     }
+}
+
+/// ψ_α from the univariate values, multiplied in variable order.
+fn product(tables: &[Vec<f64>], alpha: &[usize]) -> f64 {
+    alpha
+        .iter()
+        .enumerate()
+        .map(|(i, &a)| tables[i][a])
+        .product()
 }
 
 #[cfg(test)]
@@ -372,6 +390,30 @@ mod tests {
                 .all(|w| w[0].iter().sum::<usize>() <= w[1].iter().sum::<usize>())
         );
         assert_eq!(Basis::new(vec![], 3, BasisKind::Tensor).len(), 1);
+    }
+
+    /// A subset of the terms, in any order and with repeats, has exactly the
+    /// values of the whole basis's evaluation; the whole basis's values are
+    /// products of the univariate polynomials (ψ_(1,2) = He1·He2/√2).
+    #[test]
+    fn some_terms_evaluate_as_the_whole_basis_does() {
+        let b = Basis::new(
+            vec![Family::Hermite, Family::Legendre, Family::Laguerre],
+            3,
+            BasisKind::Tensor,
+        );
+        let xi = [0.7, -0.3, 1.9];
+        let all = b.evaluate(&xi);
+        let which = [63, 0, 5, 17, 5, 40];
+        let some = b.evaluate_terms(&xi, &which);
+        for (&a, v) in which.iter().zip(&some) {
+            assert_eq!(v.to_bits(), all[a].to_bits(), "term {a}");
+        }
+        let h = Basis::new(vec![Family::Hermite; 2], 2, BasisKind::Tensor);
+        let at = h.indices.iter().position(|a| a == &[1, 2]).unwrap();
+        let (x, y) = (0.7, -0.3);
+        let expected = x * (y * y - 1.0) / 2f64.sqrt();
+        assert!((h.evaluate(&[x, y])[at] - expected).abs() < 1e-15);
     }
 
     #[test]

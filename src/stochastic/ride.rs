@@ -419,8 +419,7 @@ impl<'a> Surrogate<'a> {
 
     /// The kept basis functions at ξ.
     fn psi(&self, xi: &[f64]) -> Vec<f64> {
-        let all = self.basis.evaluate(xi);
-        self.kept.iter().map(|&a| all[a]).collect()
+        self.basis.evaluate_terms(xi, self.kept)
     }
 
     /// Standard variables of sample `i` of `purpose`.
