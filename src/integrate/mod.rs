@@ -314,8 +314,8 @@ where
         match self.scheme {
             Scheme::Wilson { theta } => {
                 // R̂ = R_t + θ(R_{t+dt} − R_t) + M(a0 u + a2 v + 2a) + C(a1 u + 2v + a3 a),
-                // each vector phase one pass (vector.rs: the same arithmetic
-                // as the axpy sequence it replaces)
+                // each vector phase one pass (vector.rs, element by element
+                // the arithmetic of nalgebra's axpy sequence)
                 let (u, v, a) = (s.u.as_slice(), s.v.as_slice(), s.a.as_slice());
                 let operands = [r_now.as_slice(), r_next.as_slice(), u, v, a];
                 let (rhs, work) = (self.rhs.as_mut_slice(), self.work.as_mut_slice());
@@ -399,6 +399,7 @@ where
     }
 }
 
+pub(crate) mod vector;
+
 #[cfg(test)]
 mod tests;
-pub(crate) mod vector;
