@@ -152,7 +152,10 @@ impl ModeOperator {
             }
             match &m.last {
                 Some(columns) => mix_last(columns, alpha, 2 * self.radix, input, out),
-                None if alpha == 1.0 => mix_along(&m.wide, inner, input, out),
+                None if alpha == 1.0 => {
+                    debug_assert_eq!(m.wide.len(), m.rows.len(), "lane layout built");
+                    mix_along(&m.wide, inner, input, out)
+                }
                 None => mix_along(&widen(&m.rows, alpha), inner, input, out),
             }
         }
@@ -229,13 +232,6 @@ fn compile(node: PathNode, rows: &[Vec<Vec<(usize, f64)>>], n: usize, modes: usi
         }
         block = None;
     }
-    for m in &mut mixings {
-        if m.mode + 1 == modes {
-            m.last = Some(dense_columns(&m.rows));
-        } else {
-            m.wide = widen(&m.rows, 1.0);
-        }
-    }
     let tail = (TAIL_RADICES.contains(&n) && modes >= 2)
         .then(|| {
             mixings
@@ -243,6 +239,14 @@ fn compile(node: PathNode, rows: &[Vec<Vec<(usize, f64)>>], n: usize, modes: usi
                 .position(|w| w[0].mode.min(w[1].mode) + 2 == modes)
         })
         .flatten();
+    for (i, m) in mixings.iter_mut().enumerate() {
+        if m.mode + 1 == modes {
+            m.last = Some(dense_columns(&m.rows));
+        } else if tail.is_none_or(|t| i != t && i != t + 1) {
+            // a tail pair's mixing reads its rows, not a lane layout
+            m.wide = widen(&m.rows, 1.0);
+        }
+    }
     Node {
         block,
         mixings,
@@ -377,8 +381,13 @@ mod tests {
     }
 
     impl Node {
+        /// The node with its pairs applied as separate passes (each
+        /// mixing then needs the lane layout a pair does without).
         fn without_tails(mut self) -> Self {
             self.tail = None;
+            for m in self.mixings.iter_mut().filter(|m| m.last.is_none()) {
+                m.wide = widen(&m.rows, 1.0);
+            }
             self.deeper = self
                 .deeper
                 .into_iter()
