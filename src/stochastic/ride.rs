@@ -29,9 +29,15 @@ use serde::{Deserialize, Serialize};
 /// Samples whose traces give the per-step P5–P95 band (a per-step
 /// selection over all 10⁴ samples would cost more than the figures).
 pub const BAND_SAMPLES: usize = 1000;
-/// Surrogate samples evaluated together.
-const BLOCK: usize = 16;
-/// Time steps per matrix product (a 16-sample chunk is 64 KiB: cache-resident).
+/// Surrogate samples evaluated together: a product of 64 samples packs each
+/// time chunk of the coefficient traces once for 64 samples, not for 16
+/// (the packing was a fifth of the products' time).
+const BLOCK: usize = 64;
+/// Width of the blocks the last, partial `BLOCK` is split into: the width
+/// the figures were always evaluated in (see `blocks`).
+const TAIL_BLOCK: usize = 16;
+/// Time steps per matrix product (a 64-sample chunk is 256 KiB: it stays
+/// in the core's L2 while it is scanned).
 const TIME_CHUNK: usize = 512;
 /// Bootstrap resamples of the pick-freeze estimates.
 pub const BOOTSTRAP: usize = 200;
@@ -445,8 +451,7 @@ impl<'a> Surrogate<'a> {
     /// produced a time chunk at a time so its traces stay in cache while
     /// they are scanned.
     pub fn figures(&self, points: &[Vec<f64>]) -> Vec<Option<RideFigures>> {
-        points
-            .par_chunks(BLOCK)
+        blocks(points)
             .flat_map_iter(|block| {
                 let [raw, weighted] = self.scan(&[&self.raw, &self.weighted], block);
                 let mut values = Vec::new();
@@ -491,8 +496,7 @@ impl<'a> Surrogate<'a> {
             RideWeighting::Wd => &self.weighted,
             RideWeighting::None => &self.raw,
         };
-        points
-            .par_chunks(BLOCK)
+        blocks(points)
             .flat_map_iter(|block| {
                 let [scans] = self.scan(&[signal], block);
                 let mut values = Vec::new();
@@ -534,6 +538,18 @@ impl<'a> Surrogate<'a> {
         }
         (p5, p95)
     }
+}
+
+/// The points in blocks of `BLOCK`, then what is left in blocks of
+/// `TAIL_BLOCK`. A block's product rounds each sample's trace as nalgebra
+/// does for any block wider than five samples, so only the last, narrow
+/// block decides how its samples round; splitting the rest as the
+/// evaluation always has keeps every trace's bits.
+fn blocks(points: &[Vec<f64>]) -> impl IndexedParallelIterator<Item = &[Vec<f64>]> {
+    let full = points.len() / BLOCK * BLOCK;
+    points[..full]
+        .par_chunks(BLOCK)
+        .chain(points[full..].par_chunks(TAIL_BLOCK))
 }
 
 /// Nearest-rank P5 and P95 of `values` (reordered).
@@ -670,5 +686,76 @@ pub fn figure_sensitivity(
         first_order_ci95: boot_first.iter_mut().map(interval).collect(),
         total_ci95: boot_total.iter_mut().map(interval).collect(),
         base_samples: base,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Values of mixed sign spanning six decades, so that a product's
+    /// terms round differently fused and unfused.
+    fn values(len: usize, seed: u64) -> Vec<f64> {
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..len)
+            .map(|i| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                let unit = (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0;
+                unit * 10f64.powi((i % 7) as i32 - 3)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_wide_block_rounds_each_sample_as_a_sixteen_wide_one() {
+        let (rows, k) = (512, 16);
+        let signal = DMatrix::from_vec(rows, k, values(rows * k, 1));
+        let psi = DMatrix::from_vec(k, BLOCK, values(k * BLOCK, 2));
+        let wide = &signal * &psi;
+        for c0 in (0..BLOCK).step_by(TAIL_BLOCK) {
+            let narrow = &signal * psi.columns(c0, TAIL_BLOCK);
+            assert_eq!(narrow, wide.columns(c0, TAIL_BLOCK), "samples {c0}..");
+        }
+        // The guard that makes the equality above mean something: where
+        // matrixmultiply fuses its multiply-adds (AVX-512, or FMA with
+        // AVX2), a block of five samples or fewer is rounded another way.
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f")
+            || (std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("avx2"))
+        {
+            let five = &signal * psi.columns(0, 5);
+            assert_ne!(five, wide.columns(0, 5));
+        }
+    }
+
+    /// The width every run's figures were evaluated in before wide blocks:
+    /// the narrow blocks must stay where it left them.
+    const FORMER_BLOCK: usize = 16;
+
+    #[test]
+    fn only_the_last_partial_block_is_split_as_sixteen_wide_blocks() {
+        for n in [0, 3, 16, 19, 64, 100, 147, 1666, 10_000] {
+            let points: Vec<Vec<f64>> = (0..n).map(|i| vec![i as f64]).collect();
+            let got: Vec<&[Vec<f64>]> = blocks(&points).collect();
+            let flat: Vec<f64> = got.iter().flat_map(|b| b.iter().map(|p| p[0])).collect();
+            assert_eq!(flat, (0..n).map(|i| i as f64).collect::<Vec<_>>(), "n {n}");
+            let narrow = |blocks: Vec<&[Vec<f64>]>| -> Vec<(f64, usize)> {
+                blocks
+                    .into_iter()
+                    .filter(|b| b.len() <= 5)
+                    .map(|b| (b[0][0], b.len()))
+                    .collect()
+            };
+            assert_eq!(
+                narrow(got.clone()),
+                narrow(points.chunks(FORMER_BLOCK).collect())
+            );
+            assert!(
+                got.iter()
+                    .all(|b| b.len() == BLOCK || b.len() <= TAIL_BLOCK)
+            );
+        }
     }
 }
