@@ -29,9 +29,10 @@ use serde::{Deserialize, Serialize};
 /// Samples whose traces give the per-step P5–P95 band (a per-step
 /// selection over all 10⁴ samples would cost more than the figures).
 pub const BAND_SAMPLES: usize = 1000;
-/// Surrogate samples evaluated together: a product of 64 samples packs each
-/// time chunk of the coefficient traces once for 64 samples, not for 16
-/// (the packing was a fifth of the products' time).
+/// Surrogate samples evaluated together: matrixmultiply packs a time chunk
+/// of the coefficient traces on every product, so 64 samples a product pack
+/// it a quarter as often as 16 did (the packing was over a quarter of the
+/// products' time).
 const BLOCK: usize = 64;
 /// Width of the blocks the last, partial `BLOCK` is split into: the width
 /// the figures were always evaluated in (see `blocks`).
@@ -541,10 +542,11 @@ impl<'a> Surrogate<'a> {
 }
 
 /// The points in blocks of `BLOCK`, then what is left in blocks of
-/// `TAIL_BLOCK`. A block's product rounds each sample's trace as nalgebra
-/// does for any block wider than five samples, so only the last, narrow
-/// block decides how its samples round; splitting the rest as the
-/// evaluation always has keeps every trace's bits.
+/// `TAIL_BLOCK`. nalgebra's product rounds a sample's trace the same way in
+/// any block wider than five samples (matrixmultiply's fused kernel) and
+/// another way in a narrower one (its own loop, unfused). Splitting the
+/// rest 16 wide, as every block was before, leaves the narrow tail where it
+/// was, so every trace keeps its bits.
 fn blocks(points: &[Vec<f64>]) -> impl IndexedParallelIterator<Item = &[Vec<f64>]> {
     let full = points.len() / BLOCK * BLOCK;
     points[..full]
@@ -710,13 +712,19 @@ mod tests {
 
     #[test]
     fn a_wide_block_rounds_each_sample_as_a_sixteen_wide_one() {
-        let (rows, k) = (512, 16);
+        let (rows, k) = (TIME_CHUNK, 16);
         let signal = DMatrix::from_vec(rows, k, values(rows * k, 1));
         let psi = DMatrix::from_vec(k, BLOCK, values(k * BLOCK, 2));
         let wide = &signal * &psi;
         for c0 in (0..BLOCK).step_by(TAIL_BLOCK) {
             let narrow = &signal * psi.columns(c0, TAIL_BLOCK);
-            assert_eq!(narrow, wide.columns(c0, TAIL_BLOCK), "samples {c0}..");
+            let bits = |m: &[f64]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let part = wide
+                .columns(c0, TAIL_BLOCK)
+                .iter()
+                .copied()
+                .collect::<Vec<_>>();
+            assert_eq!(bits(narrow.as_slice()), bits(&part), "samples {c0}..");
         }
         // The guard that makes the equality above mean something: where
         // matrixmultiply fuses its multiply-adds (AVX-512, or FMA with
