@@ -233,12 +233,13 @@ pub fn sample_groups(
             moment: &model.excitation.moment,
         },
         Some((grid, purpose, seed)) => {
+            let positions = grid.positions(model);
             own = samples
                 .iter()
                 .map(|&(i, _)| {
                     let field =
                         grid.sample_from(&mut crate::random::stream(purpose, seed, i as u64));
-                    let (fx, mt) = process::noisy_load(model, grid, &field);
+                    let (fx, mt) = process::noisy_load_at(model, &positions, &field);
                     [fx, mt]
                 })
                 .collect();

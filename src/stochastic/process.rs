@@ -94,45 +94,88 @@ impl NoiseGrid {
     }
 }
 
+/// Where each shoe is on the noise grid at each step of a run: the
+/// interval and weight of [`NoiseGrid::locate`]. The same for every noise
+/// realization, so a batch of loads locates the shoes once.
+#[derive(Debug, Clone)]
+pub struct GridPositions {
+    /// Upper and lower shoe: interval index into the field, per step.
+    interval: [Vec<usize>; 2],
+    /// Upper and lower shoe: weight λ of the interval's upper point.
+    weight: [Vec<f64>; 2],
+    count: usize,
+}
+
+impl NoiseGrid {
+    /// The shoes' positions on the grid at every step of `model`'s run.
+    pub fn positions(&self, model: &Model) -> GridPositions {
+        let e = &model.excitation;
+        let [(iu, wu), (il, wl)] =
+            [&e.y_upper, &e.y_lower].map(|y| y.iter().map(|&y| self.locate(y)).unzip());
+        GridPositions {
+            interval: [iu, il],
+            weight: [wu, wl],
+            count: self.count,
+        }
+    }
+}
+
 /// Generalized load of the deterministic profile plus one noise realization.
 pub fn noisy_load(model: &Model, noise: &NoiseGrid, field: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    noisy_load_at(model, &noise.positions(model), field)
+}
+
+/// [`noisy_load`] with the shoes already located on the grid.
+pub fn noisy_load_at(
+    model: &Model,
+    positions: &GridPositions,
+    field: &[f64],
+) -> (Vec<f64>, Vec<f64>) {
     let e = &model.excitation;
     let steps = e.t.len();
     let mut fx = vec![0.0; steps];
     let mut mt = vec![0.0; steps];
-    let profile = [
-        &e.y_upper[..steps],
-        &e.y_lower[..steps],
-        &e.d_upper_mm[..steps],
-        &e.d_lower_mm[..steps],
-    ];
-    noisy_load_into(model, noise, field, profile, &mut fx, &mut mt);
+    noisy_load_into(
+        model,
+        positions,
+        field,
+        [&e.d_upper_mm, &e.d_lower_mm],
+        &mut fx,
+        &mut mt,
+    );
     (fx, mt)
 }
 
 // Compiled per SIMD level: process mode builds 10⁴ such loads, and every
-// step's divisions, square roots and floors are independent of the
-// others'. (Without the level's features `floor` is a library call and the
-// loop stays scalar.) Vector division, square root and rounding are exact
-// to the same bits as the scalar ones.
+// step's square roots and divisions are independent of the others'. Vector
+// division and square root are exact to the same bits as the scalar ones.
 #[multiversion::multiversion(targets = "simd")]
 fn noisy_load_into(
     model: &Model,
-    noise: &NoiseGrid,
+    positions: &GridPositions,
     field: &[f64],
-    [y_upper, y_lower, d_upper_mm, d_lower_mm]: [&[f64]; 4],
+    [d_upper_mm, d_lower_mm]: [&[f64]; 2],
     fx: &mut [f64],
     mt: &mut [f64],
 ) {
     // every index below in range, checked once: the loop has no branch in it
-    assert!(noise.count >= 2 && field.len() >= noise.count);
+    let count = positions.count;
+    assert!(count >= 2 && field.len() >= count);
     let steps = fx.len();
-    let (mt, y_upper, y_lower) = (&mut mt[..steps], &y_upper[..steps], &y_lower[..steps]);
-    let (d_upper_mm, d_lower_mm) = (&d_upper_mm[..steps], &d_lower_mm[..steps]);
-    let field = &field[..noise.count];
+    let (mt, d_upper_mm, d_lower_mm) =
+        (&mut mt[..steps], &d_upper_mm[..steps], &d_lower_mm[..steps]);
+    let [iu, il] = [0, 1].map(|k| &positions.interval[k][..steps]);
+    let [wu, wl] = [0, 1].map(|k| &positions.weight[k][..steps]);
+    let field = &field[..count];
+    // the interpolation of `NoiseGrid::at`; the index's unsigned minimum
+    // (a no-op: `locate` clamped it) carries its bound to `field[j + 1]`
+    let at = |j: usize, l: f64| {
+        let j = j.min(count - 2);
+        (1.0 - l) * field[j] + l * field[j + 1]
+    };
     for n in 0..steps {
-        let du = d_upper_mm[n] + noise.at(field, y_upper[n]);
-        let dl = d_lower_mm[n] + noise.at(field, y_lower[n]);
+        let du = d_upper_mm[n] + at(iu[n], wu[n]);
+        let dl = d_lower_mm[n] + at(il[n], wl[n]);
         let [a, b] = model
             .stations
             .generalized(model.law.force(du * 1e-3), model.law.force(dl * 1e-3));
