@@ -63,6 +63,13 @@ impl Accumulator {
         }
     }
 
+    /// Back to no samples, as `new` leaves it.
+    fn reset(&mut self) {
+        self.n = 0;
+        self.mean.fill(0.0);
+        self.m2.fill(0.0);
+    }
+
     pub fn push(&mut self, x: &[f64]) {
         self.n += 1;
         let inv_n = 1.0 / self.n as f64;
@@ -293,13 +300,21 @@ pub fn run_observed<O: Send, H: ChunkHistories>(
     let mut observed = Vec::with_capacity(samples);
     // Chunks run in parallel a batch at a time and merge in chunk order:
     // memory stays at CHUNKS_IN_FLIGHT accumulators and the result is the
-    // same whatever the thread count.
+    // same whatever the thread count. The accumulators are reused from
+    // batch to batch: freed, their 6 MB went back to the system and was
+    // faulted in again page by page for the next batch.
+    let mut in_flight: Vec<(Accumulator, Vec<O>)> = Vec::new();
     for batch in (0..chunks).step_by(CHUNKS_IN_FLIGHT) {
-        let partial: Vec<(Accumulator, Vec<O>)> = (batch..(batch + CHUNKS_IN_FLIGHT).min(chunks))
-            .into_par_iter()
-            .map(|c| {
-                let mut acc = Accumulator::new(len);
-                let mut seen = Vec::with_capacity(CHUNK);
+        let ids = batch..(batch + CHUNKS_IN_FLIGHT).min(chunks);
+        in_flight.resize_with(ids.len().max(in_flight.len()), || {
+            (Accumulator::new(len), Vec::with_capacity(CHUNK))
+        });
+        in_flight[..ids.len()]
+            .par_iter_mut()
+            .zip(ids.into_par_iter())
+            .map(|((acc, seen), c)| {
+                acc.reset();
+                seen.clear();
                 let chunk: Vec<Sample> = (c * CHUNK..((c + 1) * CHUNK).min(samples))
                     .map(|i| {
                         sample_parameters_of(draw.purpose, draw.means, vars, draw.seed, i)
@@ -316,17 +331,17 @@ pub fn run_observed<O: Send, H: ChunkHistories>(
                         message: e.to_string(),
                     })?;
                     debug_assert_eq!(histories.samples(), part.len());
-                    histories.accumulate(&mut acc);
+                    histories.accumulate(acc);
                     seen.extend(observe(part, &histories));
                 }
                 let n = done.fetch_add(acc.n, std::sync::atomic::Ordering::Relaxed) + acc.n;
                 progress(n);
-                Ok((acc, seen))
+                Ok(())
             })
-            .collect::<Result<_, MonteCarloError>>()?;
-        for (p, seen) in partial {
-            total.merge(&p);
-            observed.extend(seen);
+            .collect::<Result<(), MonteCarloError>>()?;
+        for (acc, seen) in &mut in_flight[..(chunks - batch).min(CHUNKS_IN_FLIGHT)] {
+            total.merge(acc);
+            observed.append(seen);
         }
     }
     Ok((total.finish(), observed))
@@ -358,6 +373,43 @@ mod tests {
         assert_eq!(bits(&by_lanes.mean), bits(&one_by_one.mean));
         assert_eq!(bits(&by_lanes.m2), bits(&one_by_one.m2));
         assert!(one_by_one.m2.iter().all(|&m| m > 0.0));
+    }
+
+    #[test]
+    fn batches_reusing_their_accumulators_merge_as_fresh_chunks_do() {
+        // Three batches of chunks in flight, the last one short, so every
+        // accumulator of the first batch is reused twice.
+        let samples = 2 * CHUNKS_IN_FLIGHT * CHUNK + 45;
+        let len = 5;
+        let history = |i: usize| -> Vec<f64> {
+            (0..len).map(|n| ((i * 13 + n * 5) as f64 * 0.71).sin() * (1 + n) as f64).collect()
+        };
+        let draw = Draw {
+            purpose: Purpose::MonteCarloParameters,
+            seed: 1,
+            means: [1.0; PARAMETERS],
+        };
+        let (mc, seen) = run_observed(
+            samples,
+            len,
+            &draw,
+            &[],
+            |part| Ok(part.iter().map(|&(i, _)| history(i)).collect::<Vec<_>>()),
+            |part, _| part.iter().map(|&(i, _)| i).collect(),
+            &|_| {},
+        )
+        .unwrap();
+        assert_eq!(seen, (0..samples).collect::<Vec<_>>());
+        let mut total = Accumulator::new(len);
+        for chunk in (0..samples).collect::<Vec<_>>().chunks(CHUNK) {
+            let mut fresh = Accumulator::new(len);
+            chunk.iter().for_each(|&i| fresh.push(&history(i)));
+            total.merge(&fresh);
+        }
+        let expected = total.finish();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&mc.mean), bits(&expected.mean));
+        assert_eq!(bits(&mc.sd), bits(&expected.sd));
     }
 
     #[test]
