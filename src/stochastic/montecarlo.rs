@@ -382,7 +382,9 @@ mod tests {
         let samples = 2 * CHUNKS_IN_FLIGHT * CHUNK + 45;
         let len = 5;
         let history = |i: usize| -> Vec<f64> {
-            (0..len).map(|n| ((i * 13 + n * 5) as f64 * 0.71).sin() * (1 + n) as f64).collect()
+            (0..len)
+                .map(|n| ((i * 13 + n * 5) as f64 * 0.71).sin() * (1 + n) as f64)
+                .collect()
         };
         let draw = Draw {
             purpose: Purpose::MonteCarloParameters,
