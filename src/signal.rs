@@ -278,12 +278,11 @@ fn scan_changing_block(scan: &mut HalfCycleScan, block: &[f64; LANES]) {
             flips |= (((v.to_bits() ^ before) >> 63) as u32) << j;
             before = v.to_bits();
         }
+        let magnitude = block.map(f64::abs);
         let mut start = 0;
         while flips != 0 {
             let j = flips.trailing_zeros() as usize;
-            let m = block[start..j]
-                .iter()
-                .fold(scan.peak, |m, v| larger(m, v.abs()));
+            let m = larger(scan.peak, max_within(&magnitude, start..j));
             if scan.complete {
                 scan.peaks.push(m);
             }
@@ -292,9 +291,7 @@ fn scan_changing_block(scan: &mut HalfCycleScan, block: &[f64; LANES]) {
             start = j;
             flips &= flips - 1;
         }
-        scan.peak = block[start..]
-            .iter()
-            .fold(scan.peak, |m, v| larger(m, v.abs()));
+        scan.peak = larger(scan.peak, max_within(&magnitude, start..LANES));
         scan.sign = if block[LANES - 1] > 0.0 { 1.0 } else { -1.0 };
     } else {
         for &v in block {
@@ -359,6 +356,22 @@ fn scan_lanes(scans: &mut [HalfCycleScan; FILTER_LANES], by_step: &[[f64; FILTER
     for s in 0..L {
         (scans[s].sign, scans[s].peak) = (sign[s], peak[s]);
     }
+}
+
+/// The largest of `magnitudes[lanes]` (0 for no lanes), as a tree over
+/// the whole block with the other lanes at 0: a maximum of values ≥ 0 is
+/// the same whatever the grouping, and the tree has no chain of dependent
+/// maxima the length of the segment.
+#[inline(always)]
+fn max_within(magnitudes: &[f64; LANES], lanes: std::ops::Range<usize>) -> f64 {
+    let masked: [f64; LANES] = std::array::from_fn(|i| {
+        if lanes.contains(&i) {
+            magnitudes[i]
+        } else {
+            0.0
+        }
+    });
+    block_max(&masked)
 }
 
 /// Largest value of a block of magnitudes (never NaN) by a halving tree
