@@ -306,10 +306,11 @@ pub fn run_observed<O: Send, H: ChunkHistories>(
     let mut in_flight: Vec<(Accumulator, Vec<O>)> = Vec::new();
     for batch in (0..chunks).step_by(CHUNKS_IN_FLIGHT) {
         let ids = batch..(batch + CHUNKS_IN_FLIGHT).min(chunks);
-        in_flight.resize_with(ids.len().max(in_flight.len()), || {
+        let count = ids.len();
+        in_flight.resize_with(count.max(in_flight.len()), || {
             (Accumulator::new(len), Vec::with_capacity(CHUNK))
         });
-        in_flight[..ids.len()]
+        in_flight[..count]
             .par_iter_mut()
             .zip(ids.into_par_iter())
             .map(|((acc, seen), c)| {
@@ -339,7 +340,7 @@ pub fn run_observed<O: Send, H: ChunkHistories>(
                 Ok(())
             })
             .collect::<Result<(), MonteCarloError>>()?;
-        for (acc, seen) in &mut in_flight[..(chunks - batch).min(CHUNKS_IN_FLIGHT)] {
+        for (acc, seen) in &mut in_flight[..count] {
             total.merge(acc);
             observed.append(seen);
         }

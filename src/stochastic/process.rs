@@ -92,6 +92,18 @@ impl NoiseGrid {
         let (j, l) = self.locate(y);
         (1.0 - l) * field[j] + l * field[j + 1]
     }
+
+    /// The shoes' positions on the grid at every step of `model`'s run.
+    pub fn positions(&self, model: &Model) -> GridPositions {
+        let e = &model.excitation;
+        let [(iu, wu), (il, wl)] =
+            [&e.y_upper, &e.y_lower].map(|y| y.iter().map(|&y| self.locate(y)).unzip());
+        GridPositions {
+            interval: [iu, il],
+            weight: [wu, wl],
+            count: self.count,
+        }
+    }
 }
 
 /// Where each shoe is on the noise grid at each step of a run: the
@@ -104,20 +116,6 @@ pub struct GridPositions {
     /// Upper and lower shoe: weight λ of the interval's upper point.
     weight: [Vec<f64>; 2],
     count: usize,
-}
-
-impl NoiseGrid {
-    /// The shoes' positions on the grid at every step of `model`'s run.
-    pub fn positions(&self, model: &Model) -> GridPositions {
-        let e = &model.excitation;
-        let [(iu, wu), (il, wl)] =
-            [&e.y_upper, &e.y_lower].map(|y| y.iter().map(|&y| self.locate(y)).unzip());
-        GridPositions {
-            interval: [iu, il],
-            weight: [wu, wl],
-            count: self.count,
-        }
-    }
 }
 
 /// Generalized load of the deterministic profile plus one noise realization.
