@@ -90,7 +90,7 @@ impl NoiseGrid {
     #[inline(always)]
     pub fn at(&self, field: &[f64], y: f64) -> f64 {
         let (j, l) = self.locate(y);
-        (1.0 - l) * field[j] + l * field[j + 1]
+        interpolate(field, j, l)
     }
 
     /// The shoes' positions on the grid at every step of `model`'s run.
@@ -104,6 +104,13 @@ impl NoiseGrid {
             count: self.count,
         }
     }
+}
+
+/// The field between grid points `j` and `j + 1`, at weight `l` of the
+/// second.
+#[inline(always)]
+fn interpolate(field: &[f64], j: usize, l: f64) -> f64 {
+    (1.0 - l) * field[j] + l * field[j + 1]
 }
 
 /// Where each shoe is on the noise grid at each step of a run: the
@@ -162,15 +169,12 @@ fn noisy_load_into(
     let steps = fx.len();
     let (mt, d_upper_mm, d_lower_mm) =
         (&mut mt[..steps], &d_upper_mm[..steps], &d_lower_mm[..steps]);
-    let [iu, il] = [0, 1].map(|k| &positions.interval[k][..steps]);
-    let [wu, wl] = [0, 1].map(|k| &positions.weight[k][..steps]);
+    let [iu, il] = positions.interval.each_ref().map(|v| &v[..steps]);
+    let [wu, wl] = positions.weight.each_ref().map(|v| &v[..steps]);
     let field = &field[..count];
-    // the interpolation of `NoiseGrid::at`; the index's unsigned minimum
-    // (a no-op: `locate` clamped it) carries its bound to `field[j + 1]`
-    let at = |j: usize, l: f64| {
-        let j = j.min(count - 2);
-        (1.0 - l) * field[j] + l * field[j + 1]
-    };
+    // the index's unsigned minimum (a no-op: `locate` clamped it) carries
+    // its bound to `field[j + 1]`
+    let at = |j: usize, l: f64| interpolate(field, j.min(count - 2), l);
     for n in 0..steps {
         let du = d_upper_mm[n] + at(iu[n], wu[n]);
         let dl = d_lower_mm[n] + at(il[n], wl[n]);
