@@ -284,6 +284,66 @@ fn transition_map_reproduces_the_step() {
     }
 }
 
+/// The transition's displacement and velocity rows are the kinematic update
+/// of its acceleration rows with the scheme's (β, γ): what lets Monte Carlo
+/// step a car through the two acceleration rows alone (`model::batch`).
+#[test]
+fn displacement_and_velocity_rows_are_the_kinematic_update() {
+    use nalgebra::Matrix2;
+    let m = Matrix2::new(2.0, 0.0, 0.0, 3.0);
+    let c = Matrix2::new(0.4, -0.1, -0.1, 0.5);
+    let k = Matrix2::new(50.0, -10.0, -10.0, 80.0);
+    let dt = 0.01;
+    let schemes = [
+        WILSON,
+        Scheme::NEWMARK_AVERAGE,
+        Scheme::Newmark {
+            beta: 0.3,
+            gamma: 0.6,
+        },
+    ];
+    for scheme in schemes {
+        let mut it = Integrator::new(m, c, k, dt, scheme).unwrap();
+        let (t, l0, l1) = it.transition();
+        // largest gap between the rows and the update with weights (β, γ)
+        let worst = |beta: f64, gamma: f64| {
+            let mut gap = 0.0f64;
+            for i in 0..2 {
+                for j in 0..6 {
+                    let unit = |r: usize| f64::from(u8::from(j == r));
+                    let a1 = t[(4 + i, j)];
+                    let u1 = unit(i)
+                        + dt * unit(2 + i)
+                        + dt * dt * ((0.5 - beta) * unit(4 + i) + beta * a1);
+                    let v1 = unit(2 + i) + dt * ((1.0 - gamma) * unit(4 + i) + gamma * a1);
+                    gap = gap
+                        .max((t[(i, j)] - u1).abs())
+                        .max((t[(2 + i, j)] - v1).abs());
+                }
+                for l in [&l0, &l1] {
+                    for j in 0..2 {
+                        let a1 = l[(4 + i, j)];
+                        gap = gap
+                            .max((l[(i, j)] - dt * dt * beta * a1).abs())
+                            .max((l[(2 + i, j)] - dt * gamma * a1).abs());
+                    }
+                }
+            }
+            gap
+        };
+        let (beta, gamma) = scheme.kinematic_weights();
+        // entries of order 1 built by stepping unit vectors: rounding only
+        assert!(
+            worst(beta, gamma) < 1e-13,
+            "{scheme:?}: {}",
+            worst(beta, gamma)
+        );
+        // and weights off by 1 % are seen
+        assert!(worst(1.01 * beta, gamma) > 1e-8, "{scheme:?}");
+        assert!(worst(beta, 1.01 * gamma) > 1e-6, "{scheme:?}");
+    }
+}
+
 /// The step as a sequence of nalgebra calls, as it was written before its
 /// vector phases were fused (vector.rs).
 fn step_by_nalgebra(

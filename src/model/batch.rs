@@ -1,12 +1,18 @@
 //! Many cars stepped together: the hot loop of Monte Carlo.
 //!
-//! Each car's scheme step is its exact linear map on the stacked state,
-//! `z ← T z + L0 r_n + L1 r_{n+1}` (6×6 and 6×2 each, see
-//! [`super::observation_accel`]). [`LANES`] cars advance side by side in
-//! fixed-size arrays indexed by car last, so every multiply-add of one car
-//! is the same operation on all of them and the compiler turns the lanes
-//! into SIMD vectors. Each car's sums are taken in exactly the order of the
-//! one-car loop, so its history is bit-identical to it.
+//! Each car's scheme step is its exact linear map on the stacked state
+//! `z = [u; v; a]`, `z ← T z + L0 r_n + L1 r_{n+1}` (see
+//! [`super::observation_accel`]), taken in two parts: the new accelerations
+//! from the map's two acceleration rows (ten terms each), then the scheme's
+//! kinematic update of u and v from them (docs/model.md §8), which is what
+//! the map's other four rows are. That is 30 fused multiply-adds a step
+//! instead of the full map's 60 multiplies and 54 adds.
+//!
+//! [`LANES`] cars advance side by side in fixed-size arrays indexed by car
+//! last, so every operation of one car is the same operation on all of them
+//! and the compiler turns the lanes into SIMD vectors. A car's history does
+//! not depend on its lane, its group or the thread count; fused
+//! multiply-adds round as `f64::mul_add` does on every machine.
 
 // Lanes are indexed by position on purpose: the same index across arrays
 // is what the compiler vectorises.
@@ -116,7 +122,13 @@ pub fn observation_groups(
             })
             .collect::<Result<Vec<_>, (usize, ModelError)>>()?;
         let loads: Vec<(&[f64], &[f64])> = (0..group.len()).map(|k| loads.of(first + k)).collect();
-        out.push(group_histories(group, &maps, &loads, h_obs, sections));
+        out.push(group_histories(
+            group,
+            &maps,
+            &loads,
+            (h_obs, scheme, dt),
+            sections,
+        ));
     }
     Ok(out)
 }
@@ -151,6 +163,38 @@ impl LaneLoad for Gather<'_> {
     }
 }
 
+/// The lanes' step: the two acceleration rows of each car's map (its six
+/// state columns, then the four load columns `r_n`, `r_{n+1}`) and the
+/// kinematic update's weights, shared by all cars.
+struct LaneStep {
+    accel_rows: [[Lane; 10]; 2],
+    kinematics: Kinematics,
+}
+
+/// `u₁ = u + dt·v + uₐ·a + u₁ₐ·a₁`, `v₁ = v + vₐ·a + v₁ₐ·a₁`
+/// ([`Scheme::kinematic_weights`]).
+#[derive(Debug, Clone, Copy)]
+struct Kinematics {
+    dt: f64,
+    u_a: f64,
+    u_a1: f64,
+    v_a: f64,
+    v_a1: f64,
+}
+
+impl Kinematics {
+    fn of(scheme: Scheme, dt: f64) -> Self {
+        let (beta, gamma) = scheme.kinematic_weights();
+        Self {
+            dt,
+            u_a: dt * dt * (0.5 - beta),
+            u_a1: dt * dt * beta,
+            v_a: dt * (1.0 - gamma),
+            v_a1: dt * gamma,
+        }
+    }
+}
+
 /// Up to [`LANES`] cars with their maps and loads (a short group repeats its
 /// last car in the spare lanes). The step loop is compiled once per kind of
 /// load, so a shared load is a broadcast and nothing in it is a call.
@@ -159,11 +203,13 @@ fn group_histories(
     group: &[CarParameters],
     maps: &[Map],
     loads: &[(&[f64], &[f64])],
-    h_obs: f64,
+    (h_obs, scheme, dt): (f64, Scheme, f64),
     sections: &[Biquad],
 ) -> LaneGroup {
-    let mut t = [[[0.0; LANES]; 6]; 6];
-    let mut l = [[[0.0; LANES]; 4]; 6];
+    let mut step = LaneStep {
+        accel_rows: [[[0.0; LANES]; 10]; 2],
+        kinematics: Kinematics::of(scheme, dt),
+    };
     let mut z: [Lane; 6] = [[0.0; LANES]; 6];
     let steps = loads[0].0.len();
     let mut force: [&[f64]; LANES] = [&[]; LANES];
@@ -171,14 +217,14 @@ fn group_histories(
     for s in 0..LANES {
         let k = s.min(group.len() - 1);
         let (tm, l0, l1) = &maps[k];
-        for i in 0..6 {
+        for (i, row) in step.accel_rows.iter_mut().enumerate() {
             for j in 0..6 {
-                t[i][j][s] = tm[(i, j)];
+                row[j][s] = tm[(4 + i, j)];
             }
-            l[i][0][s] = l0[(i, 0)];
-            l[i][1][s] = l0[(i, 1)];
-            l[i][2][s] = l1[(i, 0)];
-            l[i][3][s] = l1[(i, 1)];
+            row[6][s] = l0[(4 + i, 0)];
+            row[7][s] = l0[(4 + i, 1)];
+            row[8][s] = l1[(4 + i, 0)];
+            row[9][s] = l1[(4 + i, 1)];
         }
         // every lane's load is as long as the first: indexing below is in range
         force[s] = &loads[k].0[..steps];
@@ -199,7 +245,7 @@ fn group_histories(
             Vec::new()
         },
     };
-    let map = (&t, &l, h_obs, steps);
+    let map = (&step, h_obs, steps);
     // the cascade's state in registers when its length is known here (the
     // Wd filter has three sections), else filtered in a second pass
     match (shared, <&[Biquad; 3]>::try_from(sections)) {
@@ -215,8 +261,8 @@ fn group_histories(
     out
 }
 
-/// The lanes' map, observation height and step count.
-type LaneMap<'a> = (&'a [[Lane; 6]; 6], &'a [[Lane; 4]; 6], f64, usize);
+/// The lanes' step, observation height and step count.
+type LaneMap<'a> = (&'a LaneStep, f64, usize);
 
 /// Every step of the lanes: advance, observe, filter through `sections`
 /// (none: no filtered history), append to the group's histories.
@@ -228,7 +274,7 @@ fn step_loop<const S: usize>(
     sections: &[Biquad; S],
     out: &mut LaneGroup,
 ) {
-    let (t, l, h_obs, steps) = map;
+    let (step, h_obs, steps) = map;
     // written by index into sized buffers: a push would put a (cold) call
     // to grow the vector inside the loop, and the lanes' state on the stack
     out.accel.resize(steps, [0.0; LANES]);
@@ -241,10 +287,13 @@ fn step_loop<const S: usize>(
     for n in 0..steps {
         if n > 0 {
             let r_next = load.at(n);
-            z = advance(t, l, &z, &[r_now[0], r_now[1], r_next[0], r_next[1]]);
+            z = advance(step, &z, &[r_now[0], r_now[1], r_next[0], r_next[1]]);
             r_now = r_next;
         }
-        let a: Lane = std::array::from_fn(|s| z[4][s] - h_obs * z[5][s]);
+        let mut a: Lane = [0.0; LANES];
+        for s in 0..LANES {
+            a[s] = z[4][s] - h_obs * z[5][s];
+        }
         accel[n] = a;
         if S > 0 {
             filtered[n] = cascade.next(a);
@@ -340,114 +389,55 @@ impl Drop for LaneGroup {
     }
 }
 
-/// One step of every lane: `T z + L r`, each row summed left to right as in
-/// the one-car loop.
+/// One step of every lane: the new accelerations from the map's
+/// acceleration rows, then u and v by the kinematic update. The terms that
+/// do not depend on the new acceleration come first, off the step's
+/// critical path.
 #[inline(always)]
-fn advance(t: &[[Lane; 6]; 6], l: &[[Lane; 4]; 6], z: &[Lane; 6], r: &[Lane; 4]) -> [Lane; 6] {
+fn advance(step: &LaneStep, z: &[Lane; 6], r: &[Lane; 4]) -> [Lane; 6] {
+    let w = step.kinematics;
+    let a1 = [
+        accel_row(&step.accel_rows[0], z, r),
+        accel_row(&step.accel_rows[1], z, r),
+    ];
     let mut next = [[0.0; LANES]; 6];
-    for i in 0..6 {
-        let (row, lr) = (&t[i], &l[i]);
-        let out = &mut next[i];
+    for i in 0..2 {
         for s in 0..LANES {
-            out[s] = row[0][s] * z[0][s]
-                + row[1][s] * z[1][s]
-                + row[2][s] * z[2][s]
-                + row[3][s] * z[3][s]
-                + row[4][s] * z[4][s]
-                + row[5][s] * z[5][s]
-                + lr[0][s] * r[0][s]
-                + lr[1][s] * r[1][s]
-                + lr[2][s] * r[2][s]
-                + lr[3][s] * r[3][s];
+            let (u, v, a) = (z[i][s], z[2 + i][s], z[4 + i][s]);
+            let u1 = w.u_a.mul_add(a, w.dt.mul_add(v, u));
+            next[i][s] = w.u_a1.mul_add(a1[i][s], u1);
+            next[2 + i][s] = w.v_a1.mul_add(a1[i][s], w.v_a.mul_add(a, v));
+            next[4 + i][s] = a1[i][s];
         }
     }
     next
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::config::{Parameter, Scenario};
-    use crate::model::{Model, observation_accel};
+/// One acceleration row on every lane: the load terms, then the state's.
+/// Plain loops over the lanes, inlined: a closure here would be compiled
+/// without its caller's SIMD level and call the library's `fma`.
+#[inline(always)]
+fn accel_row(row: &[Lane; 10], z: &[Lane; 6], r: &[Lane; 4]) -> Lane {
+    let mut acc = [0.0; LANES];
+    for s in 0..LANES {
+        acc[s] = row[6][s] * r[0][s];
+    }
+    for k in 1..4 {
+        fma_lanes(&row[6 + k], &r[k], &mut acc);
+    }
+    for k in 0..6 {
+        fma_lanes(&row[k], &z[k], &mut acc);
+    }
+    acc
+}
 
-    #[test]
-    fn every_lane_is_bit_identical_to_the_one_car_loop() {
-        let s = Scenario::default();
-        let model = Model::build(&s.validate().unwrap(), None).unwrap();
-        let e = &model.excitation;
-        // 11 cars: one full group and a short one
-        let cars: Vec<CarParameters> = (0..11)
-            .map(|i| {
-                let mut p = s.parameter_means();
-                p[Parameter::UpperArm.index()] *= 1.0 + 0.01 * i as f64;
-                p[Parameter::Mass.index()] *= 1.0 - 0.02 * i as f64;
-                CarParameters::from_values(&p)
-            })
-            .collect();
-        let shared = Loads::Shared {
-            force_x: &e.force_x,
-            moment: &e.moment,
-        };
-        let got = observation_accels(&cars, shared, -1.2, model.scheme, 1e-3).unwrap();
-        assert_eq!(got.len(), cars.len());
-        for (car, history) in cars.iter().zip(&got) {
-            let one =
-                observation_accel(car, &e.force_x, &e.moment, -1.2, model.scheme, 1e-3).unwrap();
-            assert_eq!(history, &one);
-        }
-        // a load per car
-        let per: Vec<[Vec<f64>; 2]> = (0..cars.len())
-            .map(|i| {
-                let k = 1.0 + 0.1 * i as f64;
-                [
-                    e.force_x.iter().map(|f| f * k).collect(),
-                    e.moment.iter().map(|m| m * k).collect(),
-                ]
-            })
-            .collect();
-        let got = observation_accels(&cars, Loads::PerCar(&per), -1.2, model.scheme, 1e-3).unwrap();
-        for ((car, history), [fx, mt]) in cars.iter().zip(&got).zip(&per) {
-            let one = observation_accel(car, fx, mt, -1.2, model.scheme, 1e-3).unwrap();
-            assert_eq!(history, &one);
-        }
-        // the filtered histories, per-car load: Wd (three sections, in the
-        // step loop) and a two-section cascade (a pass of its own)
-        let wd = crate::signal::Filter::wd(1e-3);
-        let two = crate::signal::Filter {
-            sections: wd.sections[..2].to_vec(),
-        };
-        for filter in [&wd, &two] {
-            for loads in [shared, Loads::PerCar(&per)] {
-                let groups =
-                    observation_groups(&cars, loads, -1.2, model.scheme, 1e-3, &filter.sections)
-                        .unwrap();
-                let accels = LaneGroup::accels(&groups);
-                let filtered: Vec<Vec<f64>> = groups
-                    .iter()
-                    .flat_map(|g| (0..g.cars).map(|s| g.filtered_of(s)))
-                    .collect();
-                assert_eq!(filtered.len(), cars.len());
-                assert!(filtered.iter().all(|w| w.len() == e.force_x.len()));
-                for (a, w) in accels.iter().zip(&filtered) {
-                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(w), bits(&filter.apply(a)));
-                }
-            }
-        }
-        // a shorter run on the same thread reuses the buffers of the longer
-        // one: its histories are the longer's first steps, no more
-        let short = Loads::Shared {
-            force_x: &e.force_x[..100],
-            moment: &e.moment[..100],
-        };
-        let groups =
-            observation_groups(&cars, short, -1.2, model.scheme, 1e-3, &wd.sections).unwrap();
-        let full = observation_accels(&cars, shared, -1.2, model.scheme, 1e-3).unwrap();
-        for (k, g) in groups.iter().enumerate() {
-            assert_eq!((g.accel.len(), g.filtered.len()), (100, 100));
-            for s in 0..g.cars {
-                assert_eq!(g.accel_of(s), full[k * LANES + s][..100]);
-            }
-        }
+/// `acc += x·y` on every lane, each rounded once.
+#[inline(always)]
+fn fma_lanes(x: &Lane, y: &Lane, acc: &mut Lane) {
+    for s in 0..LANES {
+        acc[s] = x[s].mul_add(y[s], acc[s]);
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -211,10 +211,12 @@ pub struct Response {
 
 /// Acceleration of the observation point of one car under a generalized load.
 ///
-/// The hot loop of Monte Carlo: the scheme's step is applied as its exact
-/// linear map on the stacked state, `z ← T z + L0 r_n + L1 r_{n+1}` (6×6 and
-/// 6×2, on the stack): the same scheme as `for_each_step`, with no solve and
-/// no allocation per step.
+/// The scheme's step applied as its exact linear map on the stacked state,
+/// `z ← T z + L0 r_n + L1 r_{n+1}` (6×6 and 6×2, on the stack, separate
+/// multiplies and adds): the same scheme as `for_each_step`, with no solve
+/// and no allocation per step. Monte Carlo steps its cars in lanes through
+/// the map's acceleration rows and the kinematic update instead
+/// ([`batch`]); this full form is what that is held to.
 pub fn observation_accel(
     car: &CarParameters,
     force_x: &[f64],

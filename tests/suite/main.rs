@@ -6,6 +6,7 @@ mod cli;
 mod everyday;
 mod expansion;
 mod hardening;
+mod lanes;
 mod readme;
 mod record;
 mod replay;
