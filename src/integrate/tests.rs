@@ -285,8 +285,9 @@ fn transition_map_reproduces_the_step() {
 }
 
 /// The transition's displacement and velocity rows are the kinematic update
-/// of its acceleration rows with the scheme's (β, γ): what lets Monte Carlo
-/// step a car through the two acceleration rows alone (`model::batch`).
+/// of its acceleration rows with the scheme's (β, γ), for any θ of
+/// Wilson-θ: what lets Monte Carlo step a car through the two acceleration
+/// rows alone (`model::batch`).
 #[test]
 fn displacement_and_velocity_rows_are_the_kinematic_update() {
     use nalgebra::Matrix2;
@@ -296,6 +297,7 @@ fn displacement_and_velocity_rows_are_the_kinematic_update() {
     let dt = 0.01;
     let schemes = [
         WILSON,
+        Scheme::Wilson { theta: 2.0 },
         Scheme::NEWMARK_AVERAGE,
         Scheme::Newmark {
             beta: 0.3,
