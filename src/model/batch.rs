@@ -4,7 +4,7 @@
 //! `z = [u; v; a]`, `z ← T z + L0 r_n + L1 r_{n+1}` (see
 //! [`super::observation_accel`]), taken in two parts: the new accelerations
 //! from the map's two acceleration rows (ten terms each), then the scheme's
-//! kinematic update of u and v from them (docs/model.md §8), which is what
+//! kinematic update of u and v from them (docs/model.md §6), which is what
 //! the map's other four rows are. That is 30 fused multiply-adds a step
 //! instead of the full map's 60 multiplies and 54 adds.
 //!
