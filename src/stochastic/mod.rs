@@ -206,6 +206,32 @@ pub fn sample_histories(
     )?))
 }
 
+/// The generalized load (force, moment) of each sample when the samples do
+/// not share the run's: a random shoe gives each its own law, process mode
+/// its own rail noise (stream i of `purpose` and `seed`). `None`: every
+/// sample feels the run's excitation.
+pub fn sample_loads(
+    model: &Model,
+    noise: Option<(&NoiseGrid, crate::random::Purpose, u64)>,
+    samples: &[(usize, crate::config::ParameterValues)],
+) -> Option<Vec<[Vec<f64>; 2]>> {
+    match noise {
+        None if model.scenario.random.shoe_is_random() => {
+            Some(samples.iter().map(|(_, p)| model.load_at(p)).collect())
+        }
+        None => None,
+        Some((grid, purpose, seed)) => {
+            let positions = grid.positions(model);
+            let load = |i: usize| {
+                let field = grid.sample_from(&mut crate::random::stream(purpose, seed, i as u64));
+                let (fx, mt) = process::noisy_load_at(model, &positions, &field);
+                [fx, mt]
+            };
+            Some(samples.iter().map(|&(i, _)| load(i)).collect())
+        }
+    }
+}
+
 /// [`sample_histories`] in lane layout, the cars stepped together
 /// (`model::batch`), each acceleration also filtered through `sections`
 /// in the same pass.
@@ -222,29 +248,13 @@ pub fn sample_groups(
         .iter()
         .map(|(_, p)| crate::model::car::CarParameters::from_values(p))
         .collect();
-    let own: Vec<[Vec<f64>; 2]>;
-    let loads = match noise {
-        None if s.random.shoe_is_random() => {
-            own = samples.iter().map(|(_, p)| model.load_at(p)).collect();
-            Loads::PerCar(&own)
-        }
+    let own = sample_loads(model, noise, samples);
+    let loads = match &own {
+        Some(own) => Loads::PerCar(own),
         None => Loads::Shared {
             force_x: &model.excitation.force_x,
             moment: &model.excitation.moment,
         },
-        Some((grid, purpose, seed)) => {
-            let positions = grid.positions(model);
-            own = samples
-                .iter()
-                .map(|&(i, _)| {
-                    let field =
-                        grid.sample_from(&mut crate::random::stream(purpose, seed, i as u64));
-                    let (fx, mt) = process::noisy_load_at(model, &positions, &field);
-                    [fx, mt]
-                })
-                .collect();
-            Loads::PerCar(&own)
-        }
     };
     observation_groups(&cars, loads, h, model.scheme, dt, sections)
 }

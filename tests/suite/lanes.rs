@@ -23,12 +23,12 @@
 use elevib::config::{ParameterValues, Scenario};
 use elevib::model::car::CarParameters;
 use elevib::model::{Model, observation_accel};
-use elevib::random::{Purpose, stream};
+use elevib::random::Purpose;
 use elevib::stochastic::basis::random_variables;
 use elevib::stochastic::montecarlo::sample_parameters;
-use elevib::stochastic::process::{NoiseGrid, noisy_load_at};
+use elevib::stochastic::process::NoiseGrid;
 use elevib::stochastic::ride::{RideContext, RideFigures, Scratch};
-use elevib::stochastic::sample_groups;
+use elevib::stochastic::{sample_groups, sample_loads};
 
 /// Samples a scenario is checked with: two full lane groups' worth of
 /// chunks and a short group at the end.
@@ -95,33 +95,23 @@ fn worst_gaps(overrides: &[&str]) -> [f64; 6] {
     let lanes = elevib::model::batch::LaneGroup::accels(&groups);
     let lane_figures = ctx.figures_groups(&groups);
 
-    // the full map, one car at a time, under the same loads
-    let positions = grid.as_ref().map(|g| g.positions(&model));
+    // the full map, one car at a time, under the loads the samples feel
+    let own = sample_loads(&model, noise, &samples);
     let mut scratch = Scratch::default();
     let mut full = Vec::with_capacity(SAMPLES);
     let mut full_figures = Vec::with_capacity(SAMPLES);
-    for (i, p) in &samples {
+    for (k, (_, p)) in samples.iter().enumerate() {
         let car = CarParameters::from_values(p);
-        let [fx, mt] = match (&grid, &positions) {
-            (Some(g), Some(at)) => {
-                let field = g.sample_from(&mut stream(
-                    Purpose::SampleRailNoise,
-                    s.rail.seed,
-                    *i as u64,
-                ));
-                let (fx, mt) = noisy_load_at(&model, at, &field);
-                [fx, mt]
-            }
-            _ if s.random.shoe_is_random() => model.load_at(p),
-            _ => [
-                model.excitation.force_x.clone(),
-                model.excitation.moment.clone(),
-            ],
+        let (fx, mt) = match &own {
+            Some(own) => (&own[k][0], &own[k][1]),
+            None => (&model.excitation.force_x, &model.excitation.moment),
         };
-        let a = observation_accel(&car, &fx, &mt, h, scheme, dt).unwrap();
+        let a = observation_accel(&car, fx, mt, h, scheme, dt).unwrap();
         full_figures.push(ctx.figures(&a, &mut scratch));
         full.push(a);
     }
+    // the loads differ from sample to sample where they should
+    assert_eq!(own.is_some(), process || s.random.shoe_is_random());
 
     let histories = lanes
         .iter()
