@@ -123,13 +123,25 @@ fn seed_files() -> Vec<Vec<u8>> {
     )
     .unwrap()
     .into_inner();
+    let packed = elevib::record::writer::write_run(
+        std::io::Cursor::new(Vec::new()),
+        &model,
+        &result,
+        &report,
+        &elevib::record::writer::RecordOptions {
+            encoding: elevib::record::writer::Encoding::Packed,
+            ..options
+        },
+    )
+    .unwrap()
+    .into_inner();
     let lz4 = common::lz4_file(
         Some(256),
         40,
         b"{\"type\":\"object\"}",
         b"{\"position_m\": [0, 1], \"deviation_mm\": [0, 0]}",
     );
-    vec![run, lz4]
+    vec![run, lz4, packed]
 }
 
 #[derive(Debug, Clone)]
@@ -283,6 +295,63 @@ fn mcap_reader_never_panics_or_allocates_by_a_damaged_field() {
                 short_message(&e)?;
             }
             prop_assert_eq!(&bytes, &before, "the input was modified");
+            Ok(())
+        })
+        .unwrap();
+}
+
+/// Blocks of the seed run's per-step channels, uncompressed, so the
+/// mutations reach the block decoder itself (in a file, most damage stops
+/// at the chunk's CRC).
+fn seed_blocks() -> Vec<Vec<u8>> {
+    let rec = reader::read(&seed_files()[0]).unwrap();
+    rec.channels
+        .keys()
+        .filter_map(|&id| {
+            let messages: Vec<_> = rec
+                .messages
+                .iter()
+                .filter(|m| m.channel_id == id)
+                .map(|m| elevib::record::packed::Message {
+                    sequence: m.sequence,
+                    log_time: m.log_time,
+                    publish_time: m.publish_time,
+                    data: &m.data,
+                })
+                .collect();
+            (messages.len() > 1).then(|| elevib::record::packed::pack(&messages).unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn packed_blocks_never_panic_or_expand_without_bound() {
+    let seeds = seed_blocks();
+    assert!(seeds.len() >= 4, "the seed run has its per-step channels");
+    // the header's counts and lengths, and the first columns' fields
+    let starts: Vec<usize> = (0..16).map(|k| 4 * k).collect();
+    let strategy = (0..seeds.len(), prop::collection::vec(mutation(), 1..4));
+    runner(cases(1500))
+        .run(&strategy, |(which, mutations)| {
+            let mut bytes = seeds[which].clone();
+            for m in &mutations {
+                if bytes.len() < 16 {
+                    break;
+                }
+                bytes = apply(bytes, m, &starts);
+            }
+            match elevib::record::packed::unpack(&bytes) {
+                Ok(messages) => {
+                    let out: usize = messages.iter().map(|m| m.data.len()).sum();
+                    prop_assert!(
+                        out <= 100 * bytes.len(),
+                        "{} bytes from {}",
+                        out,
+                        bytes.len()
+                    );
+                }
+                Err(e) => short_message(&e)?,
+            }
             Ok(())
         })
         .unwrap();

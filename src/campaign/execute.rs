@@ -14,7 +14,7 @@ use crate::output::{FolderLock, Replace, StaleFile, remove_stale_partials, write
 use crate::progress::{Progress, Stage};
 use crate::record::RailSource;
 use crate::record::sha256_hex;
-use crate::record::writer::{RecordOptions, write_run};
+use crate::record::writer::{Encoding, RecordOptions, write_run};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -99,7 +99,20 @@ fn recorded_command(campaign: &str, run: &PlannedRun) -> String {
 
 type RunError = Box<dyn std::error::Error + Send + Sync>;
 
-fn execute(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun, RunError> {
+/// Where and how a campaign's runs are written.
+#[derive(Clone, Copy)]
+struct Archive<'a> {
+    campaign: &'a str,
+    dir: &'a Path,
+    encoding: Encoding,
+}
+
+fn execute(run: &PlannedRun, archive: Archive) -> Result<ManifestRun, RunError> {
+    let Archive {
+        campaign,
+        dir,
+        encoding,
+    } = archive;
     let start = Instant::now();
     let model = Model::build(&run.scenario, None)?;
     let (result, report) = crate::report::run(&model, &crate::progress::silent)?;
@@ -108,6 +121,7 @@ fn execute(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun, 
         command_line: recorded_command(campaign, run),
         rail_source: RailSource::Generated,
         extra_metadata: Default::default(),
+        encoding,
     };
     let bytes = write_run(
         std::io::Cursor::new(Vec::new()),
@@ -134,8 +148,8 @@ fn execute(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun, 
 
 /// One run, a panic included: a defect in one run is that run's failure,
 /// not the campaign's end.
-fn execute_guarded(run: &PlannedRun, campaign: &str, dir: &Path) -> Result<ManifestRun, String> {
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| execute(run, campaign, dir))) {
+fn execute_guarded(run: &PlannedRun, archive: Archive) -> Result<ManifestRun, String> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| execute(run, archive))) {
         Ok(outcome) => outcome.map_err(|e| crate::text::error_chain(e.as_ref())),
         Err(panic) => {
             let what = panic
@@ -289,6 +303,11 @@ pub fn run(
     });
     let total = selected.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
+    let archive = Archive {
+        campaign: &campaign,
+        dir,
+        encoding: file.encoding,
+    };
     let report = |d| {
         progress(Stage {
             label: "campaign runs",
@@ -304,7 +323,7 @@ pub fn run(
             .map(|(index, &(order, run))| {
                 let outcome = match resumable(previous.as_ref(), run, dir) {
                     Some(done) => Ok((done, true)),
-                    None => execute_guarded(run, &campaign, dir).map(|r| (r, false)),
+                    None => execute_guarded(run, archive).map(|r| (r, false)),
                 };
                 report(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
                 let (entry, resumed) = match outcome {

@@ -73,6 +73,10 @@ pub struct CampaignFile {
     pub runs: Vec<RunSpec>,
     #[serde(default)]
     pub studies: Vec<Study>,
+    /// How each run file stores its per-step channels: `json` (Foxglove
+    /// reads it) or `packed` (lossless, a quarter of the size).
+    #[serde(default)]
+    pub encoding: crate::record::sink::Encoding,
 }
 
 /// One run of an expanded campaign.

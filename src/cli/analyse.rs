@@ -111,6 +111,7 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
         .map_or(name.clone(), |f| f.to_string_lossy().into_owned());
     let record = RecordOptions {
         record_every: args.output.record_every as usize,
+        encoding: args.output.encoding(),
         command_line: super::simulate::recorded_command("analyse", &args.scenario, &args.output),
         rail_source: input.rail_source,
         extra_metadata: BTreeMap::from([

@@ -28,6 +28,8 @@ struct ChannelRow {
     schema: String,
     schema_encoding: String,
     message_encoding: String,
+    /// `elevib-packed` blocks holding the messages (0: stored one by one).
+    packed_blocks: u64,
     messages: u64,
     first_log_time_ns: Option<u64>,
     last_log_time_ns: Option<u64>,
@@ -90,6 +92,10 @@ pub fn run(args: InspectArgs) -> Result<()> {
                 schema: schema.map_or(String::new(), |s| s.name.clone()),
                 schema_encoding: schema.map_or(String::new(), |s| s.encoding.clone()),
                 message_encoding: c.message_encoding.clone(),
+                packed_blocks: rec
+                    .packed_records
+                    .get(&id)
+                    .map_or(0, |p| p.log_times.len() as u64),
                 messages: times.len() as u64,
                 first_log_time_ns: times.iter().min().copied(),
                 last_log_time_ns: times.iter().max().copied(),
@@ -156,9 +162,21 @@ fn print_text(r: &Inspection) {
         "topic", "schema", "schema enc", "enc", "messages"
     );
     for c in &r.channels {
+        let encoding = if c.packed_blocks > 0 {
+            "packed"
+        } else {
+            &c.message_encoding
+        };
         println!(
             "  {:<26} {:<30} {:<10} {:<6} {:>9}",
-            c.topic, c.schema, c.schema_encoding, c.message_encoding, c.messages
+            c.topic, c.schema, c.schema_encoding, encoding, c.messages
+        );
+    }
+    let blocks: u64 = r.channels.iter().map(|c| c.packed_blocks).sum();
+    if blocks > 0 {
+        println!(
+            "packed: JSON messages in {blocks} lossless elevib-packed block(s); \
+             `elevib convert FILE -o view.mcap` writes them one by one for Foxglove"
         );
     }
     for (name, values) in &r.metadata {

@@ -2,6 +2,7 @@
 
 mod analyse;
 mod campaign;
+mod convert;
 mod export;
 mod import;
 mod inspect;
@@ -38,6 +39,8 @@ pub enum Command {
     Campaign(campaign::CampaignArgs),
     /// Write a recording's channels as CSV files (one per channel, units in the header).
     Export(export::ExportArgs),
+    /// Rewrite an MCAP file as JSON (for Foxglove) or packed (for archives), losslessly.
+    Convert(convert::ConvertArgs),
     /// List every scenario path (for --set and scenario files) with its type, unit, default and range.
     Paths,
 }
@@ -86,6 +89,26 @@ pub struct OutputArgs {
     /// Keep every N-th step on the per-step channels (and the last step).
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = at_least_one)]
     pub record_every: u64,
+    /// How the run file stores its per-step channels: `json`, one message a
+    /// step (Foxglove and every MCAP tool read it), or `packed`, lossless
+    /// blocks a quarter of the size for archives (`elevib convert` turns
+    /// them back into JSON).
+    #[arg(long, value_name = "ENC", default_value = "json", value_parser = ["json", "packed"])]
+    pub encoding: String,
+}
+
+impl OutputArgs {
+    pub fn encoding(&self) -> elevib::record::writer::Encoding {
+        encoding_named(&self.encoding)
+    }
+}
+
+/// `json` or `packed` (as clap checked it).
+pub fn encoding_named(name: &str) -> elevib::record::writer::Encoding {
+    match name {
+        "packed" => elevib::record::writer::Encoding::Packed,
+        _ => elevib::record::writer::Encoding::Json,
+    }
 }
 
 /// Run the stochastic analysis of a model and write what was asked for:
@@ -262,6 +285,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Analyse(args) => analyse::run(args),
         Command::Campaign(args) => campaign::run(args),
         Command::Export(args) => export::run(args),
+        Command::Convert(args) => convert::run(args),
         Command::Paths => {
             print!("{}", elevib::config::paths::table());
             Ok(())

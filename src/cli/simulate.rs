@@ -62,6 +62,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let mcap = (!args.no_record).then_some(args.mcap.as_path());
     let record = RecordOptions {
         record_every: args.output.record_every as usize,
+        encoding: args.output.encoding(),
         command_line: recorded_command("simulate", &args.scenario, &args.output),
         rail_source: elevib::record::RailSource::Generated,
         extra_metadata: Default::default(),

@@ -10,19 +10,17 @@ use std::collections::BTreeMap;
 /// its schema. Adds to `rec.problems`.
 /// Length: one integrity check after another, each naming what it compared.
 pub fn check_consistency(rec: &mut Recording, check_schemas: bool) {
-    let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
-    for m in &rec.messages {
-        *counts.entry(m.channel_id).or_default() += 1;
-    }
+    // the statistics count records: a packed block is one
+    let counts = super::unpacking::stored_counts(rec);
+    let stored: u64 = counts.values().sum();
     if let Some(stats) = rec.statistics.clone() {
-        if rec.truncated.is_none() && stats.message_count != rec.messages.len() as u64 {
+        if rec.truncated.is_none() && stats.message_count != stored {
             rec.problem(
                 Severity::Error,
                 None,
                 format!(
-                    "statistics say {} messages, the data section holds {}",
+                    "statistics say {} messages, the data section holds {stored}",
                     stats.message_count,
-                    rec.messages.len()
                 ),
             );
         }
@@ -36,10 +34,19 @@ pub fn check_consistency(rec: &mut Recording, check_schemas: bool) {
                 );
             }
         }
-        if let (Some(first), Some(last)) = (
-            rec.messages.iter().map(|m| m.log_time).min(),
-            rec.messages.iter().map(|m| m.log_time).max(),
-        ) && rec.truncated.is_none()
+        let stored_times = || {
+            rec.messages
+                .iter()
+                .filter(|m| !rec.packed_records.contains_key(&m.channel_id))
+                .map(|m| m.log_time)
+                .chain(
+                    rec.packed_records
+                        .values()
+                        .flat_map(|p| p.log_times.clone()),
+                )
+        };
+        if let (Some(first), Some(last)) = (stored_times().min(), stored_times().max())
+            && rec.truncated.is_none()
             && (stats.message_start_time != first || stats.message_end_time != last)
         {
             rec.problem(

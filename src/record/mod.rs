@@ -7,9 +7,14 @@
 //! ns from the start of the run. Topic names and fields are a public
 //! interface, documented in `schemas/README.md`.
 
+pub mod convert;
 pub mod integrity;
 mod lengths;
+pub mod packed;
 pub mod reader;
+pub mod recording;
+pub mod sink;
+pub mod unpacking;
 pub mod writer;
 
 use serde::{Deserialize, Serialize};
@@ -80,6 +85,16 @@ pub const TOPICS: [Topic; 9] = [
     SENSITIVITY_SOBOL,
     RESPONSE_SUMMARY,
     RIDE_QUALITY,
+];
+
+/// The channels with a message every recorded step: packed by
+/// `--encoding packed`.
+pub const PER_STEP: [Topic; 5] = [
+    SHOE_FORCES,
+    PCE_COEFFICIENTS,
+    RESPONSE_ACCELERATION,
+    MONTECARLO_ACCELERATION,
+    SENSITIVITY_SOBOL,
 ];
 
 /// Name of the metadata record and of the scenario attachment.

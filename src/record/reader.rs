@@ -9,9 +9,9 @@
 //! chunk index against what the data section holds; message order; and,
 //! for `inspect`, every message against its channel's JSON Schema.
 
-use mcap::records::{Record, Statistics};
+pub use super::recording::*;
+use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
-use std::collections::BTreeMap;
 
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
@@ -20,118 +20,6 @@ const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 pub enum ReadError {
     #[error("not an MCAP file: it does not start with the MCAP magic bytes ({len} bytes in all)")]
     NotMcap { len: usize },
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Severity {
-    /// Worth knowing; the file is still sound.
-    Note,
-    /// The file is damaged or inconsistent.
-    Error,
-}
-
-/// One integrity finding, with where it is.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct Problem {
-    pub severity: Severity,
-    /// Byte offset of the record concerned, when there is one.
-    pub offset: Option<u64>,
-    pub message: String,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct SchemaInfo {
-    pub name: String,
-    pub encoding: String,
-    pub data: Vec<u8>,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct ChannelInfo {
-    pub topic: String,
-    pub schema_id: u16,
-    pub message_encoding: String,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct MessageRecord {
-    pub channel_id: u16,
-    pub sequence: u32,
-    pub log_time: u64,
-    pub publish_time: u64,
-    pub data: Vec<u8>,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct AttachmentRecord {
-    pub name: String,
-    pub media_type: String,
-    pub data: Vec<u8>,
-}
-
-/// Everything read from a file, in file order.
-#[derive(Debug, Clone, Default)]
-pub struct Recording {
-    pub library: String,
-    pub profile: String,
-    pub schemas: BTreeMap<u16, SchemaInfo>,
-    pub channels: BTreeMap<u16, ChannelInfo>,
-    pub messages: Vec<MessageRecord>,
-    pub metadata: Vec<(String, BTreeMap<String, String>)>,
-    pub attachments: Vec<AttachmentRecord>,
-    pub statistics: Option<Statistics>,
-    pub chunk_indexes: Vec<mcap::records::ChunkIndex>,
-    /// Offsets of the chunks found in the data section.
-    pub chunk_offsets: Vec<u64>,
-    /// Where and why reading stopped early, if it did.
-    pub truncated: Option<String>,
-    pub problems: Vec<Problem>,
-    pub file_len: u64,
-}
-
-impl Recording {
-    /// Messages of one topic.
-    pub fn topic_messages<'a>(
-        &'a self,
-        topic: &'a str,
-    ) -> impl Iterator<Item = &'a MessageRecord> + 'a {
-        let ids: Vec<u16> = self
-            .channels
-            .iter()
-            .filter(|(_, c)| c.topic == topic)
-            .map(|(&id, _)| id)
-            .collect();
-        self.messages
-            .iter()
-            .filter(move |m| ids.contains(&m.channel_id))
-    }
-
-    /// Distinct topics, in channel-id order.
-    pub fn topics(&self) -> Vec<String> {
-        let mut t: Vec<String> = Vec::new();
-        for c in self.channels.values() {
-            if !t.contains(&c.topic) {
-                t.push(c.topic.clone());
-            }
-        }
-        t
-    }
-
-    /// Problems that make the content untrustworthy (truncation aside).
-    pub fn errors(&self) -> impl Iterator<Item = &Problem> {
-        self.problems
-            .iter()
-            .filter(|p| p.severity == Severity::Error)
-    }
-
-    pub(super) fn problem(&mut self, severity: Severity, offset: Option<u64>, message: String) {
-        self.problems.push(Problem {
-            severity,
-            offset,
-            message,
-        });
-    }
 }
 
 fn op_name(op: u8) -> &'static str {
@@ -332,6 +220,7 @@ pub fn read(buf: &[u8]) -> Result<Recording, ReadError> {
             }
         }
     }
+    super::unpacking::expand(&mut rec);
     Ok(rec)
 }
 
@@ -458,6 +347,7 @@ fn read_record(op: u8, body: &[u8], offset: u64, in_data: bool, rec: &mut Record
                 topic: c.topic,
                 schema_id: c.schema_id,
                 message_encoding: c.message_encoding,
+                metadata: c.metadata,
             };
             if let Some(old) = rec.channels.get(&c.id)
                 && *old != info
@@ -510,6 +400,8 @@ fn read_record(op: u8, body: &[u8], offset: u64, in_data: bool, rec: &mut Record
             rec.attachments.push(AttachmentRecord {
                 name: header.name,
                 media_type: header.media_type,
+                log_time: header.log_time,
+                create_time: header.create_time,
                 data: data.into_owned(),
             });
         }

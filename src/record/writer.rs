@@ -2,6 +2,9 @@
 //! statistics. A run file is a pure function of its scenario, its inputs and
 //! the elevib version: nothing time- or host-dependent goes in.
 
+use super::packed::Unpacked;
+pub use super::sink::Encoding;
+use super::sink::{NewChannel, Sink};
 use super::*;
 use crate::config::value_name;
 use crate::model::Model;
@@ -45,6 +48,8 @@ pub struct RecordOptions {
     /// Extra string values for the `elevib` metadata record (e.g. the input
     /// file of `analyse`).
     pub extra_metadata: BTreeMap<String, String>,
+    /// JSON messages, or packed blocks of them on the per-step channels.
+    pub encoding: Encoding,
 }
 
 /// JSON bytes of a message; a NaN or infinity (which serde_json would write
@@ -218,7 +223,7 @@ pub fn summary(report: &Report) -> SummaryMsg {
 }
 
 struct Channels<W: Write + Seek> {
-    writer: mcap::Writer<W>,
+    sink: Sink<W>,
     ids: BTreeMap<&'static str, u16>,
     sequence: u32,
 }
@@ -232,14 +237,14 @@ impl<W: Write + Seek> Channels<W> {
     fn write_encoded(&mut self, topic: &Topic, t: f64, data: &[u8]) -> Result<(), RecordError> {
         self.sequence += 1;
         let time = nanos(t);
-        self.writer.write_to_known_channel(
-            &MessageHeader {
-                channel_id: self.ids[topic.topic],
+        self.sink.write(
+            self.ids[topic.topic],
+            Unpacked {
                 sequence: self.sequence,
                 log_time: time,
                 publish_time: time,
+                data: data.to_vec(),
             },
-            data,
         )?;
         Ok(())
     }
@@ -335,33 +340,30 @@ pub fn write_run<W: Write + Seek>(
     report: &Report,
     opts: &RecordOptions,
 ) -> Result<W, RecordError> {
-    let options = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        // level 1: a third faster than the default 3 on these files and,
-        // measured on the default run, 10 % smaller (4.93 vs 5.47 MB)
-        .compression_level(1)
-        .profile("")
-        .library(format!("elevib {}", crate::VERSION))
-        .use_chunks(true)
-        .emit_statistics(true)
-        .emit_summary_offsets(true)
-        .emit_message_indexes(true)
-        .emit_chunk_indexes(true)
-        .emit_attachment_indexes(true)
-        .emit_metadata_indexes(true);
-    let mut writer = options.create(out)?;
+    let library = format!("elevib {}", crate::VERSION);
+    let writer = sink::write_options(opts.encoding, &library, "").create(out)?;
+    let mut sink = Sink::new(writer);
     let mut ids = BTreeMap::new();
     let with_mc = result.montecarlo.is_some();
     for topic in TOPICS {
         if topic == MONTECARLO_ACCELERATION && !with_mc {
             continue;
         }
-        let schema = writer.add_schema(topic.schema_name, "jsonschema", topic.schema.as_bytes())?;
-        let id = writer.add_channel(schema, topic.topic, "json", &BTreeMap::new())?;
-        ids.insert(topic.topic, id);
+        let schema =
+            sink.writer
+                .add_schema(topic.schema_name, "jsonschema", topic.schema.as_bytes())?;
+        let packed = opts.encoding == Encoding::Packed && PER_STEP.contains(&topic);
+        let channel = NewChannel {
+            id: None,
+            schema_id: schema,
+            topic: topic.topic,
+            encoding: "json",
+            metadata: &BTreeMap::new(),
+        };
+        ids.insert(topic.topic, sink.add_channel(channel, packed)?);
     }
     let mut ch = Channels {
-        writer,
+        sink,
         ids,
         sequence: 0,
     };
@@ -400,19 +402,19 @@ pub fn write_run<W: Write + Seek>(
         ("command".to_string(), opts.command_line.clone()),
     ]);
     metadata.extend(opts.extra_metadata.clone());
-    ch.writer.write_metadata(&Metadata {
+    ch.sink.flush_all()?;
+    ch.sink.writer.write_metadata(&Metadata {
         name: METADATA_NAME.to_string(),
         metadata,
     })?;
-    ch.writer.attach(&mcap::Attachment {
+    ch.sink.writer.attach(&mcap::Attachment {
         log_time: 0,
         create_time: 0,
         name: SCENARIO_ATTACHMENT.to_string(),
         media_type: "application/json".to_string(),
         data: std::borrow::Cow::Borrowed(config.scenario_json.as_bytes()),
     })?;
-    ch.writer.finish()?;
-    Ok(ch.writer.into_inner())
+    Ok(ch.sink.finish()?)
 }
 
 /// Write an imported survey: `/rail/profile` (the simulated runs' schema)

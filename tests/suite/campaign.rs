@@ -322,3 +322,76 @@ fn a_wide_sweep_keeps_its_summary_and_plots_readable() {
         }
     }
 }
+
+#[test]
+fn a_packed_campaign_archives_the_same_runs_in_under_half_the_space() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let small: Value = serde_json::from_str(SMALL).unwrap();
+    let mut packed = small.clone();
+    packed["encoding"] = "packed".into();
+    std::fs::write(d.join("json.json"), SMALL).unwrap();
+    std::fs::write(d.join("packed.json"), packed.to_string()).unwrap();
+    for (file, out) in [("json.json", "j"), ("packed.json", "p")] {
+        let o = elevib(&["campaign", file, "-o", out, "-q"], d);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (j, p) = (
+        manifest(&d.join("j/manifest.json")),
+        manifest(&d.join("p/manifest.json")),
+    );
+    let figures = |m: &Value| -> Vec<Value> {
+        m["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["key_figures"].clone())
+            .collect()
+    };
+    assert_eq!(figures(&j), figures(&p), "the same runs, the same figures");
+    let bytes = |m: &Value| -> u64 {
+        m["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["file_bytes"].as_u64().unwrap())
+            .sum()
+    };
+    // short runs: the schemas and summary weigh more than in a 6 s run (4×)
+    assert!(
+        bytes(&p) * 2 < bytes(&j),
+        "{} vs {} bytes",
+        bytes(&p),
+        bytes(&j)
+    );
+    // the summaries differ only in the files' sha256 (the last column)
+    let summary = |dir: &str| -> Vec<String> {
+        std::fs::read_to_string(d.join(dir).join("summary.md"))
+            .unwrap()
+            .lines()
+            .map(|l| match l.contains(".mcap |") {
+                true => l.rsplitn(3, '|').nth(2).unwrap().to_string(),
+                false => l.to_string(),
+            })
+            .collect()
+    };
+    assert_eq!(summary("j"), summary("p"));
+    for (name, _) in runs(&j) {
+        let file = format!("{name}.mcap");
+        let o = elevib(
+            &[
+                "convert",
+                &format!("p/{file}"),
+                "-o",
+                &format!("{name}.json.mcap"),
+            ],
+            d,
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            std::fs::read(d.join(format!("{name}.json.mcap"))).unwrap()
+                == std::fs::read(d.join("j").join(&file)).unwrap(),
+            "{name}: the packed run converts to the JSON run"
+        );
+    }
+}

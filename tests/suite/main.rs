@@ -7,6 +7,7 @@ mod everyday;
 mod expansion;
 mod hardening;
 mod lanes;
+mod packed;
 mod readme;
 mod record;
 mod replay;

@@ -3,8 +3,9 @@
 
 use elevib::config::Scenario;
 use elevib::model::Model;
+use elevib::record::convert::convert;
 use elevib::record::reader::{self, Severity};
-use elevib::record::writer::{RecordOptions, write_run};
+use elevib::record::writer::{Encoding, RecordOptions, write_run};
 use elevib::record::*;
 use elevib::report::Report;
 use std::path::PathBuf;
@@ -19,6 +20,7 @@ fn record(overrides: &[&str]) -> (Vec<u8>, Report) {
         command_line: "elevib simulate".into(),
         rail_source: elevib::record::RailSource::Generated,
         extra_metadata: Default::default(),
+        encoding: Default::default(),
     };
     let out = write_run(
         std::io::Cursor::new(Vec::new()),
@@ -354,6 +356,29 @@ fn conformance_files_read_exactly() {
                 })
                 .collect();
             assert_eq!(got, want, "{}", path.display());
+            // `elevib convert` keeps everything a foreign file holds
+            for encoding in [Encoding::Json, Encoding::Packed] {
+                let out = convert(&rec, encoding, std::io::Cursor::new(Vec::new()))
+                    .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+                    .into_inner();
+                let back = reader::read(&out).unwrap();
+                let what = format!("{} as {encoding:?}", path.display());
+                assert!(
+                    back.errors().next().is_none(),
+                    "{what}: {:?}",
+                    back.problems
+                );
+                assert_eq!(back.messages, rec.messages, "{what}");
+                assert_eq!(back.channels, rec.channels, "{what}");
+                assert_eq!(back.schemas, rec.schemas, "{what}");
+                assert_eq!(back.metadata, rec.metadata, "{what}");
+                assert_eq!(back.attachments, rec.attachments, "{what}");
+                assert_eq!(
+                    (&back.library, &back.profile),
+                    (&rec.library, &rec.profile),
+                    "{what}"
+                );
+            }
             checked += 1;
         }
     }

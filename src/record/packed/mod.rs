@@ -1,0 +1,566 @@
+//! The packed message encoding (`elevib-packed`): a lossless columnar form
+//! of a block of same-shaped JSON messages, for archives.
+//!
+//! A per-step channel is thousands of messages that differ only in their
+//! numbers. A block stores the text around the numbers once, and each
+//! number position as a column: every value is predicted from values
+//! already decoded (its own column's last few steps by polynomial
+//! extrapolation, or the sum, difference or copy of an earlier column of
+//! the same message), and only the difference from the prediction is kept,
+//! as eight byte planes that the chunk's zstd then compresses. Smooth
+//! histories leave few significant bits, so the planes of the high bytes
+//! are mostly zeros. The exact layout is in `schemas/README.md`.
+//!
+//! Lossless means the messages unpack to the very bytes they were packed
+//! from: every number is checked at packing to print back to its own text,
+//! and a block whose messages do not share one shape is not packed at all
+//! ([`pack`] returns `None` and the writer keeps those messages as JSON).
+
+use std::collections::HashMap;
+
+/// The channel message encoding of packed blocks.
+pub const PACKED_ENCODING: &str = "elevib-packed";
+/// At most this many messages go into one block (bounds the writer's and
+/// the reader's memory on long runs).
+pub const BLOCK_MESSAGES: usize = 8192;
+const MAGIC: &[u8; 4] = b"EVP1";
+/// Pair searches (a column as the sum or difference of two earlier ones)
+/// only in messages of at most this many numbers: the search is quadratic.
+const PAIR_SEARCH_LIMIT: usize = 128;
+/// Highest polynomial order tried for float columns (integers: 2).
+const MAX_ORDER: u8 = 8;
+/// A block's text around the numbers may be at most this many times its
+/// planes' bytes per message: bounds what a damaged block can expand to.
+const MAX_TEXT_PER_PLANE_BYTE: usize = 64;
+
+/// One message of a block, as it goes in.
+#[derive(Debug, Clone, Copy)]
+pub struct Message<'a> {
+    pub sequence: u32,
+    pub log_time: u64,
+    pub publish_time: u64,
+    pub data: &'a [u8],
+}
+
+/// One message of a block, as it comes out.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Unpacked {
+    pub sequence: u32,
+    pub log_time: u64,
+    pub publish_time: u64,
+    pub data: Vec<u8>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("packed block does not decode: {0}")]
+pub struct UnpackError(String);
+
+fn fail<T>(why: impl Into<String>) -> Result<T, UnpackError> {
+    Err(UnpackError(why.into()))
+}
+
+/// How a column's 64-bit words map to values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+enum Kind {
+    /// A JSON number with a fraction or exponent: an f64, stored as its
+    /// order-preserving key (`float_key`).
+    Float = 0,
+    /// A JSON integer that fits an i64.
+    Int = 1,
+    /// A JSON integer above i64::MAX.
+    Uint = 2,
+    /// Sequence, log time or publish time of the MCAP message header.
+    Header = 3,
+}
+
+impl Kind {
+    fn from_code(code: u8) -> Option<Kind> {
+        [Kind::Float, Kind::Int, Kind::Uint, Kind::Header]
+            .into_iter()
+            .find(|k| *k as u8 == code)
+    }
+}
+
+/// How a column's values are predicted from what is already decoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Predictor {
+    /// Extrapolation through the last `k` values of the column (0: none).
+    Poly(u8),
+    /// The value of an earlier column in the same message.
+    Same(usize),
+    /// The sum of two earlier columns, in f64.
+    Sum(usize, usize),
+    /// The difference of two earlier columns, in f64.
+    Difference(usize, usize),
+}
+
+const SAME: u8 = 16;
+const SUM: u8 = 17;
+const DIFFERENCE: u8 = 18;
+
+impl Predictor {
+    fn code(self) -> (u8, u32, u32) {
+        match self {
+            Predictor::Poly(k) => (k, 0, 0),
+            Predictor::Same(a) => (SAME, a as u32, 0),
+            Predictor::Sum(a, b) => (SUM, a as u32, b as u32),
+            Predictor::Difference(a, b) => (DIFFERENCE, a as u32, b as u32),
+        }
+    }
+}
+
+/// The f64's bits as an integer that orders like the value (sign-magnitude
+/// to two's complement); it is its own inverse.
+fn float_key(bits: u64) -> u64 {
+    bits ^ ((((bits as i64) >> 63) as u64) >> 1)
+}
+
+fn zigzag(r: u64) -> u64 {
+    (r << 1) ^ (((r as i64) >> 63) as u64)
+}
+
+fn unzigzag(z: u64) -> u64 {
+    (z >> 1) ^ (z & 1).wrapping_neg()
+}
+
+/// The signed binomial weights of order-`m` extrapolation:
+/// x[i] ≈ Σ_j w_j x[i−j], w_j = (−1)^(j+1) C(m, j).
+const fn poly_weights(m: usize) -> [i64; MAX_ORDER as usize] {
+    let mut w = [0i64; MAX_ORDER as usize];
+    let mut c = 1i64;
+    let mut j = 1;
+    while j <= m {
+        c = c * (m + 1 - j) as i64 / j as i64;
+        w[j - 1] = if j % 2 == 1 { c } else { -c };
+        j += 1;
+    }
+    w
+}
+
+const WEIGHTS: [[i64; MAX_ORDER as usize]; MAX_ORDER as usize + 1] = {
+    let mut t = [[0i64; MAX_ORDER as usize]; MAX_ORDER as usize + 1];
+    let mut m = 0;
+    while m <= MAX_ORDER as usize {
+        t[m] = poly_weights(m);
+        m += 1;
+    }
+    t
+};
+
+/// The predicted word of row `i` of a column from its earlier rows. Float
+/// predictions are plain f64 multiplies and adds in a fixed order (the same
+/// on every IEEE machine); a non-finite one is replaced by 0.
+fn poly_predict(kind: Kind, words: &[u64], i: usize, k: u8) -> u64 {
+    let m = (k as usize).min(i);
+    let w = &WEIGHTS[m];
+    if kind == Kind::Float {
+        let mut p = 0.0f64;
+        for j in 1..=m {
+            p += w[j - 1] as f64 * f64::from_bits(float_key(words[i - j]));
+        }
+        float_key(if p.is_finite() { p } else { 0.0 }.to_bits())
+    } else {
+        (1..=m).fold(0u64, |p, j| {
+            p.wrapping_add((w[j - 1] as u64).wrapping_mul(words[i - j]))
+        })
+    }
+}
+
+fn pair_predict(op: u8, a: u64, b: u64) -> u64 {
+    let (x, y) = (f64::from_bits(float_key(a)), f64::from_bits(float_key(b)));
+    let p = if op == SUM { x + y } else { x - y };
+    float_key(if p.is_finite() { p } else { 0.0 }.to_bits())
+}
+
+/// Byte ranges of the numbers in compact JSON text (outside strings).
+fn number_spans(text: &[u8]) -> Vec<(usize, usize)> {
+    let mut spans = Vec::new();
+    let mut i = 0;
+    let mut in_string = false;
+    while i < text.len() {
+        let c = text[i];
+        if in_string {
+            match c {
+                b'\\' => i += 1,
+                b'"' => in_string = false,
+                _ => {}
+            }
+            i += 1;
+        } else if c == b'"' {
+            in_string = true;
+            i += 1;
+        } else if c == b'-' || c.is_ascii_digit() {
+            let start = i;
+            while i < text.len()
+                && matches!(text[i], b'0'..=b'9' | b'-' | b'+' | b'.' | b'e' | b'E')
+            {
+                i += 1;
+            }
+            spans.push((start, i));
+        } else {
+            i += 1;
+        }
+    }
+    spans
+}
+
+/// A number's kind and word, if the number prints back to exactly `text`.
+fn parse_number(text: &[u8], scratch: &mut Vec<u8>) -> Option<(Kind, u64)> {
+    let s = std::str::from_utf8(text).ok()?;
+    let (kind, word) = if text.iter().any(|c| matches!(c, b'.' | b'e' | b'E')) {
+        let x: f64 = s.parse().ok()?;
+        (Kind::Float, float_key(x.to_bits()))
+    } else if let Ok(v) = s.parse::<i64>() {
+        (Kind::Int, v as u64)
+    } else {
+        (Kind::Uint, s.parse::<u64>().ok()?)
+    };
+    scratch.clear();
+    write_number(kind, word, scratch).ok()?;
+    (scratch.as_slice() == text).then_some((kind, word))
+}
+
+fn write_number(kind: Kind, word: u64, out: &mut Vec<u8>) -> Result<(), UnpackError> {
+    let written = match kind {
+        Kind::Float => {
+            let x = f64::from_bits(float_key(word));
+            if !x.is_finite() {
+                return fail("a number decodes to NaN or infinity");
+            }
+            serde_json::to_writer(&mut *out, &x)
+        }
+        Kind::Int => serde_json::to_writer(&mut *out, &(word as i64)),
+        Kind::Uint | Kind::Header => serde_json::to_writer(&mut *out, &word),
+    };
+    written.map_err(|e| UnpackError(e.to_string()))
+}
+
+/// The columns of a block: header fields, then the numbers in text order.
+struct Columns<'a> {
+    pieces: Vec<&'a [u8]>,
+    kinds: Vec<Kind>,
+    words: Vec<Vec<u64>>,
+}
+
+fn columns<'a>(messages: &[Message<'a>]) -> Option<Columns<'a>> {
+    let first = messages.first()?;
+    let spans = number_spans(first.data);
+    let pieces = text_pieces(first.data, &spans);
+    let rows = messages.len();
+    let mut kinds = vec![Kind::Header; 3];
+    let mut words: Vec<Vec<u64>> = (0..3 + spans.len())
+        .map(|_| Vec::with_capacity(rows))
+        .collect();
+    let mut scratch = Vec::new();
+    for m in messages {
+        let spans = number_spans(m.data);
+        if spans.len() + 1 != pieces.len() || text_pieces(m.data, &spans) != pieces {
+            return None;
+        }
+        words[0].push(m.sequence as u64);
+        words[1].push(m.log_time);
+        words[2].push(m.publish_time);
+        for (c, &(a, b)) in spans.iter().enumerate() {
+            let (kind, word) = parse_number(&m.data[a..b], &mut scratch)?;
+            if kinds.len() == 3 + c {
+                kinds.push(kind);
+            } else if kinds[3 + c] != kind {
+                return None;
+            }
+            words[3 + c].push(word);
+        }
+    }
+    Some(Columns {
+        pieces,
+        kinds,
+        words,
+    })
+}
+
+fn text_pieces<'a>(text: &'a [u8], spans: &[(usize, usize)]) -> Vec<&'a [u8]> {
+    let mut pieces = Vec::with_capacity(spans.len() + 1);
+    let mut at = 0;
+    for &(a, b) in spans {
+        pieces.push(&text[at..a]);
+        at = b;
+    }
+    pieces.push(&text[at..]);
+    pieces
+}
+
+/// Rows a polynomial order is judged on: every fourth (a quarter of the
+/// work, and the same choice on smooth and noisy columns alike).
+const COST_STRIDE: usize = 4;
+
+/// Bytes needed by the residuals of a prediction (the planes' nonzero
+/// bytes) on every `COST_STRIDE`-th row: the measure the predictor is
+/// chosen by.
+fn residual_cost(words: &[u64], predict: impl Fn(usize) -> u64) -> u64 {
+    (0..words.len())
+        .step_by(COST_STRIDE)
+        .map(|i| {
+            let z = zigzag(words[i].wrapping_sub(predict(i)));
+            (64 - z.leading_zeros() as u64).div_ceil(8)
+        })
+        .sum()
+}
+
+/// The best predictor of column `c`: an exact copy, sum or difference of
+/// earlier float columns if there is one, else the cheapest polynomial.
+fn choose(cols: &Columns, c: usize, same: &HashMap<&[u64], usize>) -> Predictor {
+    let words = &cols.words[c];
+    let kind = cols.kinds[c];
+    if kind == Kind::Float {
+        if let Some(&a) = same.get(words.as_slice())
+            && a < c
+        {
+            return Predictor::Same(a);
+        }
+        if cols.words.len() <= 3 + PAIR_SEARCH_LIMIT
+            && let Some(p) = exact_pair(cols, c)
+        {
+            return p;
+        }
+    }
+    let top = if kind == Kind::Float { MAX_ORDER } else { 2 };
+    let mut best = (u64::MAX, Predictor::Poly(0));
+    for k in 0..=top {
+        let cost = residual_cost(words, |i| poly_predict(kind, words, i, k));
+        if cost < best.0 {
+            best = (cost, Predictor::Poly(k));
+        }
+    }
+    best.1
+}
+
+fn exact_pair(cols: &Columns, c: usize) -> Option<Predictor> {
+    let target = &cols.words[c];
+    let floats: Vec<usize> = (3..c).filter(|&a| cols.kinds[a] == Kind::Float).collect();
+    for (i, &a) in floats.iter().enumerate() {
+        for &b in &floats[i + 1..] {
+            for (op, x, y) in [(SUM, a, b), (DIFFERENCE, a, b), (DIFFERENCE, b, a)] {
+                let (wx, wy) = (&cols.words[x], &cols.words[y]);
+                if (0..target.len()).all(|r| pair_predict(op, wx[r], wy[r]) == target[r]) {
+                    return Some(if op == SUM {
+                        Predictor::Sum(x, y)
+                    } else {
+                        Predictor::Difference(x, y)
+                    });
+                }
+            }
+        }
+    }
+    None
+}
+
+/// The prediction of row `i` of a column from its own earlier rows (`own`)
+/// and the columns before it (`earlier`).
+fn predicted(earlier: &[Vec<u64>], own: &[u64], kind: Kind, i: usize, p: Predictor) -> u64 {
+    match p {
+        Predictor::Poly(k) => poly_predict(kind, own, i, k),
+        Predictor::Same(a) => earlier[a][i],
+        Predictor::Sum(a, b) => pair_predict(SUM, earlier[a][i], earlier[b][i]),
+        Predictor::Difference(a, b) => pair_predict(DIFFERENCE, earlier[a][i], earlier[b][i]),
+    }
+}
+
+/// Pack a block of messages of one channel, or `None` if they do not share
+/// one shape (or a number would not print back to its own text).
+pub fn pack(messages: &[Message]) -> Option<Vec<u8>> {
+    if messages.is_empty() || messages.len() > u32::MAX as usize {
+        return None;
+    }
+    let cols = columns(messages)?;
+    let rows = messages.len();
+    let mut same: HashMap<&[u64], usize> = HashMap::new();
+    let mut out = Vec::with_capacity(cols.words.len() * 8 * rows + 1024);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&(rows as u32).to_le_bytes());
+    out.extend_from_slice(&((cols.pieces.len() - 1) as u32).to_le_bytes());
+    for p in &cols.pieces {
+        out.extend_from_slice(&(p.len() as u32).to_le_bytes());
+    }
+    for p in &cols.pieces {
+        out.extend_from_slice(p);
+    }
+    let mut predictors = Vec::with_capacity(cols.words.len());
+    for c in 0..cols.words.len() {
+        let p = choose(&cols, c, &same);
+        if cols.kinds[c] == Kind::Float {
+            same.entry(cols.words[c].as_slice()).or_insert(c);
+        }
+        let (code, a, b) = p.code();
+        out.push(cols.kinds[c] as u8);
+        out.push(code);
+        out.extend_from_slice(&a.to_le_bytes());
+        out.extend_from_slice(&b.to_le_bytes());
+        predictors.push(p);
+    }
+    // plane-major: byte b of every column's residuals, then byte b + 1, so
+    // the mostly-zero high bytes of all columns lie together
+    let columns = cols.words.len();
+    let start = out.len();
+    out.resize(start + 8 * columns * rows, 0);
+    let planes = &mut out[start..];
+    for (c, &p) in predictors.iter().enumerate() {
+        let (earlier, own) = (&cols.words[..c], &cols.words[c]);
+        for i in 0..rows {
+            let z = zigzag(own[i].wrapping_sub(predicted(earlier, own, cols.kinds[c], i, p)));
+            for (b, byte) in z.to_le_bytes().into_iter().enumerate() {
+                planes[(b * columns + c) * rows + i] = byte;
+            }
+        }
+    }
+    Some(out)
+}
+
+/// Reads a block's fields, each bounded by what is left of the block.
+struct Cursor<'a> {
+    data: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], UnpackError> {
+        let left = self.data.len() - self.at;
+        if n > left {
+            return fail(format!(
+                "{what} needs {n} bytes at byte {}, the block has {left} left",
+                self.at
+            ));
+        }
+        self.at += n;
+        Ok(&self.data[self.at - n..self.at])
+    }
+
+    fn u32(&mut self, what: &str) -> Result<u32, UnpackError> {
+        let b = self.take(4, what)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+}
+
+/// A column's kind and predictor as stored, checked against the columns
+/// before it.
+fn read_column(
+    cur: &mut Cursor,
+    c: usize,
+    kinds: &[Kind],
+) -> Result<(Kind, Predictor), UnpackError> {
+    let head = cur.take(10, "a column's kind and predictor")?;
+    let Some(kind) = Kind::from_code(head[0]) else {
+        return fail(format!("column {c} has unknown kind {}", head[0]));
+    };
+    if (c < 3) != (kind == Kind::Header) {
+        return fail(format!("column {c} has kind {kind:?} in the wrong place"));
+    }
+    let a = u32::from_le_bytes([head[2], head[3], head[4], head[5]]) as usize;
+    let b = u32::from_le_bytes([head[6], head[7], head[8], head[9]]) as usize;
+    let float_before = |x: usize| x < c && kinds.get(x) == Some(&Kind::Float);
+    let predictor = match head[1] {
+        k if k <= MAX_ORDER && (kind == Kind::Float || k <= 2) => Predictor::Poly(k),
+        SAME if kind == Kind::Float && float_before(a) => Predictor::Same(a),
+        SUM if kind == Kind::Float && float_before(a) && float_before(b) => Predictor::Sum(a, b),
+        DIFFERENCE if kind == Kind::Float && float_before(a) && float_before(b) => {
+            Predictor::Difference(a, b)
+        }
+        code => {
+            return fail(format!(
+                "column {c} has an invalid predictor ({code}, {a}, {b})"
+            ));
+        }
+    };
+    Ok((kind, predictor))
+}
+
+/// Unpack a block into its messages. A damaged block is an error, never a
+/// panic, and it cannot expand beyond a fixed multiple of its own size.
+pub fn unpack(data: &[u8]) -> Result<Vec<Unpacked>, UnpackError> {
+    let mut cur = Cursor { data, at: 0 };
+    if cur.take(4, "the magic")? != MAGIC {
+        return fail("it does not start with EVP1");
+    }
+    let rows = cur.u32("the message count")? as usize;
+    let numbers = cur.u32("the number count")? as usize;
+    // every number needs a piece length (4 bytes) and a column (10 + 8·rows)
+    if numbers > data.len() / 14 || rows == 0 {
+        return fail(format!(
+            "{rows} messages of {numbers} numbers do not fit {} bytes",
+            data.len()
+        ));
+    }
+    let lengths: Vec<usize> = (0..=numbers)
+        .map(|_| cur.u32("a text piece's length").map(|n| n as usize))
+        .collect::<Result<_, _>>()?;
+    let mut pieces = Vec::with_capacity(lengths.len());
+    for &n in &lengths {
+        pieces.push(cur.take(n, "a text piece")?);
+    }
+    let columns = numbers + 3;
+    let mut kinds = Vec::with_capacity(columns);
+    let mut predictors = Vec::with_capacity(columns);
+    for c in 0..columns {
+        let (kind, p) = read_column(&mut cur, c, &kinds)?;
+        kinds.push(kind);
+        predictors.push(p);
+    }
+    let planes_len = data.len() - cur.at;
+    if rows.checked_mul(8 * columns) != Some(planes_len) {
+        return fail(format!(
+            "{planes_len} bytes of planes for {rows} messages of {columns} columns (8 bytes each)"
+        ));
+    }
+    let text_len: usize = lengths.iter().sum();
+    if text_len > MAX_TEXT_PER_PLANE_BYTE * 8 * columns {
+        return fail(format!(
+            "{text_len} bytes of text around {numbers} numbers is more than a block holds"
+        ));
+    }
+    let planes = cur.take(planes_len, "the planes")?;
+    let mut words: Vec<Vec<u64>> = Vec::with_capacity(columns);
+    for c in 0..columns {
+        let mut col = Vec::with_capacity(rows);
+        for i in 0..rows {
+            let mut z = [0u8; 8];
+            for (b, byte) in z.iter_mut().enumerate() {
+                *byte = planes[(b * columns + c) * rows + i];
+            }
+            let p = predicted(&words, &col, kinds[c], i, predictors[c]);
+            col.push(p.wrapping_add(unzigzag(u64::from_le_bytes(z))));
+        }
+        words.push(col);
+    }
+    messages(&pieces, &kinds, &words)
+}
+
+fn messages(
+    pieces: &[&[u8]],
+    kinds: &[Kind],
+    words: &[Vec<u64>],
+) -> Result<Vec<Unpacked>, UnpackError> {
+    let text_len: usize = pieces.iter().map(|p| p.len()).sum();
+    let headers = words[0].iter().zip(&words[1]).zip(&words[2]);
+    let mut out = Vec::with_capacity(words[0].len());
+    for (i, ((&sequence, &log_time), &publish_time)) in headers.enumerate() {
+        let Ok(sequence) = u32::try_from(sequence) else {
+            return fail(format!("message {i}'s sequence {sequence} is beyond u32"));
+        };
+        let mut data = Vec::with_capacity(text_len + 24 * (kinds.len() - 3));
+        data.extend_from_slice(pieces[0]);
+        for c in 3..kinds.len() {
+            write_number(kinds[c], words[c][i], &mut data)
+                .map_err(|e| UnpackError(format!("message {i}, number {}: {}", c - 3, e.0)))?;
+            data.extend_from_slice(pieces[c - 2]);
+        }
+        out.push(Unpacked {
+            sequence,
+            log_time,
+            publish_time,
+            data,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,223 @@
+//! Where a file's messages go: straight into the MCAP writer, or, for the
+//! channels chosen for packing, into blocks (`packed`) written when full or
+//! when a message of another channel comes. `write_run` and `convert` both
+//! write through it, so a run packed as it is simulated and a JSON run
+//! packed afterwards are the same bytes.
+
+use super::packed::{self, BLOCK_MESSAGES, Message, PACKED_ENCODING, Unpacked};
+use mcap::records::MessageHeader;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+
+/// How a file stores its many-message channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Encoding {
+    /// One JSON message per step: what Foxglove and any MCAP tool read.
+    #[default]
+    Json,
+    /// Blocks of the same JSON messages in the lossless `elevib-packed`
+    /// columnar form, for archives (`elevib convert` turns them back).
+    Packed,
+}
+
+/// The writer options of every file elevib writes, by encoding.
+pub fn write_options(encoding: Encoding, library: &str, profile: &str) -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        // JSON: level 1, a third faster than the default 3 on these files
+        // and 10 % smaller (4.93 vs 5.47 MB on the default run). Packed: the
+        // planes are a quarter of the JSON's bytes; on the default run level
+        // 9 gives 1.181 MB against 1.201 at level 1 and 1.190 at 3, for the
+        // same CPU time (19 takes 0.3 s more for 1.165 MB).
+        .compression_level(match encoding {
+            Encoding::Json => 1,
+            Encoding::Packed => 9,
+        })
+        .profile(profile)
+        .library(library)
+        .use_chunks(true)
+        .emit_statistics(true)
+        .emit_summary_offsets(true)
+        .emit_message_indexes(true)
+        .emit_chunk_indexes(true)
+        .emit_attachment_indexes(true)
+        .emit_metadata_indexes(true)
+}
+
+/// A channel to register.
+pub struct NewChannel<'a> {
+    /// The id to keep (a converted file's), or `None` for the next free one.
+    pub id: Option<u16>,
+    pub schema_id: u16,
+    pub topic: &'a str,
+    /// The message encoding when not packed.
+    pub encoding: &'a str,
+    pub metadata: &'a BTreeMap<String, String>,
+}
+
+/// A packed channel's messages waiting for their block.
+struct Pending {
+    schema_id: u16,
+    topic: String,
+    /// The JSON twin a block falls back to if its messages will not pack
+    /// (registered when first needed).
+    json_channel: Option<u16>,
+    messages: Vec<Unpacked>,
+}
+
+fn pack(messages: &[Unpacked]) -> Option<Vec<u8>> {
+    let inputs: Vec<Message> = messages
+        .iter()
+        .map(|m| Message {
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+            data: &m.data,
+        })
+        .collect();
+    packed::pack(&inputs)
+}
+
+pub struct Sink<W: Write + Seek> {
+    pub writer: mcap::Writer<W>,
+    pending: BTreeMap<u16, Pending>,
+}
+
+impl<W: Write + Seek> Sink<W> {
+    pub fn new(writer: mcap::Writer<W>) -> Self {
+        Sink {
+            writer,
+            pending: BTreeMap::new(),
+        }
+    }
+
+    /// Register a channel of JSON messages (`encoding` otherwise); with
+    /// `packed`, its messages are gathered into blocks. Returns the channel
+    /// id (`id`, if given, is kept).
+    pub fn add_channel(
+        &mut self,
+        channel: NewChannel,
+        packed: bool,
+    ) -> Result<u16, mcap::McapError> {
+        let NewChannel {
+            id,
+            schema_id,
+            topic,
+            encoding,
+            metadata,
+        } = channel;
+        let encoding = if packed { PACKED_ENCODING } else { encoding };
+        let id = match id {
+            Some(id) => self
+                .writer
+                .add_channel_with_id(id, schema_id, topic, encoding, metadata)?,
+            None => self
+                .writer
+                .add_channel(schema_id, topic, encoding, metadata)?,
+        };
+        if packed {
+            self.pending.insert(
+                id,
+                Pending {
+                    schema_id,
+                    topic: topic.to_string(),
+                    json_channel: None,
+                    messages: Vec::new(),
+                },
+            );
+        }
+        Ok(id)
+    }
+
+    pub fn write(&mut self, channel: u16, message: Unpacked) -> Result<(), mcap::McapError> {
+        let Some(pending) = self.pending.get_mut(&channel) else {
+            self.flush_all()?;
+            return self.write_direct(channel, &message);
+        };
+        pending.messages.push(message);
+        if pending.messages.len() >= BLOCK_MESSAGES {
+            self.flush(channel)?;
+        }
+        Ok(())
+    }
+
+    fn write_direct(&mut self, channel: u16, m: &Unpacked) -> Result<(), mcap::McapError> {
+        self.writer.write_to_known_channel(
+            &MessageHeader {
+                channel_id: channel,
+                sequence: m.sequence,
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+            },
+            &m.data,
+        )
+    }
+
+    /// Write every waiting block, in channel order (packed in parallel).
+    pub fn flush_all(&mut self) -> Result<(), mcap::McapError> {
+        let waiting: Vec<(u16, Vec<Unpacked>)> = self
+            .pending
+            .iter_mut()
+            .filter(|(_, p)| !p.messages.is_empty())
+            .map(|(&id, p)| (id, std::mem::take(&mut p.messages)))
+            .collect();
+        let blocks: Vec<Option<Vec<u8>>> = waiting.par_iter().map(|(_, m)| pack(m)).collect();
+        for ((id, messages), block) in waiting.into_iter().zip(blocks) {
+            self.write_block(id, messages, block)?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self, channel: u16) -> Result<(), mcap::McapError> {
+        let Some(pending) = self.pending.get_mut(&channel) else {
+            return Ok(());
+        };
+        let messages = std::mem::take(&mut pending.messages);
+        let block = pack(&messages);
+        self.write_block(channel, messages, block)
+    }
+
+    /// The block, or the messages as JSON if they did not pack.
+    fn write_block(
+        &mut self,
+        channel: u16,
+        messages: Vec<Unpacked>,
+        block: Option<Vec<u8>>,
+    ) -> Result<(), mcap::McapError> {
+        let Some(first) = messages.first() else {
+            return Ok(());
+        };
+        if let Some(block) = block {
+            let header = Unpacked {
+                data: block,
+                ..first.clone()
+            };
+            return self.write_direct(channel, &header);
+        }
+        let Some(pending) = self.pending.get(&channel) else {
+            return Ok(());
+        };
+        let json = match pending.json_channel {
+            Some(id) => id,
+            None => {
+                let (schema, topic) = (pending.schema_id, pending.topic.clone());
+                let id = self
+                    .writer
+                    .add_channel(schema, &topic, "json", &BTreeMap::new())?;
+                if let Some(p) = self.pending.get_mut(&channel) {
+                    p.json_channel = Some(id);
+                }
+                id
+            }
+        };
+        messages.iter().try_for_each(|m| self.write_direct(json, m))
+    }
+
+    pub fn finish(mut self) -> Result<W, mcap::McapError> {
+        self.flush_all()?;
+        self.writer.finish()?;
+        Ok(self.writer.into_inner())
+    }
+}
