@@ -9,7 +9,7 @@
 
 use elevib::config::{BasisKind, Scenario};
 use elevib::model::{Model, observation_accel};
-use elevib::record::writer::{RecordOptions, write_run};
+use elevib::record::writer::{Encoding, RecordOptions, write_run};
 use elevib::stochastic::basis::random_variables;
 use elevib::stochastic::expansion::{collocate, expand, solve_order};
 use elevib::stochastic::galerkin::extended_system;
@@ -308,17 +308,25 @@ fn simulate() {
     }
     let model = Model::build(&Scenario::default().validate().unwrap(), None).unwrap();
     let (result, report) = elevib::report::run(&model, &|_| {}).unwrap();
-    let (a, b) = time(10, || {
-        write_run(
-            std::io::Cursor::new(Vec::new()),
-            &model,
-            &result,
-            &report,
-            &RecordOptions::default(),
-        )
-        .unwrap()
-    });
-    println!("| MCAP write alone (default) | {} | {} | |", ms(a), ms(b));
+    for encoding in [Encoding::Json, Encoding::Packed] {
+        let options = RecordOptions {
+            encoding,
+            ..Default::default()
+        };
+        let mut size = 0;
+        let (a, b) = time(10, || {
+            let out = std::io::Cursor::new(Vec::new());
+            size = write_run(out, &model, &result, &report, &options)
+                .unwrap()
+                .into_inner()
+                .len();
+        });
+        println!(
+            "| MCAP write alone (default, {encoding:?}) | {} | {} | {size} |",
+            ms(a),
+            ms(b)
+        );
+    }
 }
 
 fn scaling() {

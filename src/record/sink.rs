@@ -163,6 +163,9 @@ impl<W: Write + Seek> Sink<W> {
             .filter(|(_, p)| !p.messages.is_empty())
             .map(|(&id, p)| (id, std::mem::take(&mut p.messages)))
             .collect();
+        if waiting.is_empty() {
+            return Ok(());
+        }
         let blocks: Vec<Option<Vec<u8>>> = waiting.par_iter().map(|(_, m)| pack(m)).collect();
         for ((id, messages), block) in waiting.into_iter().zip(blocks) {
             self.write_block(id, messages, block)?;

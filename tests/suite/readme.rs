@@ -90,4 +90,13 @@ fn the_readme_examples_run_in_sequence_as_printed() {
     ] {
         assert!(dir.path().join(made).exists(), "{made}");
     }
+    let bytes = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
+    assert!(
+        bytes("run.json.mcap") == bytes("run.mcap"),
+        "packed and back is the JSON run"
+    );
+    assert!(
+        bytes("archive.mcap") == bytes("run.packed.mcap"),
+        "a JSON run packed is the packed run"
+    );
 }

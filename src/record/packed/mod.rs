@@ -192,9 +192,7 @@ fn number_spans(text: &[u8]) -> Vec<(usize, usize)> {
             i += 1;
         } else if c == b'-' || c.is_ascii_digit() {
             let start = i;
-            while i < text.len()
-                && matches!(text[i], b'0'..=b'9' | b'-' | b'+' | b'.' | b'e' | b'E')
-            {
+            while i < text.len() && is_number_byte(text[i]) {
                 i += 1;
             }
             spans.push((start, i));
@@ -253,9 +251,9 @@ fn columns<'a>(messages: &[Message<'a>]) -> Option<Columns<'a>> {
         .map(|_| Vec::with_capacity(rows))
         .collect();
     let mut scratch = Vec::new();
+    let mut spans = Vec::with_capacity(spans.len());
     for m in messages {
-        let spans = number_spans(m.data);
-        if spans.len() + 1 != pieces.len() || text_pieces(m.data, &spans) != pieces {
+        if !match_pieces(m.data, &pieces, &mut spans) {
             return None;
         }
         words[0].push(m.sequence as u64);
@@ -276,6 +274,36 @@ fn columns<'a>(messages: &[Message<'a>]) -> Option<Columns<'a>> {
         kinds,
         words,
     })
+}
+
+fn is_number_byte(c: u8) -> bool {
+    matches!(c, b'0'..=b'9' | b'-' | b'+' | b'.' | b'e' | b'E')
+}
+
+/// Whether `text` is the pieces with a number between each two, and where
+/// those numbers are: one pass of comparisons, no tokenizing (equal text
+/// before a number puts it outside any string, as in the first message).
+fn match_pieces(text: &[u8], pieces: &[&[u8]], spans: &mut Vec<(usize, usize)>) -> bool {
+    spans.clear();
+    let mut at = 0;
+    for (k, piece) in pieces.iter().enumerate() {
+        if !text[at..].starts_with(piece) {
+            return false;
+        }
+        at += piece.len();
+        if k + 1 == pieces.len() {
+            return at == text.len();
+        }
+        if !matches!(text.get(at), Some(b'-' | b'0'..=b'9')) {
+            return false;
+        }
+        let start = at;
+        while at < text.len() && is_number_byte(text[at]) {
+            at += 1;
+        }
+        spans.push((start, at));
+    }
+    false
 }
 
 fn text_pieces<'a>(text: &'a [u8], spans: &[(usize, usize)]) -> Vec<&'a [u8]> {
