@@ -250,6 +250,18 @@ fn apply(mut b: Vec<u8>, m: &Mutation, starts: &[usize]) -> Vec<u8> {
     b
 }
 
+/// A seed with the mutations applied in turn (until it is too short).
+fn mutated(seed: &[u8], mutations: &[Mutation], starts: &[usize]) -> Vec<u8> {
+    let mut bytes = seed.to_vec();
+    for m in mutations {
+        if bytes.len() < 16 {
+            break;
+        }
+        bytes = apply(bytes, m, starts);
+    }
+    bytes
+}
+
 #[test]
 fn mcap_reader_never_panics_or_allocates_by_a_damaged_field() {
     let seeds = seed_files();
@@ -257,13 +269,7 @@ fn mcap_reader_never_panics_or_allocates_by_a_damaged_field() {
     let strategy = (0..seeds.len(), prop::collection::vec(mutation(), 1..4));
     runner(cases(1500))
         .run(&strategy, |(which, mutations)| {
-            let mut bytes = seeds[which].clone();
-            for m in &mutations {
-                if bytes.len() < 16 {
-                    break;
-                }
-                bytes = apply(bytes, m, &starts[which]);
-            }
+            let bytes = mutated(&seeds[which], &mutations, &starts[which]);
             let before = bytes.clone();
             match reader::read(&bytes) {
                 Ok(mut rec) => {
@@ -312,12 +318,7 @@ fn seed_blocks() -> Vec<Vec<u8>> {
                 .messages
                 .iter()
                 .filter(|m| m.channel_id == id)
-                .map(|m| elevib::record::packed::Message {
-                    sequence: m.sequence,
-                    log_time: m.log_time,
-                    publish_time: m.publish_time,
-                    data: &m.data,
-                })
+                .map(elevib::record::packed::Message::from)
                 .collect();
             (messages.len() > 1).then(|| elevib::record::packed::pack(&messages).unwrap())
         })
@@ -333,13 +334,7 @@ fn packed_blocks_never_panic_or_expand_without_bound() {
     let strategy = (0..seeds.len(), prop::collection::vec(mutation(), 1..4));
     runner(cases(1500))
         .run(&strategy, |(which, mutations)| {
-            let mut bytes = seeds[which].clone();
-            for m in &mutations {
-                if bytes.len() < 16 {
-                    break;
-                }
-                bytes = apply(bytes, m, &starts);
-            }
+            let bytes = mutated(&seeds[which], &mutations, &starts);
             match elevib::record::packed::unpack(&bytes) {
                 Ok(messages) => {
                     let out: usize = messages.iter().map(|m| m.data.len()).sum();

@@ -68,16 +68,7 @@ struct Pending {
 }
 
 fn pack(messages: &[Unpacked]) -> Option<Vec<u8>> {
-    let inputs: Vec<Message> = messages
-        .iter()
-        .map(|m| Message {
-            sequence: m.sequence,
-            log_time: m.log_time,
-            publish_time: m.publish_time,
-            data: &m.data,
-        })
-        .collect();
-    packed::pack(&inputs)
+    packed::pack(&messages.iter().map(Message::from).collect::<Vec<_>>())
 }
 
 pub struct Sink<W: Write + Seek> {

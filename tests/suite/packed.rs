@@ -168,15 +168,7 @@ fn a_damaged_block_is_an_error_naming_its_channel() {
         .filter(|m| m.channel_id == id)
         .cloned()
         .collect();
-    let inputs: Vec<elevib::record::packed::Message> = messages
-        .iter()
-        .map(|m| elevib::record::packed::Message {
-            sequence: m.sequence,
-            log_time: m.log_time,
-            publish_time: m.publish_time,
-            data: &m.data,
-        })
-        .collect();
+    let inputs: Vec<elevib::record::packed::Message> = messages.iter().map(Into::into).collect();
     let mut block = elevib::record::packed::pack(&inputs).unwrap();
     block.truncate(block.len() - 3);
     let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();

@@ -15,6 +15,9 @@
 //! from: every number is checked at packing to print back to its own text,
 //! and a block whose messages do not share one shape is not packed at all
 //! ([`pack`] returns `None` and the writer keeps those messages as JSON).
+//!
+//! Length: the encoder and the decoder of one format side by side, each
+//! predictor's two directions next to each other.
 
 use std::collections::HashMap;
 
@@ -40,6 +43,28 @@ pub struct Message<'a> {
     pub log_time: u64,
     pub publish_time: u64,
     pub data: &'a [u8],
+}
+
+impl<'a> From<&'a Unpacked> for Message<'a> {
+    fn from(m: &'a Unpacked) -> Self {
+        Message {
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+            data: &m.data,
+        }
+    }
+}
+
+impl<'a> From<&'a crate::record::recording::MessageRecord> for Message<'a> {
+    fn from(m: &'a crate::record::recording::MessageRecord) -> Self {
+        Message {
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+            data: &m.data,
+        }
+    }
 }
 
 /// One message of a block, as it comes out.
