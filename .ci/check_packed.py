@@ -19,7 +19,6 @@ from mcap.reader import make_reader
 
 FLOAT, INT, UINT, HEADER = 0, 1, 2, 3
 SAME, SUM, DIFFERENCE = 16, 17, 18
-SIGN = np.uint64(0x7FFF_FFFF_FFFF_FFFF)
 
 
 def key(word: int) -> int:

@@ -31,9 +31,13 @@ pub fn convert<W: Write + Seek>(
         }
         Ok(())
     };
+    let mut counts = std::collections::BTreeMap::<u16, usize>::new();
+    for m in &rec.messages {
+        *counts.entry(m.channel_id).or_default() += 1;
+    }
     for (&id, c) in &rec.channels {
         add_schema(&mut sink, c.schema_id)?;
-        let messages = rec.messages.iter().filter(|m| m.channel_id == id).count();
+        let messages = counts.get(&id).copied().unwrap_or(0);
         let per_step = PER_STEP.iter().any(|t| t.topic == c.topic);
         let packed = encoding == Encoding::Packed
             && c.message_encoding == "json"

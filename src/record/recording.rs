@@ -67,7 +67,8 @@ pub struct AttachmentRecord {
     pub data: Vec<u8>,
 }
 
-/// Everything read from a file, in file order.
+/// Everything read from a file, in file order (a file with packed
+/// channels: its messages unpacked and in sequence order).
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
     pub library: String,

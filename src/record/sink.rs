@@ -1,6 +1,6 @@
 //! Where a file's messages go: straight into the MCAP writer, or, for the
 //! channels chosen for packing, into blocks (`packed`) written when full or
-//! when a message of another channel comes. `write_run` and `convert` both
+//! before the file's metadata. `write_run` and `convert` both
 //! write through it, so a run packed as it is simulated and a JSON run
 //! packed afterwards are the same bytes.
 
@@ -122,9 +122,11 @@ impl<W: Write + Seek> Sink<W> {
         Ok(id)
     }
 
+    /// A message on its channel; a packed channel's waits for its block,
+    /// written when full or by `flush_all` (readers put the messages back
+    /// in sequence order).
     pub fn write(&mut self, channel: u16, message: Unpacked) -> Result<(), mcap::McapError> {
         let Some(pending) = self.pending.get_mut(&channel) else {
-            self.flush_all()?;
             return self.write_direct(channel, &message);
         };
         pending.messages.push(message);
@@ -146,7 +148,8 @@ impl<W: Write + Seek> Sink<W> {
         )
     }
 
-    /// Write every waiting block, in channel order (packed in parallel).
+    /// Write every waiting block, in channel order (packed in parallel):
+    /// before the metadata and attachments, and at the end.
     pub fn flush_all(&mut self) -> Result<(), mcap::McapError> {
         let waiting: Vec<(u16, Vec<Unpacked>)> = self
             .pending

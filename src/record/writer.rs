@@ -231,10 +231,10 @@ struct Channels<W: Write + Seek> {
 impl<W: Write + Seek> Channels<W> {
     fn write<T: Serialize>(&mut self, topic: &Topic, t: f64, msg: &T) -> Result<(), RecordError> {
         let data = encode(topic.topic, t, msg)?;
-        self.write_encoded(topic, t, &data)
+        self.write_encoded(topic, t, data)
     }
 
-    fn write_encoded(&mut self, topic: &Topic, t: f64, data: &[u8]) -> Result<(), RecordError> {
+    fn write_encoded(&mut self, topic: &Topic, t: f64, data: Vec<u8>) -> Result<(), RecordError> {
         self.sequence += 1;
         let time = nanos(t);
         self.sink.write(
@@ -243,7 +243,7 @@ impl<W: Write + Seek> Channels<W> {
                 sequence: self.sequence,
                 log_time: time,
                 publish_time: time,
-                data: data.to_vec(),
+                data,
             },
         )?;
         Ok(())
@@ -387,7 +387,7 @@ pub fn write_run<W: Write + Seek>(
             .map(|&n| step_messages(model, result, report, n, kept, &by_law))
             .collect::<Result<_, RecordError>>()?;
         for (topic, t, data) in encoded.into_iter().flatten() {
-            ch.write_encoded(topic, t, &data)?;
+            ch.write_encoded(topic, t, data)?;
         }
     }
     let t_end = *e.t.last().expect("at least one step");

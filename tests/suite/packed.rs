@@ -69,7 +69,7 @@ fn assert_lossless(json: &[u8], packed: &[u8], what: &str) {
 #[test]
 fn the_default_run_packs_within_1_2_mb_and_unpacks_to_its_json_file() {
     let (json, packed) = run_files(&[], 1);
-    // the target for an archived default run; measured 1 151 498 B
+    // the target for an archived default run; measured 1 180 395 B
     assert!(packed.len() <= 1_200_000, "{} bytes", packed.len());
     assert!(
         packed.len() * 4 < json.len(),
@@ -202,4 +202,71 @@ fn a_damaged_block_is_an_error_naming_its_channel() {
         "{errors:?}"
     );
     assert!(rec.messages.is_empty());
+}
+
+/// A foreign file: a JSON channel whose messages change shape stays JSON
+/// (on a twin channel of its topic), one whose messages share a shape is
+/// packed, and every message reads back as it was.
+#[test]
+fn foreign_json_channels_pack_where_they_can_and_lose_nothing() {
+    let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();
+    let schema = w.add_schema("s", "jsonschema", b"{}").unwrap();
+    let none = Default::default();
+    let even = w.add_channel(schema, "/even", "json", &none).unwrap();
+    let uneven = w.add_channel(schema, "/uneven", "json", &none).unwrap();
+    let other = w.add_channel(schema, "/cbor", "cbor", &none).unwrap();
+    let mut sequence = 0;
+    for i in 0..40u64 {
+        let texts = [
+            (even, format!(r#"{{"t":{}.5,"v":[{}, 2]}}"#, i, i * i)),
+            (
+                uneven,
+                format!(r#"{{"v":[{}]}}"#, "1.5,".repeat(i as usize % 3) + "0.5"),
+            ),
+            (other, format!("{i}")),
+        ];
+        for (channel, text) in texts {
+            sequence += 1;
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence,
+                log_time: i,
+                publish_time: i,
+            };
+            w.write_to_known_channel(&header, text.as_bytes()).unwrap();
+        }
+    }
+    w.finish().unwrap();
+    let original = w.into_inner().into_inner();
+    let rec = read_checked(&original);
+    let packed = converted(&original, Encoding::Packed);
+    let back = read_checked(&packed);
+    let by_topic = |r: &Recording, topic: &str| -> Vec<(u32, Vec<u8>)> {
+        r.topic_messages(topic)
+            .map(|m| (m.sequence, m.data.clone()))
+            .collect()
+    };
+    for topic in ["/even", "/uneven", "/cbor"] {
+        assert_eq!(by_topic(&rec, topic), by_topic(&back, topic), "{topic}");
+        assert_eq!(by_topic(&rec, topic).len(), 40);
+    }
+    let packed_topics: Vec<&str> = back
+        .packed_records
+        .keys()
+        .map(|id| back.channels[id].topic.as_str())
+        .collect();
+    assert!(packed_topics.contains(&"/even"), "{packed_topics:?}");
+    // "/uneven" was given a packed channel, but its block went to a JSON twin
+    let uneven_ids: Vec<_> = back
+        .channels
+        .iter()
+        .filter(|(_, c)| c.topic == "/uneven")
+        .collect();
+    assert_eq!(uneven_ids.len(), 2, "{uneven_ids:?}");
+    assert!(
+        back.channels
+            .values()
+            .any(|c| c.topic == "/cbor" && c.message_encoding == "cbor")
+    );
+    assert!(!back.packed_records.contains_key(&other));
 }
