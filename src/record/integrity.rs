@@ -42,7 +42,7 @@ pub fn check_consistency(rec: &mut Recording, check_schemas: bool) {
                 .chain(
                     rec.packed_records
                         .values()
-                        .flat_map(|p| p.log_times.clone()),
+                        .flat_map(|p| p.log_times.iter().copied()),
                 )
         };
         if let (Some(first), Some(last)) = (stored_times().min(), stored_times().max())

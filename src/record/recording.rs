@@ -45,8 +45,6 @@ pub struct ChannelInfo {
 pub struct PackedRecords {
     /// The block records' log times, in file order.
     pub log_times: Vec<u64>,
-    /// Their bytes before the chunk's compression.
-    pub bytes: u64,
 }
 
 #[derive(Debug, Clone, PartialEq)]

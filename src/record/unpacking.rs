@@ -26,7 +26,6 @@ pub fn expand(rec: &mut Recording) {
         }
         let entry = rec.packed_records.entry(m.channel_id).or_default();
         entry.log_times.push(m.log_time);
-        entry.bytes += m.data.len() as u64;
         match unpack(&m.data) {
             Ok(messages) => rec
                 .messages

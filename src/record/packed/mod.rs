@@ -365,9 +365,8 @@ fn choose(cols: &Columns, c: usize, same: &HashMap<&[u64], usize>) -> Predictor 
     let words = &cols.words[c];
     let kind = cols.kinds[c];
     if kind == Kind::Float {
-        if let Some(&a) = same.get(words.as_slice())
-            && a < c
-        {
+        // `same` holds only the columns before this one
+        if let Some(&a) = same.get(words.as_slice()) {
             return Predictor::Same(a);
         }
         if cols.words.len() <= 3 + PAIR_SEARCH_LIMIT
