@@ -2,8 +2,11 @@
 //! channels chosen for packing, into blocks (`packed`) written when full or
 //! before the file's metadata. `write_run` and `convert` both
 //! write through it, so a run packed as it is simulated and a JSON run
-//! packed afterwards are the same bytes.
+//! packed afterwards are the same bytes. `write_run` hands over most
+//! messages of its packed channels as rows of numbers
+//! (`packed::template`), which make the same blocks without JSON.
 
+use super::packed::template::{self, Row};
 use super::packed::{self, BLOCK_MESSAGES, Message, PACKED_ENCODING, Unpacked};
 use mcap::records::MessageHeader;
 use rayon::prelude::*;
@@ -64,11 +67,40 @@ struct Pending {
     /// The JSON twin a block falls back to if its messages will not pack
     /// (registered when first needed).
     json_channel: Option<u16>,
-    messages: Vec<Unpacked>,
+    messages: Vec<Waiting>,
 }
 
-fn pack(messages: &[Unpacked]) -> Option<Vec<u8>> {
-    packed::pack(&messages.iter().map(Message::from).collect::<Vec<_>>())
+/// A message waiting for its block: JSON, or a row of a template.
+enum Waiting {
+    Json(Unpacked),
+    Row(Row),
+}
+
+impl Waiting {
+    fn json(&self) -> std::borrow::Cow<'_, Unpacked> {
+        match self {
+            Waiting::Json(m) => std::borrow::Cow::Borrowed(m),
+            Waiting::Row(r) => std::borrow::Cow::Owned(r.unpacked()),
+        }
+    }
+}
+
+/// The block of the messages, or `None` if they do not pack. Rows of one
+/// template pack from their numbers; anything else as JSON, which gives
+/// the same block where both can.
+fn pack(messages: &[Waiting]) -> Option<Vec<u8>> {
+    let rows: Option<Vec<&Row>> = messages
+        .iter()
+        .map(|m| match m {
+            Waiting::Row(r) => Some(r),
+            Waiting::Json(_) => None,
+        })
+        .collect();
+    if let Some(rows) = rows {
+        return template::pack_rows(&rows);
+    }
+    let json: Vec<_> = messages.iter().map(Waiting::json).collect();
+    packed::pack(&json.iter().map(|m| Message::from(&**m)).collect::<Vec<_>>())
 }
 
 pub struct Sink<W: Write + Seek> {
@@ -129,11 +161,24 @@ impl<W: Write + Seek> Sink<W> {
         let Some(pending) = self.pending.get_mut(&channel) else {
             return self.write_direct(channel, &message);
         };
-        pending.messages.push(message);
-        if pending.messages.len() >= BLOCK_MESSAGES {
-            self.flush(channel)?;
+        pending.messages.push(Waiting::Json(message));
+        self.flush_if_full(channel)
+    }
+
+    /// A message given as a row of numbers, as `write` would have it as JSON.
+    pub fn write_row(&mut self, channel: u16, row: Row) -> Result<(), mcap::McapError> {
+        let Some(pending) = self.pending.get_mut(&channel) else {
+            return self.write_direct(channel, &row.unpacked());
+        };
+        pending.messages.push(Waiting::Row(row));
+        self.flush_if_full(channel)
+    }
+
+    fn flush_if_full(&mut self, channel: u16) -> Result<(), mcap::McapError> {
+        match self.pending.get(&channel) {
+            Some(p) if p.messages.len() >= BLOCK_MESSAGES => self.flush(channel),
+            _ => Ok(()),
         }
-        Ok(())
     }
 
     fn write_direct(&mut self, channel: u16, m: &Unpacked) -> Result<(), mcap::McapError> {
@@ -151,7 +196,7 @@ impl<W: Write + Seek> Sink<W> {
     /// Write every waiting block, in channel order (packed in parallel):
     /// before the metadata and attachments, and at the end.
     pub fn flush_all(&mut self) -> Result<(), mcap::McapError> {
-        let waiting: Vec<(u16, Vec<Unpacked>)> = self
+        let waiting: Vec<(u16, Vec<Waiting>)> = self
             .pending
             .iter_mut()
             .filter(|(_, p)| !p.messages.is_empty())
@@ -180,16 +225,22 @@ impl<W: Write + Seek> Sink<W> {
     fn write_block(
         &mut self,
         channel: u16,
-        messages: Vec<Unpacked>,
+        messages: Vec<Waiting>,
         block: Option<Vec<u8>>,
     ) -> Result<(), mcap::McapError> {
         let Some(first) = messages.first() else {
             return Ok(());
         };
         if let Some(block) = block {
+            let (sequence, log_time, publish_time) = match first {
+                Waiting::Json(m) => (m.sequence, m.log_time, m.publish_time),
+                Waiting::Row(r) => (r.sequence, r.log_time, r.publish_time),
+            };
             let header = Unpacked {
+                sequence,
+                log_time,
+                publish_time,
                 data: block,
-                ..first.clone()
             };
             return self.write_direct(channel, &header);
         }
@@ -209,12 +260,94 @@ impl<W: Write + Seek> Sink<W> {
                 id
             }
         };
-        messages.iter().try_for_each(|m| self.write_direct(json, m))
+        messages
+            .iter()
+            .try_for_each(|m| self.write_direct(json, &m.json()))
     }
 
     pub fn finish(mut self) -> Result<W, mcap::McapError> {
         self.flush_all()?;
         self.writer.finish()?;
         Ok(self.writer.into_inner())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::packed::template::{Template, take_apart};
+    use std::sync::Arc;
+
+    /// A file of one packed channel, its messages given by `put`.
+    fn file(put: impl Fn(&mut Sink<std::io::Cursor<Vec<u8>>>, u16)) -> Vec<u8> {
+        let out = std::io::Cursor::new(Vec::new());
+        let mut sink = Sink::new(
+            write_options(Encoding::Packed, "test", "")
+                .create(out)
+                .unwrap(),
+        );
+        let schema = sink.writer.add_schema("s", "jsonschema", b"{}").unwrap();
+        let channel = NewChannel {
+            id: None,
+            schema_id: schema,
+            topic: "/x",
+            encoding: "json",
+            metadata: &BTreeMap::new(),
+        };
+        let id = sink.add_channel(channel, true).unwrap();
+        put(&mut sink, id);
+        sink.finish().unwrap().into_inner()
+    }
+
+    fn json(i: usize, xs: &[f64]) -> Unpacked {
+        Unpacked {
+            sequence: i as u32,
+            log_time: i as u64,
+            publish_time: i as u64,
+            data: serde_json::to_vec(&xs).unwrap(),
+        }
+    }
+
+    #[test]
+    fn rows_mixed_with_json_write_what_json_alone_writes() {
+        let value = |i: usize| vec![i as f64 * 0.1, (i as f64).sqrt()];
+        let template = {
+            let v = value(0);
+            let text = serde_json::to_vec(&v).unwrap();
+            Arc::new(Template::new(&take_apart(&v, 0).unwrap(), &text).unwrap())
+        };
+        let row = |i: usize| Row {
+            template: template.clone(),
+            sequence: i as u32,
+            log_time: i as u64,
+            publish_time: i as u64,
+            words: take_apart(&value(i), 0).unwrap().words,
+        };
+        // a third array entry at message 7 keeps its block from packing, so
+        // that block goes to the JSON twin channel
+        let odd = |i: usize| {
+            if i == 7 {
+                vec![1.0, 2.0, 3.0]
+            } else {
+                value(i)
+            }
+        };
+        for odd_one in [false, true] {
+            let v = |i| if odd_one { odd(i) } else { value(i) };
+            let all_json = file(|s, id| (0..20).for_each(|i| s.write(id, json(i, &v(i))).unwrap()));
+            let mixed = file(|s, id| {
+                for i in 0..20 {
+                    match i {
+                        3 | 7 => s.write(id, json(i, &v(i))).unwrap(),
+                        _ => s.write_row(id, row(i)).unwrap(),
+                    }
+                }
+            });
+            let rows_only = file(|s, id| (0..20).for_each(|i| s.write_row(id, row(i)).unwrap()));
+            assert_eq!(mixed, all_json, "odd message {odd_one}");
+            if !odd_one {
+                assert_eq!(rows_only, all_json);
+            }
+        }
     }
 }

@@ -3,6 +3,7 @@
 //! the elevib version: nothing time- or host-dependent goes in.
 
 use super::packed::Unpacked;
+use super::packed::template::{Row, Template, take_apart};
 pub use super::sink::Encoding;
 use super::sink::{NewChannel, Sink};
 use super::*;
@@ -16,6 +17,7 @@ use rayon::prelude::*;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
+use std::sync::Arc;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
@@ -234,6 +236,26 @@ impl<W: Write + Seek> Channels<W> {
         self.write_encoded(topic, t, data)
     }
 
+    fn write_row(
+        &mut self,
+        topic: &Topic,
+        t: f64,
+        template: Arc<Template>,
+        words: Vec<u64>,
+    ) -> Result<(), RecordError> {
+        self.sequence += 1;
+        let time = nanos(t);
+        let row = Row {
+            template,
+            sequence: self.sequence,
+            log_time: time,
+            publish_time: time,
+            words,
+        };
+        self.sink.write_row(self.ids[topic.topic], row)?;
+        Ok(())
+    }
+
     fn write_encoded(&mut self, topic: &Topic, t: f64, data: Vec<u8>) -> Result<(), RecordError> {
         self.sequence += 1;
         let time = nanos(t);
@@ -254,27 +276,82 @@ impl<W: Write + Seek> Channels<W> {
 /// the encoded messages of long runs).
 const ENCODE_BATCH: usize = 4096;
 
-type Encoded = (&'static Topic, f64, Vec<u8>);
+/// A per-step message as the sink takes it.
+enum Payload {
+    Json(Vec<u8>),
+    /// Its numbers, for a packed channel whose template it fits.
+    Row(Arc<Template>, Vec<u64>),
+}
 
-fn encoded<T: Serialize>(topic: &'static Topic, t: f64, msg: &T) -> Result<Encoded, RecordError> {
-    Ok((topic, t, encode(topic.topic, t, msg)?))
+type Encoded = (&'static Topic, f64, Payload);
+
+/// How the per-step messages of a step are turned into what is kept of them.
+trait StepEncoding: Sync {
+    type Out: Send;
+    fn encoded<T: Serialize>(
+        &self,
+        topic: &'static Topic,
+        t: f64,
+        msg: &T,
+    ) -> Result<Self::Out, RecordError>;
+}
+
+/// JSON, except where a packed channel's template fits: then the numbers
+/// alone, which the sink packs into the same block without printing them.
+struct Rows(BTreeMap<&'static str, Arc<Template>>);
+
+impl StepEncoding for Rows {
+    type Out = Encoded;
+    fn encoded<T: Serialize>(
+        &self,
+        topic: &'static Topic,
+        t: f64,
+        msg: &T,
+    ) -> Result<Encoded, RecordError> {
+        if let Some(template) = self.0.get(topic.topic)
+            && let Some(taken) = take_apart(msg, template.text_len())
+            && template.fits(&taken)
+        {
+            return Ok((topic, t, Payload::Row(template.clone(), taken.words)));
+        }
+        Ok((topic, t, Payload::Json(encode(topic.topic, t, msg)?)))
+    }
+}
+
+/// Each channel's template, from its first message and that message's JSON.
+struct Templates;
+
+impl StepEncoding for Templates {
+    type Out = Option<(&'static str, Arc<Template>)>;
+    fn encoded<T: Serialize>(
+        &self,
+        topic: &'static Topic,
+        t: f64,
+        msg: &T,
+    ) -> Result<Self::Out, RecordError> {
+        let json = encode(topic.topic, t, msg)?;
+        Ok(take_apart(msg, json.len())
+            .and_then(|taken| Template::new(&taken, &json))
+            .map(|template| (topic.topic, Arc::new(template))))
+    }
 }
 
 /// The per-step messages of step n, encoded, in channel order.
-fn step_messages(
+fn step_messages<E: StepEncoding>(
+    encoding: &E,
     model: &Model,
     result: &StochasticResult,
     report: &Report,
     n: usize,
     kept: usize,
     by_law: &(dyn Fn(f64, f64) -> (f64, f64) + Sync),
-) -> Result<Vec<Encoded>, RecordError> {
+) -> Result<Vec<E::Out>, RecordError> {
     let e = &model.excitation;
     let mut out = Vec::with_capacity(5);
     let t = e.t[n];
     let (upper_nonlinear, upper_linear) = by_law(e.f_upper[n], e.f_upper_other[n]);
     let (lower_nonlinear, lower_linear) = by_law(e.f_lower[n], e.f_lower_other[n]);
-    out.push(encoded(
+    out.push(encoding.encoded(
         &SHOE_FORCES,
         t,
         &ShoeForcesMsg {
@@ -294,7 +371,7 @@ fn step_messages(
         },
     )?);
     let pce = &result.pce;
-    out.push(encoded(
+    out.push(encoding.encoded(
         &PCE_COEFFICIENTS,
         t,
         &PceCoefficientsMsg {
@@ -307,14 +384,10 @@ fn step_messages(
             theta_rest_energy: pce.theta.rest_energy[n],
         },
     )?);
-    out.push(encoded(
-        &RESPONSE_ACCELERATION,
-        t,
-        &acceleration(report, n),
-    )?);
-    out.push(encoded(&SENSITIVITY_SOBOL, t, &sobol(report, n))?);
+    out.push(encoding.encoded(&RESPONSE_ACCELERATION, t, &acceleration(report, n))?);
+    out.push(encoding.encoded(&SENSITIVITY_SOBOL, t, &sobol(report, n))?);
     if let Some(mc) = &result.montecarlo {
-        out.push(encoded(
+        out.push(encoding.encoded(
             &MONTECARLO_ACCELERATION,
             t,
             &MonteCarloMsg {
@@ -381,13 +454,23 @@ pub fn write_run<W: Write + Seek>(
     // encoding is most of a recording's cost) and written in order, so the
     // bytes are those of a sequential write.
     let steps = recorded_steps(e.t.len() - 1, opts.record_every);
+    let rows = match opts.encoding {
+        Encoding::Json => Rows(BTreeMap::new()),
+        Encoding::Packed => {
+            let first = step_messages(&Templates, model, result, report, steps[0], kept, &by_law)?;
+            Rows(first.into_iter().flatten().collect())
+        }
+    };
     for batch in steps.chunks(ENCODE_BATCH) {
-        let encoded: Vec<Vec<(&'static Topic, f64, Vec<u8>)>> = batch
+        let encoded: Vec<Vec<Encoded>> = batch
             .par_iter()
-            .map(|&n| step_messages(model, result, report, n, kept, &by_law))
+            .map(|&n| step_messages(&rows, model, result, report, n, kept, &by_law))
             .collect::<Result<_, RecordError>>()?;
-        for (topic, t, data) in encoded.into_iter().flatten() {
-            ch.write_encoded(topic, t, data)?;
+        for (topic, t, payload) in encoded.into_iter().flatten() {
+            match payload {
+                Payload::Json(data) => ch.write_encoded(topic, t, data)?,
+                Payload::Row(template, words) => ch.write_row(topic, t, template, words)?,
+            }
         }
     }
     let t_end = *e.t.last().expect("at least one step");

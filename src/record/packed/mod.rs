@@ -15,6 +15,8 @@
 //! from: every number is checked at packing to print back to its own text,
 //! and a block whose messages do not share one shape is not packed at all
 //! ([`pack`] returns `None` and the writer keeps those messages as JSON).
+//! [`template`] makes the same blocks from a writer's numbers, without
+//! printing them.
 //!
 //! Length: the encoder and the decoder of one format side by side, each
 //! predictor's two directions next to each other.
@@ -423,8 +425,12 @@ pub fn pack(messages: &[Message]) -> Option<Vec<u8>> {
     if messages.is_empty() || messages.len() > u32::MAX as usize {
         return None;
     }
-    let cols = columns(messages)?;
-    let rows = messages.len();
+    Some(encode(&columns(messages)?))
+}
+
+/// A block of the given columns (header fields first).
+fn encode(cols: &Columns) -> Vec<u8> {
+    let rows = cols.words[0].len();
     let mut same: HashMap<&[u64], usize> = HashMap::new();
     let mut out = Vec::with_capacity(cols.words.len() * 8 * rows + 1024);
     out.extend_from_slice(MAGIC);
@@ -438,7 +444,7 @@ pub fn pack(messages: &[Message]) -> Option<Vec<u8>> {
     }
     let mut predictors = Vec::with_capacity(cols.words.len());
     for c in 0..cols.words.len() {
-        let p = choose(&cols, c, &same);
+        let p = choose(cols, c, &same);
         if cols.kinds[c] == Kind::Float {
             same.entry(cols.words[c].as_slice()).or_insert(c);
         }
@@ -464,7 +470,7 @@ pub fn pack(messages: &[Message]) -> Option<Vec<u8>> {
             }
         }
     }
-    Some(out)
+    out
 }
 
 /// Reads a block's fields, each bounded by what is left of the block.
@@ -613,6 +619,8 @@ fn messages(
     }
     Ok(out)
 }
+
+pub mod template;
 
 #[cfg(test)]
 mod tests;
