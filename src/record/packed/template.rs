@@ -363,6 +363,111 @@ mod tests {
         assert!(Template::new(&take_apart(&v[0], 0).unwrap(), &json1).is_none());
     }
 
+    /// Any JSON value the writer could serialize: finite floats, integers
+    /// of both signs and widths, strings and keys with digits, quotes,
+    /// escapes and non-ASCII text, nested arrays and objects.
+    fn any_value() -> impl proptest::strategy::Strategy<Value = serde_json::Value> {
+        use proptest::prelude::*;
+        let leaf = prop_oneof![
+            any::<f64>()
+                .prop_filter("finite", |x| x.is_finite())
+                .prop_map(|x| json!(x)),
+            any::<i64>().prop_map(|x| json!(x)),
+            any::<u64>().prop_map(|x| json!(x)),
+            "[a-z0-9.eE+\\-\"\\\\\u{0}-\u{1f}é€]{0,6}".prop_map(|s| json!(s)),
+            any::<bool>().prop_map(|b| json!(b)),
+            Just(serde_json::Value::Null),
+        ];
+        leaf.prop_recursive(3, 32, 5, |inner| {
+            prop_oneof![
+                proptest::collection::vec(inner.clone(), 0..5).prop_map(serde_json::Value::Array),
+                proptest::collection::btree_map("[a-z0-9\"]{0,3}", inner, 0..5)
+                    .prop_map(|m| serde_json::Value::Object(m.into_iter().collect())),
+            ]
+        })
+    }
+
+    /// The value with every number replaced by another of the same type.
+    fn renumbered(v: &serde_json::Value, seed: &mut u64) -> serde_json::Value {
+        use serde_json::Value;
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let r = *seed >> 11;
+        match v {
+            Value::Number(n) if n.is_f64() => json!(n.as_f64().unwrap() * 0.75 + r as f64 * 1e-9),
+            Value::Number(n) if n.is_i64() => {
+                json!(n.as_i64().unwrap().wrapping_add(r as i64 % 1000))
+            }
+            Value::Number(n) => json!(n.as_u64().unwrap().wrapping_sub(r % 1000)),
+            Value::Array(items) => {
+                Value::Array(items.iter().map(|x| renumbered(x, seed)).collect())
+            }
+            Value::Object(m) => Value::Object(
+                m.iter()
+                    .map(|(k, x)| (k.clone(), renumbered(x, seed)))
+                    .collect(),
+            ),
+            other => other.clone(),
+        }
+    }
+
+    #[test]
+    fn any_message_and_its_renumbered_twins_pack_as_their_json() {
+        use proptest::test_runner::{Config, TestRunner};
+        let mut runner = TestRunner::new(Config {
+            cases: 2000,
+            failure_persistence: None,
+            ..Config::default()
+        });
+        let twins = std::sync::atomic::AtomicUsize::new(0);
+        runner
+            .run(&(any_value(), any::<u64>()), |(first, mut seed)| {
+                let values: Vec<_> = std::iter::once(first.clone())
+                    .chain((0..5).map(|_| renumbered(&first, &mut seed)))
+                    .collect();
+                let json0 = serde_json::to_vec(&first).unwrap();
+                let taken0 = take_apart(&first, 0).unwrap();
+                let template = Arc::new(
+                    Template::new(&taken0, &json0).expect("any message is its own template"),
+                );
+                let mut rows = Vec::new();
+                let mut messages = Vec::new();
+                for (i, v) in values.iter().enumerate() {
+                    let taken = take_apart(v, 0).unwrap();
+                    let json = serde_json::to_vec(v).unwrap();
+                    if !template.fits(&taken) {
+                        continue;
+                    }
+                    let row = Row {
+                        template: template.clone(),
+                        sequence: i as u32,
+                        log_time: i as u64,
+                        publish_time: i as u64,
+                        words: taken.words,
+                    };
+                    assert_eq!(row.unpacked().data, json);
+                    if i > 0 && !taken0.words.is_empty() {
+                        twins.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    }
+                    messages.push(row.unpacked());
+                    rows.push(row);
+                }
+                let from_json = pack(&messages.iter().map(Message::from).collect::<Vec<_>>());
+                assert_eq!(pack_rows(&rows.iter().collect::<Vec<_>>()), from_json);
+                Ok(())
+            })
+            .unwrap();
+        // most messages with numbers have twins of their shape
+        let twins = twins.into_inner();
+        assert!(
+            twins > 2000,
+            "{twins} renumbered twins fitted their template"
+        );
+    }
+
+    use proptest::prelude::any;
+
     #[test]
     fn rows_of_two_templates_do_not_pack_together() {
         let (mut a, _) = rows(&values(4));
