@@ -96,8 +96,8 @@ fn pack(messages: &[Waiting]) -> Option<Vec<u8>> {
             Waiting::Json(_) => None,
         })
         .collect();
-    if let Some(rows) = rows {
-        return template::pack_rows(&rows);
+    if let Some(block) = rows.and_then(|rows| template::pack_rows(&rows)) {
+        return Some(block);
     }
     let json: Vec<_> = messages.iter().map(Waiting::json).collect();
     packed::pack(&json.iter().map(|m| Message::from(&**m)).collect::<Vec<_>>())
@@ -317,11 +317,10 @@ mod tests {
             Arc::new(Template::new(&take_apart(&v, 0).unwrap(), &text).unwrap())
         };
         let row = |i: usize| Row {
-            template: template.clone(),
+            numbers: template.fit(take_apart(&value(i), 0).unwrap()).unwrap(),
             sequence: i as u32,
             log_time: i as u64,
             publish_time: i as u64,
-            words: take_apart(&value(i), 0).unwrap().words,
         };
         // a third array entry at message 7 keeps its block from packing, so
         // that block goes to the JSON twin channel

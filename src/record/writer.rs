@@ -3,7 +3,7 @@
 //! the elevib version: nothing time- or host-dependent goes in.
 
 use super::packed::Unpacked;
-use super::packed::template::{Row, Template, take_apart};
+use super::packed::template::{Fitted, Row, Template, take_apart};
 pub use super::sink::Encoding;
 use super::sink::{NewChannel, Sink};
 use super::*;
@@ -236,21 +236,14 @@ impl<W: Write + Seek> Channels<W> {
         self.write_encoded(topic, t, data)
     }
 
-    fn write_row(
-        &mut self,
-        topic: &Topic,
-        t: f64,
-        template: Arc<Template>,
-        words: Vec<u64>,
-    ) -> Result<(), RecordError> {
+    fn write_row(&mut self, topic: &Topic, t: f64, numbers: Fitted) -> Result<(), RecordError> {
         self.sequence += 1;
         let time = nanos(t);
         let row = Row {
-            template,
+            numbers,
             sequence: self.sequence,
             log_time: time,
             publish_time: time,
-            words,
         };
         self.sink.write_row(self.ids[topic.topic], row)?;
         Ok(())
@@ -280,7 +273,7 @@ const ENCODE_BATCH: usize = 4096;
 enum Payload {
     Json(Vec<u8>),
     /// Its numbers, for a packed channel whose template it fits.
-    Row(Arc<Template>, Vec<u64>),
+    Row(Fitted),
 }
 
 type Encoded = (&'static Topic, f64, Payload);
@@ -310,9 +303,9 @@ impl StepEncoding for Rows {
     ) -> Result<Encoded, RecordError> {
         if let Some(template) = self.0.get(topic.topic)
             && let Some(taken) = take_apart(msg, template.text_len())
-            && template.fits(&taken)
+            && let Some(numbers) = template.fit(taken)
         {
-            return Ok((topic, t, Payload::Row(template.clone(), taken.words)));
+            return Ok((topic, t, Payload::Row(numbers)));
         }
         Ok((topic, t, Payload::Json(encode(topic.topic, t, msg)?)))
     }
@@ -469,7 +462,7 @@ pub fn write_run<W: Write + Seek>(
         for (topic, t, payload) in encoded.into_iter().flatten() {
             match payload {
                 Payload::Json(data) => ch.write_encoded(topic, t, data)?,
-                Payload::Row(template, words) => ch.write_row(topic, t, template, words)?,
+                Payload::Row(numbers) => ch.write_row(topic, t, numbers)?,
             }
         }
     }

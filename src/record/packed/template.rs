@@ -6,7 +6,7 @@
 //! A channel's first message is checked once against its own JSON text
 //! ([`Template::new`]): the template holds only if `pack` reads the same
 //! pieces of text, kinds and words from that text. Every later message of
-//! the same shape ([`Template::fits`]) then goes into a block as its words
+//! the same shape ([`Template::fit`]) then goes into a block as its words
 //! alone, and [`pack_rows`] makes the block `pack` would make of those
 //! messages' JSON, byte for byte: the text of a message is fixed by its
 //! shape and its numbers, and every number prints back as serde_json
@@ -28,7 +28,7 @@ const CUT: u8 = 0xFF;
 pub struct Taken {
     skeleton: Vec<u8>,
     kinds: Vec<Kind>,
-    pub words: Vec<u64>,
+    words: Vec<u64>,
 }
 
 /// serde_json's compact formatter, except that numbers are recorded instead
@@ -159,14 +159,18 @@ impl Template {
         self.skeleton.len()
     }
 
-    /// Whether a message taken apart has this shape (its text is then the
-    /// template's pieces with its numbers printed between them).
-    pub fn fits(&self, taken: &Taken) -> bool {
-        taken.skeleton == self.skeleton && taken.kinds == self.kinds
+    /// The numbers of a message taken apart, if it has this shape (its
+    /// text is then the template's pieces with its numbers printed between
+    /// them).
+    pub fn fit(self: &Arc<Self>, taken: Taken) -> Option<Fitted> {
+        (taken.skeleton == self.skeleton && taken.kinds == self.kinds).then(|| Fitted {
+            template: self.clone(),
+            words: taken.words,
+        })
     }
 
     /// The JSON text of a message of this shape from its words.
-    pub fn render(&self, words: &[u64]) -> Vec<u8> {
+    fn render(&self, words: &[u64]) -> Vec<u8> {
         let mut out = Vec::with_capacity(self.skeleton.len() + 24 * words.len());
         let mut numbers = self.kinds.iter().zip(words);
         for &b in &self.skeleton {
@@ -181,14 +185,21 @@ impl Template {
     }
 }
 
-/// A message of a templated channel: its header and its numbers' words.
+/// A message's numbers as they fit a template (made only by
+/// [`Template::fit`], so there is a word for each of its numbers).
+#[derive(Debug, Clone)]
+pub struct Fitted {
+    template: Arc<Template>,
+    words: Vec<u64>,
+}
+
+/// A message of a templated channel: its header and its numbers.
 #[derive(Debug, Clone)]
 pub struct Row {
-    pub template: Arc<Template>,
+    pub numbers: Fitted,
     pub sequence: u32,
     pub log_time: u64,
     pub publish_time: u64,
-    pub words: Vec<u64>,
 }
 
 impl Row {
@@ -198,24 +209,24 @@ impl Row {
             sequence: self.sequence,
             log_time: self.log_time,
             publish_time: self.publish_time,
-            data: self.template.render(&self.words),
+            data: self.numbers.template.render(&self.numbers.words),
         }
     }
 }
 
 /// The block `pack` makes of the rows' JSON messages, or `None` where it
-/// makes none (no rows, more than u32::MAX of them, or rows of different
-/// templates).
+/// makes none (no rows, or more than u32::MAX of them) and where the rows
+/// are not of one template (pack their JSON instead).
 pub fn pack_rows(rows: &[&Row]) -> Option<Vec<u8>> {
     let first = rows.first()?;
+    let template = &first.numbers.template;
     if rows.len() > u32::MAX as usize
         || !rows
             .iter()
-            .all(|r| Arc::ptr_eq(&r.template, &first.template))
+            .all(|r| Arc::ptr_eq(&r.numbers.template, template))
     {
         return None;
     }
-    let template = &first.template;
     let mut kinds = vec![Kind::Header; 3];
     kinds.extend_from_slice(&template.kinds);
     let mut words: Vec<Vec<u64>> = (0..kinds.len())
@@ -225,7 +236,7 @@ pub fn pack_rows(rows: &[&Row]) -> Option<Vec<u8>> {
         words[0].push(u64::from(r.sequence));
         words[1].push(r.log_time);
         words[2].push(r.publish_time);
-        for (column, &w) in words[3..].iter_mut().zip(&r.words) {
+        for (column, &w) in words[3..].iter_mut().zip(&r.numbers.words) {
             column.push(w);
         }
     }
@@ -277,14 +288,13 @@ mod tests {
         let mut messages = Vec::new();
         for (i, v) in values.iter().enumerate() {
             let taken = take_apart(v, template.text_len()).unwrap();
-            assert!(template.fits(&taken), "message {i} fits");
+            let numbers = template.fit(taken).expect("every message fits");
             let (sequence, log_time) = (2 * i as u32 + 1, 1_000_000 * i as u64);
             rows.push(Row {
-                template: template.clone(),
+                numbers,
                 sequence,
                 log_time,
                 publish_time: log_time + 7,
-                words: taken.words,
             });
             messages.push(Unpacked {
                 sequence,
@@ -335,7 +345,7 @@ mod tests {
     fn what_a_template_does_not_hold_goes_as_json() {
         let v = values(2);
         let json0 = serde_json::to_vec(&v[0]).unwrap();
-        let template = Template::new(&take_apart(&v[0], 0).unwrap(), &json0).unwrap();
+        let template = Arc::new(Template::new(&take_apart(&v[0], 0).unwrap(), &json0).unwrap());
         // an array of another length, a NaN (null), another string
         let mut longer = v[1].clone();
         longer["x"] = json!([1.0, 2.0, 3.0, 4.0]);
@@ -343,17 +353,18 @@ mod tests {
         let mut renamed = v[1].clone();
         renamed["name"] = json!("l2");
         for other in [&longer, &renamed] {
-            assert!(!template.fits(&take_apart(other, 0).unwrap()));
+            assert!(template.fit(take_apart(other, 0).unwrap()).is_none());
         }
         let nan_json = serde_json::to_vec(&nan).unwrap();
         assert!(Template::new(&take_apart(&nan, 0).unwrap(), &nan_json).is_some());
-        assert!(!template.fits(&take_apart(&nan, 0).unwrap()));
+        assert!(template.fit(take_apart(&nan, 0).unwrap()).is_none());
         // serde_json writes a NaN or infinity as null
         let finite = [0.5f64, 1.0];
         let finite_json = serde_json::to_vec(&finite).unwrap();
-        let floats = Template::new(&take_apart(&finite, 0).unwrap(), &finite_json).unwrap();
+        let floats =
+            Arc::new(Template::new(&take_apart(&finite, 0).unwrap(), &finite_json).unwrap());
         for x in [f64::NAN, f64::INFINITY] {
-            assert!(!floats.fits(&take_apart(&[x, 1.0], 0).unwrap()));
+            assert!(floats.fit(take_apart(&[x, 1.0], 0).unwrap()).is_none());
         }
         // numbers `pack` would read as another type are not taken apart
         assert!(take_apart(&[1.5f32], 0).is_none());
@@ -436,15 +447,14 @@ mod tests {
                 for (i, v) in values.iter().enumerate() {
                     let taken = take_apart(v, 0).unwrap();
                     let json = serde_json::to_vec(v).unwrap();
-                    if !template.fits(&taken) {
+                    let Some(numbers) = template.fit(taken) else {
                         continue;
-                    }
+                    };
                     let row = Row {
-                        template: template.clone(),
+                        numbers,
                         sequence: i as u32,
                         log_time: i as u64,
                         publish_time: i as u64,
-                        words: taken.words,
                     };
                     assert_eq!(row.unpacked().data, json);
                     if i > 0 && !taken0.words.is_empty() {
