@@ -1,6 +1,7 @@
 //! elevib's benchmarks: `cargo bench` (everything) or `cargo bench -- NAME…`
 //! to run the groups whose names contain NAME: `pce`, `montecarlo`,
-//! `expansion`, `process`, `simulate`, `scaling`, `steps`, `ride`. Prints a Markdown table per
+//! `expansion`, `process`, `simulate`, `scaling`, `steps`, `ride`,
+//! `machine`. Prints a Markdown table per
 //! group; docs/performance.md records the figures.
 //!
 //! A plain timing harness (min and median of repeated runs) rather than a
@@ -493,12 +494,47 @@ fn ride() {
     );
 }
 
+/// Fused multiply-adds on one core: twelve independent chains of eight
+/// lanes, enough to cover an FMA's latency at its issue rate, so the loop
+/// runs at the core's peak (the ceiling the products of the ride verdict
+/// are measured against).
+#[multiversion::multiversion(targets = "simd")]
+fn fma_chains(rounds: usize, x: f64) -> f64 {
+    let mut acc = [[0.0f64; 8]; 12];
+    let (a, b) = ([x; 8], [1.0 - 1e-12; 8]);
+    for _ in 0..rounds {
+        for chain in acc.iter_mut() {
+            for lane in 0..8 {
+                chain[lane] = chain[lane].mul_add(b[lane], a[lane]);
+            }
+        }
+    }
+    acc.iter().flatten().sum()
+}
+
+fn machine() {
+    println!("\n## The machine\n");
+    println!("| case | min (ms) | median (ms) | rate at the minimum |");
+    println!("|---|---|---|---|");
+    let rounds = 10_000_000;
+    let (a, b) = time(5, || fma_chains(rounds, black_box(1e-3)));
+    let fmas = (rounds * 12 * 8) as f64;
+    println!(
+        "| {:.1e} f64 fused multiply-adds on one core (12 chains × 8 lanes) | {} | {} | {:.1} GFMA/s |",
+        fmas,
+        ms(a),
+        ms(b),
+        fmas / a.as_secs_f64() / 1e9
+    );
+}
+
 fn main() {
     let filters: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| !a.starts_with("--"))
         .collect();
-    let groups: [(&str, fn()); 8] = [
+    let groups: [(&str, fn()); 9] = [
+        ("machine", machine),
         ("ride", ride),
         ("pce", pce),
         ("expansion", expansion),
