@@ -77,6 +77,14 @@ enum Waiting {
 }
 
 impl Waiting {
+    /// Sequence, log time and publish time.
+    fn header(&self) -> (u32, u64, u64) {
+        match self {
+            Waiting::Json(m) => (m.sequence, m.log_time, m.publish_time),
+            Waiting::Row(r) => (r.sequence, r.log_time, r.publish_time),
+        }
+    }
+
     fn json(&self) -> std::borrow::Cow<'_, Unpacked> {
         match self {
             Waiting::Json(m) => std::borrow::Cow::Borrowed(m),
@@ -232,10 +240,7 @@ impl<W: Write + Seek> Sink<W> {
             return Ok(());
         };
         if let Some(block) = block {
-            let (sequence, log_time, publish_time) = match first {
-                Waiting::Json(m) => (m.sequence, m.log_time, m.publish_time),
-                Waiting::Row(r) => (r.sequence, r.log_time, r.publish_time),
-            };
+            let (sequence, log_time, publish_time) = first.header();
             let header = Unpacked {
                 sequence,
                 log_time,
@@ -314,7 +319,7 @@ mod tests {
         let template = {
             let v = value(0);
             let text = serde_json::to_vec(&v).unwrap();
-            Arc::new(Template::new(&take_apart(&v, 0).unwrap(), &text).unwrap())
+            Arc::new(Template::new(take_apart(&v, 0).unwrap(), &text).unwrap())
         };
         let row = |i: usize| Row {
             numbers: template.fit(take_apart(&value(i), 0).unwrap()).unwrap(),

@@ -236,12 +236,17 @@ impl<W: Write + Seek> Channels<W> {
         self.write_encoded(topic, t, data)
     }
 
-    fn write_row(&mut self, topic: &Topic, t: f64, numbers: Fitted) -> Result<(), RecordError> {
+    /// The next message's sequence number and its time in nanoseconds.
+    fn next(&mut self, t: f64) -> (u32, u64) {
         self.sequence += 1;
-        let time = nanos(t);
+        (self.sequence, nanos(t))
+    }
+
+    fn write_row(&mut self, topic: &Topic, t: f64, numbers: Fitted) -> Result<(), RecordError> {
+        let (sequence, time) = self.next(t);
         let row = Row {
             numbers,
-            sequence: self.sequence,
+            sequence,
             log_time: time,
             publish_time: time,
         };
@@ -250,17 +255,14 @@ impl<W: Write + Seek> Channels<W> {
     }
 
     fn write_encoded(&mut self, topic: &Topic, t: f64, data: Vec<u8>) -> Result<(), RecordError> {
-        self.sequence += 1;
-        let time = nanos(t);
-        self.sink.write(
-            self.ids[topic.topic],
-            Unpacked {
-                sequence: self.sequence,
-                log_time: time,
-                publish_time: time,
-                data,
-            },
-        )?;
+        let (sequence, time) = self.next(t);
+        let message = Unpacked {
+            sequence,
+            log_time: time,
+            publish_time: time,
+            data,
+        };
+        self.sink.write(self.ids[topic.topic], message)?;
         Ok(())
     }
 }
@@ -324,7 +326,7 @@ impl StepEncoding for Templates {
     ) -> Result<Self::Out, RecordError> {
         let json = encode(topic.topic, t, msg)?;
         Ok(take_apart(msg, json.len())
-            .and_then(|taken| Template::new(&taken, &json))
+            .and_then(|taken| Template::new(taken, &json))
             .map(|template| (topic.topic, Arc::new(template))))
     }
 }

@@ -133,7 +133,7 @@ impl Template {
     /// The template of a message taken apart, given the message's JSON
     /// text: `None` unless `pack` reads the same text around the numbers,
     /// the same kinds and the same words from that text.
-    pub fn new(taken: &Taken, json: &[u8]) -> Option<Template> {
+    pub fn new(taken: Taken, json: &[u8]) -> Option<Template> {
         let message = Message {
             sequence: 0,
             log_time: 0,
@@ -148,9 +148,9 @@ impl Template {
                 .iter()
                 .map(|w| w[0])
                 .eq(taken.words.iter().copied());
-        same.then(|| Template {
-            skeleton: taken.skeleton.clone(),
-            kinds: taken.kinds.clone(),
+        same.then_some(Template {
+            skeleton: taken.skeleton,
+            kinds: taken.kinds,
         })
     }
 
@@ -282,8 +282,7 @@ mod tests {
 
     fn rows(values: &[serde_json::Value]) -> (Vec<Row>, Vec<Unpacked>) {
         let json0 = serde_json::to_vec(&values[0]).unwrap();
-        let template =
-            Arc::new(Template::new(&take_apart(&values[0], 0).unwrap(), &json0).unwrap());
+        let template = Arc::new(Template::new(take_apart(&values[0], 0).unwrap(), &json0).unwrap());
         let mut rows = Vec::new();
         let mut messages = Vec::new();
         for (i, v) in values.iter().enumerate() {
@@ -345,7 +344,7 @@ mod tests {
     fn what_a_template_does_not_hold_goes_as_json() {
         let v = values(2);
         let json0 = serde_json::to_vec(&v[0]).unwrap();
-        let template = Arc::new(Template::new(&take_apart(&v[0], 0).unwrap(), &json0).unwrap());
+        let template = Arc::new(Template::new(take_apart(&v[0], 0).unwrap(), &json0).unwrap());
         // an array of another length, a NaN (null), another string
         let mut longer = v[1].clone();
         longer["x"] = json!([1.0, 2.0, 3.0, 4.0]);
@@ -356,13 +355,13 @@ mod tests {
             assert!(template.fit(take_apart(other, 0).unwrap()).is_none());
         }
         let nan_json = serde_json::to_vec(&nan).unwrap();
-        assert!(Template::new(&take_apart(&nan, 0).unwrap(), &nan_json).is_some());
+        assert!(Template::new(take_apart(&nan, 0).unwrap(), &nan_json).is_some());
         assert!(template.fit(take_apart(&nan, 0).unwrap()).is_none());
         // serde_json writes a NaN or infinity as null
         let finite = [0.5f64, 1.0];
         let finite_json = serde_json::to_vec(&finite).unwrap();
         let floats =
-            Arc::new(Template::new(&take_apart(&finite, 0).unwrap(), &finite_json).unwrap());
+            Arc::new(Template::new(take_apart(&finite, 0).unwrap(), &finite_json).unwrap());
         for x in [f64::NAN, f64::INFINITY] {
             assert!(floats.fit(take_apart(&[x, 1.0], 0).unwrap()).is_none());
         }
@@ -371,7 +370,7 @@ mod tests {
         assert!(take_apart(&[1u128], 0).is_none());
         // a template against another message's text does not hold
         let json1 = serde_json::to_vec(&v[1]).unwrap();
-        assert!(Template::new(&take_apart(&v[0], 0).unwrap(), &json1).is_none());
+        assert!(Template::new(take_apart(&v[0], 0).unwrap(), &json1).is_none());
     }
 
     /// Any JSON value the writer could serialize: finite floats, integers
@@ -439,8 +438,9 @@ mod tests {
                     .collect();
                 let json0 = serde_json::to_vec(&first).unwrap();
                 let taken0 = take_apart(&first, 0).unwrap();
+                let has_numbers = !taken0.words.is_empty();
                 let template = Arc::new(
-                    Template::new(&taken0, &json0).expect("any message is its own template"),
+                    Template::new(taken0, &json0).expect("any message is its own template"),
                 );
                 let mut rows = Vec::new();
                 let mut messages = Vec::new();
@@ -457,7 +457,7 @@ mod tests {
                         publish_time: i as u64,
                     };
                     assert_eq!(row.unpacked().data, json);
-                    if i > 0 && !taken0.words.is_empty() {
+                    if i > 0 && has_numbers {
                         twins.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     }
                     messages.push(row.unpacked());
