@@ -32,11 +32,12 @@ pub fn write_options(encoding: Encoding, library: &str, profile: &str) -> mcap::
         // JSON: level 1, a third faster than the default 3 on these files
         // and 10 % smaller (4.93 vs 5.47 MB on the default run). Packed: the
         // planes are a quarter of the JSON's bytes; on the default run level
-        // 9 gives 1.181 MB against 1.201 at level 1 and 1.190 at 3, for the
-        // same CPU time (19 takes 0.3 s more for 1.165 MB).
+        // 3 gives 1.189 MB against 1.202 at level 1 (above the archive's
+        // 1.2 MB) and 1.180 at 9, which takes 25-40 ms more a run
+        // (docs/performance.md, "Run file size: packed channels").
         .compression_level(match encoding {
             Encoding::Json => 1,
-            Encoding::Packed => 9,
+            Encoding::Packed => 3,
         })
         .profile(profile)
         .library(library)

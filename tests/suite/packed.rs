@@ -69,7 +69,8 @@ fn assert_lossless(json: &[u8], packed: &[u8], what: &str) {
 #[test]
 fn the_default_run_packs_within_1_2_mb_and_unpacks_to_its_json_file() {
     let (json, packed) = run_files(&[], 1);
-    // the target for an archived default run; measured 1 180 395 B
+    // the target for an archived default run; measured 1 189 183 B (zstd
+    // level 3), so a change that costs more than 0.9 % of the file fails here
     assert!(packed.len() <= 1_200_000, "{} bytes", packed.len());
     assert!(
         packed.len() * 4 < json.len(),
