@@ -2,6 +2,7 @@
 //! process mode, the rail noise): polynomial chaos by Galerkin projection,
 //! Monte Carlo, and the excitation variance.
 
+pub mod band;
 pub mod basis;
 pub mod checks;
 pub mod expansion;
@@ -350,7 +351,7 @@ pub fn judge(
             )?;
             let (figures, traces): (Vec<_>, Vec<_>) = observed.into_iter().unzip();
             let traces: Vec<Vec<f32>> = traces.into_iter().flatten().collect();
-            let (p5, p95) = ride::band_of_traces(&traces);
+            let (p5, p95) = band::band_of_traces(&traces);
             (ctx.summarise(RideSource::JointSampling, &figures), p5, p95)
         }
     };

@@ -13,6 +13,7 @@
 //!
 //! Length: the surrogate's blocked evaluation and the figures' distribution belong together (both stream the same sample blocks).
 
+use super::band::StepRanks;
 use super::basis::{Basis, RandomVariable};
 use super::solve::PceResponse;
 use crate::config::{MILLI_G, RideWeighting, Scenario};
@@ -519,17 +520,13 @@ impl<'a> Surrogate<'a> {
             .map(|c0| {
                 let len = 256.min(steps - c0);
                 let y = &psi * self.coefficients.columns(c0, len);
-                let mut lo = Vec::with_capacity(len);
-                let mut hi = Vec::with_capacity(len);
-                let mut column = Vec::with_capacity(points.len());
-                for j in 0..len {
-                    column.clear();
-                    column.extend(y.column(j).iter());
-                    let [a, b] = percentiles_5_95(&mut column);
-                    lo.push(a);
-                    hi.push(b);
-                }
-                (lo, hi)
+                let mut ranks = StepRanks::default();
+                (0..len)
+                    .map(|j| {
+                        let [a, b] = ranks.next(y.column(j).as_slice());
+                        (a, b)
+                    })
+                    .unzip()
             })
             .collect();
         let (mut p5, mut p95) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
@@ -552,34 +549,6 @@ fn blocks(points: &[Vec<f64>]) -> impl IndexedParallelIterator<Item = &[Vec<f64>
     points[..full]
         .par_chunks(BLOCK)
         .chain(points[full..].par_chunks(TAIL_BLOCK))
-}
-
-/// Nearest-rank P5 and P95 of `values` (reordered).
-pub fn percentiles_5_95(values: &mut [f64]) -> [f64; 2] {
-    let n = values.len();
-    let hi = crate::signal::nearest_rank(n, 0.95);
-    let lo = crate::signal::nearest_rank(n, 0.05);
-    let (below, p95, _) = values.select_nth_unstable_by(hi, f64::total_cmp);
-    let p95 = *p95;
-    let p5 = if lo < hi {
-        *below.select_nth_unstable_by(lo, f64::total_cmp).1
-    } else {
-        p95
-    };
-    [p5, p95]
-}
-
-/// Per-step P5 and P95 of stored sample traces (process mode's band).
-pub fn band_of_traces(traces: &[Vec<f32>]) -> (Vec<f64>, Vec<f64>) {
-    let steps = traces.first().map_or(0, Vec::len);
-    (0..steps)
-        .into_par_iter()
-        .map(|n| {
-            let mut column: Vec<f64> = traces.iter().map(|t| f64::from(t[n])).collect();
-            let [a, b] = percentiles_5_95(&mut column);
-            (a, b)
-        })
-        .unzip()
 }
 
 /// First-order and total Sobol indices of the rated max pk-pk by
