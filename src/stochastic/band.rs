@@ -6,12 +6,11 @@
 //! the two ranks, a bracket of values around the last step's answer. One
 //! pass counts the values below and inside each bracket; when both ranks
 //! fall inside, a second collects those values and the rank is selected
-//! among them only. When the rank falls outside
-//! a bracket, that step is selected afresh and the bracket widens. The
-//! answer is the same element either way: keys are ordered as
-//! `f64::total_cmp` orders the values, two values with the same key have
-//! the same bits, and any bracket gives the rank's element when it holds
-//! the rank.
+//! among them only. When a rank falls outside its bracket, the step is
+//! selected afresh and the bracket widens. The answer is the same element
+//! either way: keys are ordered as `f64::total_cmp` orders the values, two
+//! values with the same key have the same bits, and any bracket gives the
+//! rank's element when it holds the rank.
 
 use rayon::prelude::*;
 
