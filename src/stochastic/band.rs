@@ -23,14 +23,18 @@ const AIM: std::ops::RangeInclusive<usize> = 32..=128;
 /// Steps a parallel task takes in order (each task starts afresh).
 const STEPS_PER_TASK: usize = 256;
 
-/// `f64::total_cmp`'s order as a signed integer (it is its own inverse).
-fn key(x: f64) -> i64 {
-    let bits = x.to_bits() as i64;
+/// Flips the magnitude bits of negative values: `f64::total_cmp`'s order
+/// as a signed integer, and its own inverse.
+fn flip(bits: i64) -> i64 {
     bits ^ (((bits >> 63) as u64) >> 1) as i64
 }
 
+fn key(x: f64) -> i64 {
+    flip(x.to_bits() as i64)
+}
+
 fn value(key: i64) -> f64 {
-    f64::from_bits((key ^ (((key >> 63) as u64) >> 1) as i64) as u64)
+    f64::from_bits(flip(key) as u64)
 }
 
 /// One rank's bracket: the keys of `centre ± width` (both ends included)
@@ -52,7 +56,8 @@ impl Bracket {
         self.high = key(centre + self.width);
     }
 
-    /// Whether `rank` is inside, given the counts below and up to `high`.
+    /// Whether `rank` is inside, given this step's counts below `low` and
+    /// up to `high`; records the first and empties the last step's keys.
     fn holds(&mut self, rank: usize, below: usize, up_to: usize) -> bool {
         self.below = below;
         self.inside.clear();
@@ -157,8 +162,8 @@ impl StepRanks {
     }
 }
 
-/// Nearest-rank P5 and P95 of `values` (reordered); the reference the
-/// tracking selection is held to.
+/// Nearest-rank P5 and P95 of `values` (reordered): a fresh selection,
+/// where a bracket missed, and the reference the brackets are held to.
 pub fn percentiles_5_95(values: &mut [f64]) -> [f64; 2] {
     let n = values.len();
     let hi = nearest_rank(n, 0.95);
@@ -257,7 +262,7 @@ mod tests {
                 assert!(same_bits(got, reference(&values)), "n {n} step {step}");
             }
             if n >= 100 {
-                // the jumps and the steps after them are sorted
+                // the jumps and the steps after them are selected afresh
                 assert!(ranks.bracketed > 300, "n {n}: {}", ranks.bracketed);
             }
         }
