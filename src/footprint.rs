@@ -55,11 +55,20 @@ impl Footprint {
             // the ride band keeps its first samples' traces (f32)
             per_step += (s.ride.samples.min(crate::stochastic::ride::BAND_SAMPLES) as f64) * 4.0;
         }
-        // the ride surrogate: the kept coefficient traces twice (raw and
-        // weighted), a filtered copy, P5/P95, and the Sobol sums and indices
+        // the acceleration's coefficients of every term the surrogate may
+        // sample (when they are more than the kept ones), then the
+        // surrogate: its terms' traces three times (all steps, raw and
+        // weighted in the window), a filtered copy, P5/P95, and the Sobol
+        // sums and indices
+        let every = basis_terms as f64 * steps * 8.0
+            <= crate::stochastic::recorded::SAMPLED_BUDGET_BYTES as f64;
+        let sampled = if every { basis_terms as f64 } else { kept };
+        if sampled > kept {
+            per_step += sampled * 8.0;
+        }
         let variables = s.random_variable_count() as f64;
         per_step +=
-            2.0 * kept * 8.0 + 4.0 * 8.0 + 3.0 * 2.0 * variables * 8.0 + 2.0 * variables * 25.0;
+            3.0 * sampled * 8.0 + 4.0 * 8.0 + 3.0 * 2.0 * variables * 8.0 + 2.0 * variables * 25.0;
         let bytes = steps * per_step + rail_points * 48.0;
         Footprint {
             reach,

@@ -22,10 +22,6 @@ pub enum Purpose {
     RideParameters,
     /// Process-mode ride sample i's rail noise (seed: `ride.seed`).
     RideRailNoise,
-    /// The pick-freeze matrices of the ride figures' Sobol indices.
-    RideSensitivity,
-    /// Their bootstrap resamples.
-    RideBootstrap,
 }
 
 impl Purpose {
@@ -35,8 +31,6 @@ impl Purpose {
             Purpose::SampleRailNoise => b"elevib/process/rail-noise",
             Purpose::RideParameters => b"elevib/ride/parameters",
             Purpose::RideRailNoise => b"elevib/ride/rail-noise",
-            Purpose::RideSensitivity => b"elevib/ride/sensitivity",
-            Purpose::RideBootstrap => b"elevib/ride/bootstrap",
         }
     }
 }

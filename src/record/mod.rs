@@ -15,6 +15,7 @@ pub mod reader;
 pub mod recording;
 pub mod sink;
 pub mod unpacking;
+pub mod verdict;
 pub mod writer;
 
 use serde::{Deserialize, Serialize};
@@ -228,6 +229,19 @@ pub struct SobolMsg {
     pub total: Vec<f64>,
     /// Process mode: the rail noise's share of the variance (0 otherwise).
     pub excitation_share: f64,
+    /// The same indices by variable name, for plots that pick a variable
+    /// by name (absent from older files).
+    #[serde(default)]
+    pub indices: Vec<SobolIndexMsg>,
+}
+
+/// One variable's indices at one step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SobolIndexMsg {
+    pub variable: String,
+    pub first_order: f64,
+    pub total: f64,
 }
 
 /// `/montecarlo/acceleration`.
@@ -260,6 +274,9 @@ pub struct SummaryMsg {
     pub noise_chaos_capture: f64,
     pub expansion: ExpansionMsg,
     pub solver: crate::stochastic::solve::SolverReport,
+    /// The run's figures in words (absent from older files).
+    #[serde(default)]
+    pub verdict: Vec<String>,
 }
 
 /// The expansion's order, method and truncation estimate on the MCAP
@@ -269,7 +286,8 @@ pub struct SummaryMsg {
 pub struct ExpansionMsg {
     pub method: String,
     pub order: usize,
-    /// A number, or "auto".
+    /// A whole number as text ("3"), or "auto"; older files hold a number
+    /// (a viewer's schema reader takes one type per field).
     pub order_requested: serde_json::Value,
     pub tolerance: f64,
     pub truncation_estimate: f64,
@@ -291,7 +309,10 @@ impl From<&crate::stochastic::expansion::ExpansionInfo> for ExpansionMsg {
         ExpansionMsg {
             method: crate::config::value_name(&e.method),
             order: e.order,
-            order_requested: serde_json::to_value(e.order_requested).unwrap_or_default(),
+            order_requested: serde_json::Value::String(match e.order_requested {
+                crate::config::PceOrder::Fixed(p) => p.to_string(),
+                crate::config::PceOrder::Auto => "auto".to_string(),
+            }),
             tolerance: e.tolerance,
             truncation_estimate: e.truncation_estimate,
             truncation_estimate_t: e.truncation_estimate_t,

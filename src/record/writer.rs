@@ -186,6 +186,16 @@ pub fn sobol(report: &Report, n: usize) -> SobolMsg {
         first_order: s.first_order.iter().map(|v| v[n]).collect(),
         total: s.total.iter().map(|v| v[n]).collect(),
         excitation_share: s.excitation_share.as_ref().map_or(0.0, |e| e[n]),
+        indices: s
+            .variables
+            .iter()
+            .enumerate()
+            .map(|(i, name)| SobolIndexMsg {
+                variable: name.clone(),
+                first_order: s.first_order[i][n],
+                total: s.total[i][n],
+            })
+            .collect(),
     }
 }
 
@@ -198,6 +208,10 @@ pub fn ride_quality(report: &Report) -> Value {
         map.retain(|_, x| !x.is_null());
         let t = report.response.t.last().copied().unwrap_or(0.0);
         map.insert("t".into(), Value::from(t));
+        map.insert(
+            "verdict".into(),
+            Value::from(super::verdict::ride_lines(report)),
+        );
     }
     v
 }
@@ -221,6 +235,7 @@ pub fn summary(report: &Report) -> SummaryMsg {
         noise_chaos_capture: report.noise_chaos_capture.unwrap_or(1.0),
         expansion: (&report.expansion).into(),
         solver: report.solver.clone(),
+        verdict: super::verdict::summary_lines(report),
     }
 }
 

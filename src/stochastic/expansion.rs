@@ -12,7 +12,7 @@
 use super::basis::{Basis, RandomVariable};
 use super::galerkin::extended_system;
 use super::process::parameter_rule;
-use super::recorded::{CoefficientHistory, TermMasks, recorded_terms};
+use super::recorded::{CoefficientHistory, TermMasks, recorded_terms, sampled_terms};
 pub use super::sizes::{MAX_COLLOCATION_NODES, basis_size, collocation_nodes};
 use super::solve::{
     Assembly, BlockLoad, PceResponse, SolveError, SolverReport, solve_with_reporting,
@@ -329,8 +329,10 @@ pub fn collocate_reporting(
         runs_done(((b * NODES_IN_FLIGHT + batch.len()), rule.len()));
     }
     let recorded = recorded_terms(basis);
+    let sampled = sampled_terms(basis, steps);
     let masks = TermMasks::new(basis, &recorded);
     let [accel, x, theta] = coefficient_histories(&coeff, steps, &masks, &recorded);
+    let accel_sampled = sampled_history(&coeff[0], terms, &sampled, &recorded);
     let out = PceResponse {
         terms,
         accel,
@@ -339,6 +341,8 @@ pub fn collocate_reporting(
         mean_xdd: (0..steps).map(|n| coeff[3][n * terms]).collect(),
         mean_thetadd: (0..steps).map(|n| coeff[4][n * terms]).collect(),
         recorded,
+        sampled,
+        accel_sampled,
         solver: Default::default(),
         solver_report: Some(SolverReport {
             path: "collocation".into(),
@@ -351,6 +355,18 @@ pub fn collocate_reporting(
     };
     out.check_finite(s.solver.dt)?;
     Ok((out, rule.len()))
+}
+
+/// The acceleration coefficients `[step][k]` of the `sampled` terms from
+/// every term's, `all[step · terms + α]`; empty when they are the
+/// recorded ones (whose history serves).
+fn sampled_history(all: &[f64], terms: usize, sampled: &[usize], recorded: &[usize]) -> Vec<f64> {
+    if sampled == recorded {
+        return Vec::new();
+    }
+    all.chunks_exact(terms)
+        .flat_map(|row| sampled.iter().map(move |&a| row[a]))
+        .collect()
 }
 
 /// `max_t |SD_b − SD_a| / max_t SD_b` and where it peaks.

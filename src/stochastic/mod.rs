@@ -6,7 +6,9 @@ pub mod band;
 pub mod basis;
 pub mod checks;
 pub mod expansion;
+pub mod figure_sobol;
 pub mod galerkin;
+pub mod histogram;
 pub mod montecarlo;
 pub mod poly;
 pub mod process;
@@ -288,13 +290,10 @@ pub fn judge(
     let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
     let n = s.ride.samples;
     let band_points = n.min(ride::BAND_SAMPLES);
-    let r = result.variables.len();
-    // (R + 1)·base more samples: half the distribution's cost
-    let base = (n / (2 * (r + 1))).max(ride::MIN_PICK_FREEZE_ROWS);
-    let points: Vec<Vec<f64>> = (0..n.max(base))
+    let points: Vec<Vec<f64>> = (0..n)
         .map(|i| surrogate.draw(crate::random::Purpose::RideParameters, s.ride.seed, i))
         .collect();
-    let mut rated_a = None;
+    let mut surrogate_figures = None;
     let (sampled, p5, p95) = match s.stats.mode {
         StatsMode::Realization => {
             let stage = |done| Stage {
@@ -303,16 +302,12 @@ pub fn judge(
                 total: n as u64,
             };
             progress(stage(0));
-            let figures = surrogate.figures(&points[..n]);
+            let figures = surrogate.figures(&points);
             progress(stage(n as u64));
-            rated_a = Some(
-                figures[..base]
-                    .iter()
-                    .map(|f| f.map_or(0.0, |f| RideQuality::rated(ctx.weighting, &f)))
-                    .collect(),
-            );
             let (p5, p95) = surrogate.band(&points[..band_points]);
-            (ctx.summarise(RideSource::Surrogate, &figures), p5, p95)
+            let summary = ctx.summarise(RideSource::Surrogate, &figures);
+            surrogate_figures = Some(figures);
+            (summary, p5, p95)
         }
         StatsMode::Process => {
             let grid = NoiseGrid::of(model);
@@ -359,8 +354,13 @@ pub fn judge(
         .montecarlo_ride
         .as_ref()
         .map(|f| ctx.summarise(RideSource::Montecarlo, f));
+    // The figures' indices are the surrogate's: from the distribution's
+    // own samples, or in process mode (whose joint samples hold the rail
+    // noise too) from the surrogate at as many draws of the parameters.
+    let figures = surrogate_figures.unwrap_or_else(|| surrogate.figures(&points));
+    let families: Vec<_> = result.variables.iter().map(|v| v.family).collect();
     let figure_sensitivity =
-        ride::figure_sensitivity(&surrogate, &ctx, &points[..base], rated_a, s.ride.seed);
+        sensitivity::RideSensitivity::of(&families, &points, &figures, ctx.weighting);
     let mut warnings: Vec<String> = short_window.into_iter().collect();
     let nyquist = 0.5 / s.solver.dt;
     if 100.0 > nyquist / 3.0 {
@@ -372,11 +372,12 @@ pub fn judge(
             crate::text::num((nyquist / 3.0).floor())
         ));
     }
-    if surrogate.info.variance_share < 0.999 {
+    if surrogate.info.variance_share < recorded::SAMPLED_VARIANCE_SHARE {
         warnings.push(format!(
-            "the surrogate samples the {} lowest-degree terms, which hold {:.2} % of the variance \
-             in the window",
+            "the surrogate samples {} of the expansion's {} terms, which hold {:.2} % of the \
+             variance in the window",
             surrogate.info.terms,
+            result.basis.len(),
             100.0 * surrogate.info.variance_share
         ));
     }

@@ -19,6 +19,64 @@ pub fn recorded_terms(basis: &Basis) -> Vec<usize> {
     order
 }
 
+/// Memory the ride surrogate may take for the acceleration coefficients
+/// of every term (bytes): 4 096 terms of 6 251 steps are 205 MB.
+pub const SAMPLED_BUDGET_BYTES: usize = 256 << 20;
+
+/// Basis positions whose acceleration coefficients the ride surrogate may
+/// sample: every term while their histories fit `SAMPLED_BUDGET_BYTES`,
+/// else the recorded ones.
+pub fn sampled_terms(basis: &Basis, steps: usize) -> Vec<usize> {
+    if basis.len().saturating_mul(steps).saturating_mul(8) <= SAMPLED_BUDGET_BYTES {
+        (0..basis.len()).collect()
+    } else {
+        recorded_terms(basis)
+    }
+}
+
+/// Terms sampled when the expansion has at most this many: every one.
+pub const SAMPLE_EVERY_TERM_UP_TO: usize = 256;
+
+/// Share of the window's variance the sampled terms hold at least when a
+/// larger expansion is cut to its largest terms.
+pub const SAMPLED_VARIANCE_SHARE: f64 = 0.999;
+
+/// Positions in `terms` the surrogate samples, given their coefficients
+/// `traces[step · terms.len() + k]`: all of them up to
+/// `SAMPLE_EVERY_TERM_UP_TO`; beyond, the mean term and the terms of
+/// largest energy in the window until they hold `SAMPLED_VARIANCE_SHARE`
+/// of `variance` (Σ_n SD² over the window), in basis order.
+pub(crate) fn select_terms(
+    traces: &[f64],
+    terms: &[usize],
+    window: std::ops::RangeInclusive<usize>,
+    variance: f64,
+) -> Vec<usize> {
+    let all: Vec<usize> = (0..terms.len()).collect();
+    if terms.len() <= SAMPLE_EVERY_TERM_UP_TO || variance <= 0.0 {
+        return all;
+    }
+    let k = terms.len();
+    let energy = |j: usize| -> f64 { window.clone().map(|n| traces[n * k + j].powi(2)).sum() };
+    let mut ranked: Vec<(usize, f64)> = all
+        .iter()
+        .filter(|&&j| terms[j] != 0)
+        .map(|&j| (j, energy(j)))
+        .collect();
+    ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    let mut chosen: Vec<usize> = all.iter().copied().filter(|&j| terms[j] == 0).collect();
+    let mut held = 0.0;
+    for (j, e) in ranked {
+        if held >= SAMPLED_VARIANCE_SHARE * variance {
+            break;
+        }
+        held += e;
+        chosen.push(j);
+    }
+    chosen.sort_unstable();
+    chosen
+}
+
 /// Which basis terms are kept on the recording and which are of the
 /// highest degree.
 #[derive(Debug, Clone, PartialEq)]

@@ -5,16 +5,12 @@
 //! product per block), or integrated sample by sample where the surrogate
 //! does not hold the randomness (process mode, Monte Carlo) — with the
 //! probability of exceeding the contract's limit and the per-step P5–P95
-//! band of the acceleration.
-//!
-//! Over 600 lines because the figures, the surrogate that samples them and
-//! the pick-freeze estimate of their sensitivity share one window, one
-//! filter and one block layout; split, each part would re-derive them.
-//!
-//! Length: the surrogate's blocked evaluation and the figures' distribution belong together (both stream the same sample blocks).
+//! band of the acceleration. The figures' Sobol indices come from the same
+//! samples (figure_sobol.rs).
 
 use super::band::StepRanks;
 use super::basis::{Basis, RandomVariable};
+pub use super::histogram::{HISTOGRAM_BINS, Histogram};
 use super::solve::PceResponse;
 use crate::config::{MILLI_G, RideWeighting, Scenario};
 use crate::model::batch::LaneGroup;
@@ -41,11 +37,6 @@ const TAIL_BLOCK: usize = 16;
 /// Time steps per matrix product (a 64-sample chunk is 256 KiB: it stays
 /// in the core's L2 while it is scanned).
 const TIME_CHUNK: usize = 512;
-/// Bootstrap resamples of the pick-freeze estimates.
-pub const BOOTSTRAP: usize = 200;
-/// Fewest rows of a pick-freeze matrix (the indices' intervals grow as
-/// 1/√rows; the figures' cost is `(R + 2)·rows` surrogate samples).
-pub const MIN_PICK_FREEZE_ROWS: usize = 100;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RideError {
@@ -120,46 +111,6 @@ pub struct RideDistribution {
     pub a95_pkpk_unweighted: Spread,
     /// Histogram of the rated max pk-pk (the one the limit applies to).
     pub histogram: Histogram,
-}
-
-/// Counts of values in equal bins.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Histogram {
-    /// Bin edges (m/s²), one more than the counts.
-    pub edges: Vec<f64>,
-    pub counts: Vec<usize>,
-}
-
-/// Bins of a ride-figure histogram.
-pub const HISTOGRAM_BINS: usize = 40;
-
-impl Histogram {
-    /// `bins` equal bins from the smallest to the largest value.
-    pub fn of(values: &[f64], bins: usize) -> Self {
-        let (lo, hi) = values
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
-        if !(lo.is_finite() && hi.is_finite()) {
-            return Histogram {
-                edges: vec![0.0, 0.0],
-                counts: vec![0],
-            };
-        }
-        let width = (hi - lo) / bins as f64;
-        let edges = (0..=bins).map(|k| lo + width * k as f64).collect();
-        let mut counts = vec![0; bins];
-        for &v in values {
-            let k = if width > 0.0 {
-                (((v - lo) / width) as usize).min(bins - 1)
-            } else {
-                0
-            };
-            counts[k] += 1;
-        }
-        Histogram { edges, counts }
-    }
 }
 
 /// P(rated max pk-pk > limit) with its 95 % Wilson interval.
@@ -374,7 +325,8 @@ pub struct Scratch {
 pub struct Surrogate<'a> {
     basis: &'a Basis,
     variables: &'a [RandomVariable],
-    kept: &'a [usize],
+    /// Basis positions sampled, the mean term first.
+    kept: Vec<usize>,
     /// K × steps: column n holds the kept coefficients of step n.
     coefficients: DMatrix<f64>,
     /// Window steps × K, column k the coefficient trace k.
@@ -390,10 +342,20 @@ impl<'a> Surrogate<'a> {
         variables: &'a [RandomVariable],
         pce: &'a PceResponse,
     ) -> Self {
-        let kept = &pce.recorded;
-        let k = kept.len();
+        let (available, traces) = pce.sampled();
         let steps = pce.steps();
-        let coefficients = DMatrix::from_column_slice(k, steps, &pce.accel.recorded);
+        let window = ctx.first..=ctx.last;
+        let variance: f64 = window.clone().map(|n| pce.accel.sd[n].powi(2)).sum();
+        let rows = super::recorded::select_terms(traces, available, window.clone(), variance);
+        let kept: Vec<usize> = rows.iter().map(|&j| available[j]).collect();
+        let coefficients = if rows.len() == available.len() {
+            DMatrix::from_column_slice(available.len(), steps, traces)
+        } else {
+            // the chosen rows only: every term's history can be 10⁸ numbers
+            let width = available.len();
+            DMatrix::from_fn(rows.len(), steps, |i, n| traces[n * width + rows[i]])
+        };
+        let k = kept.len();
         let width = ctx.last - ctx.first + 1;
         let raw = coefficients.columns(ctx.first, width).transpose();
         let mut weighted = DMatrix::zeros(width, k);
@@ -404,9 +366,15 @@ impl<'a> Surrogate<'a> {
                 .column_mut(j)
                 .copy_from_slice(&filtered[ctx.first..=ctx.last]);
         }
-        let window = ctx.first..=ctx.last;
-        let variance: f64 = window.clone().map(|n| pce.accel.sd[n].powi(2)).sum();
-        let rest: f64 = window.map(|n| pce.accel.rest_energy[n]).sum();
+        let held: f64 = (0..k)
+            .filter(|&j| kept[j] != 0)
+            .map(|j| {
+                window
+                    .clone()
+                    .map(|n| coefficients[(j, n)].powi(2))
+                    .sum::<f64>()
+            })
+            .sum();
         Self {
             basis,
             variables,
@@ -417,7 +385,7 @@ impl<'a> Surrogate<'a> {
             info: SurrogateInfo {
                 terms: k,
                 variance_share: if variance > 0.0 {
-                    1.0 - rest / variance
+                    (held / variance).min(1.0)
                 } else {
                     1.0
                 },
@@ -427,7 +395,7 @@ impl<'a> Surrogate<'a> {
 
     /// The kept basis functions at ξ.
     fn psi(&self, xi: &[f64]) -> Vec<f64> {
-        self.basis.evaluate_terms(xi, self.kept)
+        self.basis.evaluate_terms(xi, &self.kept)
     }
 
     /// Standard variables of sample `i` of `purpose`.
@@ -492,24 +460,6 @@ impl<'a> Surrogate<'a> {
         scans
     }
 
-    /// The rated max pk-pk only (the pick-freeze estimator's function).
-    pub fn rated(&self, ctx: &RideContext, points: &[Vec<f64>]) -> Vec<f64> {
-        let signal = match ctx.weighting {
-            RideWeighting::Wd => &self.weighted,
-            RideWeighting::None => &self.raw,
-        };
-        blocks(points)
-            .flat_map_iter(|block| {
-                let [scans] = self.scan(&[signal], block);
-                let mut values = Vec::new();
-                scans
-                    .iter()
-                    .map(|s| peak_to_peak_of_peaks(&s.peaks, &mut values).map_or(0.0, |p| p.max))
-                    .collect::<Vec<_>>()
-            })
-            .collect()
-    }
-
     /// Per-step nearest-rank P5 and P95 of the surrogate at `points`.
     pub fn band(&self, points: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
         let psi = self.psi_matrix(points).transpose();
@@ -549,115 +499,6 @@ fn blocks(points: &[Vec<f64>]) -> impl IndexedParallelIterator<Item = &[Vec<f64>
     points[..full]
         .par_chunks(BLOCK)
         .chain(points[full..].par_chunks(TAIL_BLOCK))
-}
-
-/// First-order and total Sobol indices of the rated max pk-pk by
-/// pick-freeze on the surrogate (Saltelli 2010 first order, Jansen total),
-/// with bootstrap percentile intervals.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FigureSensitivity {
-    pub first_order: Vec<f64>,
-    pub total: Vec<f64>,
-    pub first_order_ci95: Vec<[f64; 2]>,
-    pub total_ci95: Vec<[f64; 2]>,
-    /// Rows of each pick-freeze matrix.
-    pub base_samples: usize,
-}
-
-/// Pick-freeze estimates of `f`'s indices from matrices A, B and A_B^(i),
-/// over the given rows (all of them, or a bootstrap resample).
-pub fn pick_freeze(
-    f_a: &[f64],
-    f_b: &[f64],
-    f_ab: &[Vec<f64>],
-    rows: &[usize],
-) -> (Vec<f64>, Vec<f64>) {
-    let n = rows.len() as f64;
-    let mean = rows.iter().map(|&j| f_a[j] + f_b[j]).sum::<f64>() / (2.0 * n);
-    let var = rows
-        .iter()
-        .map(|&j| (f_a[j] - mean).powi(2) + (f_b[j] - mean).powi(2))
-        .sum::<f64>()
-        / (2.0 * n);
-    f_ab.iter()
-        .map(|fi| {
-            if var <= 0.0 {
-                return (0.0, 0.0);
-            }
-            // f(B) centred: the same expectation, far less noise when the
-            // figure's mean is large against its SD (ride figures: ≈ 15×)
-            let first = rows
-                .iter()
-                .map(|&j| (f_b[j] - mean) * (fi[j] - f_a[j]))
-                .sum::<f64>()
-                / n;
-            let total = rows.iter().map(|&j| (f_a[j] - fi[j]).powi(2)).sum::<f64>() / (2.0 * n);
-            (first / var, total / var)
-        })
-        .unzip()
-}
-
-/// The ride figures' sensitivity on the surrogate. Matrix A is `a` (the
-/// distribution's own samples, whose rated figures `f_a` are known when
-/// the distribution came from the surrogate); B is drawn here.
-pub fn figure_sensitivity(
-    surrogate: &Surrogate,
-    ctx: &RideContext,
-    a: &[Vec<f64>],
-    f_a: Option<Vec<f64>>,
-    seed: u64,
-) -> FigureSensitivity {
-    let r = surrogate.variables.len();
-    let base = a.len();
-    let b: Vec<Vec<f64>> = (0..base)
-        .map(|i| surrogate.draw(Purpose::RideSensitivity, seed, i))
-        .collect();
-    let f_a = f_a.unwrap_or_else(|| surrogate.rated(ctx, a));
-    let f_b = surrogate.rated(ctx, &b);
-    let f_ab: Vec<Vec<f64>> = (0..r)
-        .map(|i| {
-            let mixed: Vec<Vec<f64>> = a
-                .iter()
-                .zip(&b)
-                .map(|(x, y)| {
-                    let mut m = x.clone();
-                    m[i] = y[i];
-                    m
-                })
-                .collect();
-            surrogate.rated(ctx, &mixed)
-        })
-        .collect();
-    let all: Vec<usize> = (0..base).collect();
-    let (first_order, total) = pick_freeze(&f_a, &f_b, &f_ab, &all);
-    let mut rng = crate::random::stream(Purpose::RideBootstrap, seed, 0);
-    let mut boot_first = vec![Vec::with_capacity(BOOTSTRAP); r];
-    let mut boot_total = vec![Vec::with_capacity(BOOTSTRAP); r];
-    for _ in 0..BOOTSTRAP {
-        let rows: Vec<usize> = (0..base)
-            .map(|_| (rand::Rng::next_u64(&mut rng) % base as u64) as usize)
-            .collect();
-        let (f, t) = pick_freeze(&f_a, &f_b, &f_ab, &rows);
-        for i in 0..r {
-            boot_first[i].push(f[i]);
-            boot_total[i].push(t[i]);
-        }
-    }
-    let interval = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        [
-            v[crate::signal::nearest_rank(n, 0.025)],
-            v[crate::signal::nearest_rank(n, 0.975)],
-        ]
-    };
-    FigureSensitivity {
-        first_order,
-        total,
-        first_order_ci95: boot_first.iter_mut().map(interval).collect(),
-        total_ci95: boot_total.iter_mut().map(interval).collect(),
-        base_samples: base,
-    }
 }
 
 #[cfg(test)]

@@ -1,10 +1,14 @@
 //! Which random variable drives the scatter (docs/model.md §13): Sobol
 //! indices of the acceleration per step from the orthonormal coefficients,
 //! their window averages, the rail noise's share in process mode, and the
-//! pick-freeze indices of the ride figures.
+//! regression indices of the ride figures (figure_sobol.rs).
 
+use super::basis::Family;
+pub use super::figure_sobol::FigureSensitivity;
+use super::figure_sobol::regression_sensitivity;
 use super::recorded::CoefficientHistory;
-use super::ride::FigureSensitivity;
+use super::ride::RideFigures;
+use crate::config::RideWeighting;
 use serde::{Deserialize, Serialize};
 
 /// Name used for the rail noise where it competes with the parameters.
@@ -21,7 +25,38 @@ pub struct WindowAverage {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RideSensitivity {
+    /// The rated max pk-pk (weighted, or unweighted with `ride.weighting = none`).
     pub max_pkpk: FigureSensitivity,
+    /// The rated A95 pk-pk.
+    pub a95_pkpk: FigureSensitivity,
+}
+
+impl RideSensitivity {
+    /// Indices of the rated figures from their samples at `points`
+    /// (standard variables of `families`); a sample without peaks counts
+    /// as 0, as in the distribution.
+    pub fn of(
+        families: &[Family],
+        points: &[Vec<f64>],
+        figures: &[Option<RideFigures>],
+        weighting: RideWeighting,
+    ) -> Self {
+        type Pick = fn(&RideFigures) -> f64;
+        let rated = |pick: Pick| -> Vec<f64> {
+            figures
+                .iter()
+                .map(|f| f.as_ref().map_or(0.0, pick))
+                .collect()
+        };
+        let (max, a95): (Pick, Pick) = match weighting {
+            RideWeighting::Wd => (|f| f.max_pkpk, |f| f.a95_pkpk),
+            RideWeighting::None => (|f| f.max_pkpk_unweighted, |f| f.a95_pkpk_unweighted),
+        };
+        Self {
+            max_pkpk: regression_sensitivity(families, points, &rated(max)),
+            a95_pkpk: regression_sensitivity(families, points, &rated(a95)),
+        }
+    }
 }
 
 /// The variable behind most of the variance over the window.
@@ -62,7 +97,7 @@ impl Sensitivity {
         accel: &CoefficientHistory,
         window: (usize, usize),
         sd_exc: Option<&[f64]>,
-        ride: FigureSensitivity,
+        ride: RideSensitivity,
     ) -> Self {
         let r = names.len();
         let steps = accel.sd.len();
@@ -126,7 +161,7 @@ impl Sensitivity {
                 total: window_total,
                 excitation_share: window_excitation,
             },
-            ride: RideSensitivity { max_pkpk: ride },
+            ride,
             excitation_share,
             dominant,
         }

@@ -4,7 +4,7 @@
 
 use super::basis::Basis;
 use super::galerkin::ExtendedSystem;
-use super::recorded::{CoefficientHistory, TermMasks, recorded_terms};
+use super::recorded::{CoefficientHistory, TermMasks, recorded_terms, sampled_terms};
 use crate::integrate::{Dense, IntegrateError, Integrator, Operators, Scheme, SolverStats};
 use crate::model::ModelError;
 use crate::sparse::Structured;
@@ -17,6 +17,12 @@ pub struct PceResponse {
     pub terms: usize,
     /// Basis positions whose coefficients are kept.
     pub recorded: Vec<usize>,
+    /// Basis positions whose acceleration coefficients the ride surrogate
+    /// may sample (every term while they fit `SAMPLED_BUDGET_BYTES`).
+    pub sampled: Vec<usize>,
+    /// Their coefficients, `[step][k]` flattened; empty when `sampled` is
+    /// `recorded` (the kept coefficients serve).
+    pub accel_sampled: Vec<f64>,
     /// Observation acceleration (m/s²).
     pub accel: CoefficientHistory,
     /// Lateral displacement (m).
@@ -35,6 +41,44 @@ pub struct PceResponse {
 impl PceResponse {
     pub fn steps(&self) -> usize {
         self.accel.mean.len()
+    }
+
+    /// An empty response of `terms` terms with room for `steps` steps.
+    fn with_capacity(
+        terms: usize,
+        steps: usize,
+        recorded: Vec<usize>,
+        sampled: Vec<usize>,
+    ) -> Self {
+        let kept = recorded.len();
+        let stored = if sampled == recorded {
+            0
+        } else {
+            steps * sampled.len()
+        };
+        Self {
+            terms,
+            accel: CoefficientHistory::with_capacity(steps, kept),
+            x: CoefficientHistory::with_capacity(steps, kept),
+            theta: CoefficientHistory::with_capacity(steps, kept),
+            mean_xdd: Vec::with_capacity(steps),
+            mean_thetadd: Vec::with_capacity(steps),
+            accel_sampled: Vec::with_capacity(stored),
+            recorded,
+            sampled,
+            solver: SolverStats::default(),
+            solver_report: None,
+        }
+    }
+
+    /// The terms the ride surrogate may sample and their acceleration
+    /// coefficients, `[step][k]` flattened.
+    pub fn sampled(&self) -> (&[usize], &[f64]) {
+        if self.accel_sampled.is_empty() {
+            (&self.recorded, &self.accel.recorded)
+        } else {
+            (&self.sampled, &self.accel_sampled)
+        }
     }
 }
 
@@ -177,19 +221,10 @@ pub fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
     let recorded = recorded_terms(basis);
     let n = 2 * p;
     let steps = loads.first().map_or(0, |l| l.force_x.len());
-    let kept = recorded.len();
     let masks = TermMasks::new(basis, &recorded);
-    let mut out = PceResponse {
-        terms: p,
-        accel: CoefficientHistory::with_capacity(steps, kept),
-        x: CoefficientHistory::with_capacity(steps, kept),
-        theta: CoefficientHistory::with_capacity(steps, kept),
-        mean_xdd: Vec::with_capacity(steps),
-        mean_thetadd: Vec::with_capacity(steps),
-        recorded,
-        solver: SolverStats::default(),
-        solver_report: None,
-    };
+    let mut out = PceResponse::with_capacity(p, steps, recorded, sampled_terms(basis, steps));
+    let store_sampled = out.sampled != out.recorded;
+
     // each step's coefficients of the three quantities, term by term
     let mut step_coefficients = [vec![0.0; p], vec![0.0; p], vec![0.0; p]];
     let mut record = |s: &crate::integrate::State<nalgebra::Dyn>| {
@@ -205,6 +240,10 @@ pub fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
             &out.recorded,
             [accel, x, theta],
         );
+        if store_sampled {
+            out.accel_sampled
+                .extend(out.sampled.iter().map(|&a| accel[a]));
+        }
         out.mean_xdd.push(s.a[0]);
         out.mean_thetadd.push(s.a[1]);
     };

@@ -5,6 +5,7 @@ mod campaign;
 mod cli;
 mod everyday;
 mod expansion;
+mod figure_sobol;
 mod hardening;
 mod lanes;
 mod packed;
@@ -15,6 +16,7 @@ mod ride;
 mod schemas;
 mod stochastic;
 mod util;
+mod viewer_schemas;
 
 #[path = "../common/lz4.rs"]
 mod common;

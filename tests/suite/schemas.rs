@@ -105,6 +105,7 @@ fn foxglove_layout_paths_exist() {
             }
         }
         if let Some(t) = panel["topicPath"].as_str() {
+            let t = t.split_once('.').map_or(t, |(topic, _)| topic);
             assert!(
                 elevib::record::TOPICS.iter().any(|x| x.topic == t),
                 "{id}: {t}"
@@ -117,9 +118,10 @@ fn foxglove_layout_paths_exist() {
     }
     assert!(paths.len() >= 10);
     for path in paths {
-        let (topic, field) = path.rsplit_once('.').unwrap();
-        // `deviation_mm[:]`, `first_order[0]`: the field before the index
-        let field = field.split('[').next().unwrap();
+        // topics hold no '.': `/rail/profile.deviation_mm[:]`,
+        // `/sensitivity/sobol.indices[:]{variable=="l2"}.first_order`
+        let (topic, rest) = path.split_once('.').unwrap();
+        let field = rest.split(['[', '{', '.']).next().unwrap();
         let t = elevib::record::TOPICS
             .iter()
             .find(|t| t.topic == topic)
@@ -169,7 +171,10 @@ fn sample_campaigns_validate_and_expand() {
 /// The layout's array plot takes its x values from the current message
 /// (a viewer pairs "accumulated" x values of every message with the y
 /// values of one and draws nothing), and the Monte Carlo series draw on
-/// top of the expansion's, thinner, so both show where they agree.
+/// top of the expansion's, thinner, so both show where they agree. The
+/// viewer draws a plot's first series on top (seen in Lichtblick 1.28.1:
+/// a thin series listed after a thick one vanishes under it), so Monte
+/// Carlo comes first.
 #[test]
 fn foxglove_layout_draws_arrays_and_overlapping_series() {
     let layout = foxglove_layout();
@@ -196,8 +201,8 @@ fn foxglove_layout_draws_arrays_and_overlapping_series() {
             .collect();
         if !mc.is_empty() && !pce.is_empty() {
             assert!(
-                pce.iter().max() < mc.iter().min(),
-                "{id}: Monte Carlo must draw last"
+                mc.iter().max() < pce.iter().min(),
+                "{id}: Monte Carlo must be listed first (drawn on top)"
             );
             for (&m, &p) in mc.iter().zip(&pce) {
                 assert!(

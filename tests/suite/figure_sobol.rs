@@ -1,0 +1,176 @@
+//! The ride figures' Sobol indices against an independent evaluation: the
+//! same surrogate's rated max pk-pk on an equal-probability grid, whose
+//! row and column means give first-order and total indices by their
+//! definitions (Var E[f|ξ_i] / Var f and E Var[f|ξ_~i] / Var f).
+
+use elevib::config::Scenario;
+use elevib::model::Model;
+use elevib::report::Report;
+use elevib::stochastic::{self, ride::RideContext, ride::Surrogate};
+
+/// Standard normal quantile (Acklam's rational approximation, relative
+/// error < 1.2e-9: far below what a 150-point grid resolves).
+fn probit(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.38357751867269e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
+#[test]
+fn probit_inverts_known_quantiles() {
+    for (p, z) in [
+        (0.5, 0.0),
+        (0.975, 1.959963984540054),
+        (0.01, -2.326347874040841),
+    ] {
+        assert!((probit(p) - z).abs() < 1e-8, "{p}");
+    }
+}
+
+/// First-order and total indices of the rated max pk-pk on an m × m
+/// equal-probability grid of two normal variables.
+fn grid_indices(surrogate: &Surrogate, ctx: &RideContext, m: usize) -> ([f64; 2], [f64; 2]) {
+    let z: Vec<f64> = (0..m)
+        .map(|i| probit((i as f64 + 0.5) / m as f64))
+        .collect();
+    let points: Vec<Vec<f64>> = z
+        .iter()
+        .flat_map(|&a| z.iter().map(move |&b| vec![a, b]))
+        .collect();
+    let f: Vec<f64> = surrogate
+        .figures(&points)
+        .iter()
+        .map(|f| {
+            f.map_or(0.0, |f| {
+                elevib::stochastic::ride::RideQuality::rated(ctx.weighting, &f)
+            })
+        })
+        .collect();
+    let at = |i: usize, j: usize| f[i * m + j];
+    let mean = f.iter().sum::<f64>() / f.len() as f64;
+    let var = f.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / f.len() as f64;
+    let mean_over = |fixed_first: bool, k: usize| -> f64 {
+        (0..m)
+            .map(|l| if fixed_first { at(k, l) } else { at(l, k) })
+            .sum::<f64>()
+            / m as f64
+    };
+    let var_of_means = |fixed_first: bool| -> f64 {
+        (0..m)
+            .map(|k| (mean_over(fixed_first, k) - mean).powi(2))
+            .sum::<f64>()
+            / m as f64
+    };
+    // total of variable 1: E over ξ2 of Var over ξ1 (the column's variance)
+    let mean_var = |vary_first: bool| -> f64 {
+        (0..m)
+            .map(|k| {
+                let mu = mean_over(!vary_first, k);
+                (0..m)
+                    .map(|l| {
+                        let v = if vary_first { at(l, k) } else { at(k, l) };
+                        (v - mu).powi(2)
+                    })
+                    .sum::<f64>()
+                    / m as f64
+            })
+            .sum::<f64>()
+            / m as f64
+    };
+    (
+        [var_of_means(true) / var, var_of_means(false) / var],
+        [mean_var(true) / var, mean_var(false) / var],
+    )
+}
+
+/// On the default run (l1, l2 normal, weighted max pk-pk) the reported
+/// indices lie within ±0.03 (docs/model.md §12) of the grid's, the
+/// intervals hold the grid values, and first order ≤ total. The grid's
+/// own error is held below 0.005 by comparing 150² with 75² points.
+#[test]
+fn ride_figure_indices_match_an_equal_probability_grid() {
+    let s = Scenario::default();
+    let model = Model::build(&s.validate().unwrap(), None).unwrap();
+    let result = stochastic::analyse(&model, &|_| {}).unwrap();
+    let ctx = RideContext::of(&s);
+    let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
+    let (first, total) = grid_indices(&surrogate, &ctx, 150);
+    let (coarse_first, coarse_total) = grid_indices(&surrogate, &ctx, 75);
+    let verdict = stochastic::judge(
+        &model,
+        &model.deterministic_response().unwrap().accel,
+        &result,
+        &|_| {},
+    )
+    .unwrap();
+    let report = Report::new(
+        &model,
+        &model.deterministic_response().unwrap(),
+        &result,
+        verdict,
+    );
+    let got = &report.sensitivity.ride.max_pkpk;
+    for i in 0..2 {
+        eprintln!(
+            "{}: grid first {:.4} (75²: {:.4}) total {:.4} (75²: {:.4}); reported first {:.4} {:?} total {:.4} {:?}",
+            result.variables[i].name(),
+            first[i],
+            coarse_first[i],
+            total[i],
+            coarse_total[i],
+            got.first_order[i],
+            got.first_order_ci95[i],
+            got.total[i],
+            got.total_ci95[i]
+        );
+        assert!((first[i] - coarse_first[i]).abs() < 0.005);
+        assert!((total[i] - coarse_total[i]).abs() < 0.005);
+        assert!((got.first_order[i] - first[i]).abs() <= 0.03);
+        assert!((got.total[i] - total[i]).abs() <= 0.03);
+        let [lo, hi] = got.first_order_ci95[i];
+        assert!(lo <= first[i] && first[i] <= hi);
+        let [lo, hi] = got.total_ci95[i];
+        assert!(lo <= total[i] && total[i] <= hi);
+        assert!(got.first_order[i] <= got.total[i]);
+    }
+}
