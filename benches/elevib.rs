@@ -471,7 +471,7 @@ fn ride() {
     let result = stochastic::analyse(&model, &|_| {}).unwrap();
     let ctx = RideContext::of(&s);
     let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
-    let points: Vec<Vec<f64>> = (0..s.ride.samples)
+    let points: Vec<Vec<f64>> = (0..10_000)
         .map(|i| surrogate.draw(elevib::random::Purpose::RideParameters, s.ride.seed, i))
         .collect();
     let (a, b) = time(7, || surrogate.figures(&points));
@@ -484,14 +484,64 @@ fn ride() {
         surrogate.band(&points[..elevib::stochastic::ride::BAND_SAMPLES])
     });
     println!("| P5–P95 band from 1 000 samples | {} | {} |", ms(a), ms(b));
+    let fixed = scenario(&["ride.samples=10000".to_string()]);
+    let fixed_model = Model::build(&fixed.validate().unwrap(), None).unwrap();
     let (a, b) = time(7, || {
-        stochastic::judge(&model, &at_mean, &result, &|_| {}).unwrap()
+        stochastic::judge(&fixed_model, &at_mean, &result, &|_| {}).unwrap()
     });
     println!(
-        "| whole verdict (distribution, band, Sobol, pick-freeze) | {} | {} |",
+        "| whole verdict at ride.samples = 10⁴ (distribution, band, Sobol by regression) | {} | {} |",
         ms(a),
         ms(b)
     );
+    let (a, b) = time(7, || {
+        stochastic::judge(&model, &at_mean, &result, &|_| {}).unwrap()
+    });
+    let auto = stochastic::judge(&model, &at_mean, &result, &|_| {}).unwrap();
+    println!(
+        "| whole verdict, ride.samples = auto ({} samples) | {} | {} |",
+        auto.ride.distribution.samples,
+        ms(a),
+        ms(b)
+    );
+    let families: Vec<_> = result.variables.iter().map(|v| v.family).collect();
+    let figures = surrogate.figures(&points);
+    let (a, b) = time(7, || {
+        elevib::stochastic::sensitivity::RideSensitivity::of(
+            &families,
+            &points,
+            &figures,
+            s.ride.weighting,
+        )
+    });
+    println!(
+        "| ride-figure Sobol indices (regression on the 10⁴ samples, max and A95) | {} | {} |",
+        ms(a),
+        ms(b)
+    );
+    // six random variables: the surrogate over every term
+    for (label, basis) in [
+        ("total degree 3, 84 terms", "total"),
+        ("tensor order 3, 4 096 terms", "tensor"),
+    ] {
+        let mut overrides = random(6);
+        overrides.push(format!("pce.basis={basis}"));
+        let s = scenario(&overrides);
+        let model = Model::build(&s.validate().unwrap(), None).unwrap();
+        let at_mean = model.deterministic_response().unwrap().accel;
+        let result = stochastic::analyse(&model, &|_| {}).unwrap();
+        let (a, b) = time(3, || {
+            stochastic::judge(&model, &at_mean, &result, &|_| {}).unwrap()
+        });
+        let verdict = stochastic::judge(&model, &at_mean, &result, &|_| {}).unwrap();
+        println!(
+            "| whole verdict, six variables, {label} (sampled: {} terms, {:.2} % of the variance) | {} | {} |",
+            verdict.ride.surrogate.terms,
+            100.0 * verdict.ride.surrogate.variance_share,
+            ms(a),
+            ms(b)
+        );
+    }
 }
 
 /// Fused multiply-adds on one core: twelve independent chains of eight

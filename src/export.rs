@@ -59,8 +59,10 @@ pub fn file_stem(topic: &str) -> String {
 }
 
 /// Unit symbols a schema description may name.
-const UNIT_SYMBOLS: [&str; 13] = [
+const UNIT_SYMBOLS: [&str; 14] = [
     "m", "s", "N", "kg", "Pa", "rad", "Hz", "mm", "mg", "ns", "µm", "J", "W",
+    // percentage points
+    "pp",
 ];
 
 /// The unit of a schema description: its first parenthesised group that

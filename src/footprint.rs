@@ -53,7 +53,12 @@ impl Footprint {
             // features active at a step: two stations, each with Σ_{r ≤ d} (r + 1) terms
             per_step += 2.0 * d * (d + 3.0) / 2.0 * 24.0 + 48.0;
             // the ride band keeps its first samples' traces (f32)
-            per_step += (s.ride.samples.min(crate::stochastic::ride::BAND_SAMPLES) as f64) * 4.0;
+            per_step += (s
+                .ride
+                .samples
+                .at_most(s.ride.max_samples)
+                .min(crate::stochastic::ride::BAND_SAMPLES) as f64)
+                * 4.0;
         }
         // the acceleration's coefficients of every term the surrogate may
         // sample (when they are more than the kept ones), then the

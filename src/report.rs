@@ -390,6 +390,9 @@ impl Report {
             )
         };
         let _ = writeln!(out, "{}", spread_line(&r.distribution));
+        if let Some(s) = &r.distribution.sampling {
+            let _ = writeln!(out, "    {}", s.describe(r.distribution.samples));
+        }
         let _ = writeln!(out, "{}", exceed_line(&r.exceedance));
         if let Some(mc) = &r.montecarlo {
             let _ = writeln!(out, "{}", spread_line(&mc.distribution));

@@ -226,14 +226,38 @@ impl Scenario {
                 "must be a finite number > 0 (mg peak-to-peak, e.g. 15)",
             ));
         }
-        if !(MIN_RIDE_SAMPLES..=MAX_RIDE_SAMPLES).contains(&ride.samples) {
+        if let crate::config::RideSamples::Fixed(n) = ride.samples
+            && !(MIN_RIDE_SAMPLES..=MAX_RIDE_SAMPLES).contains(&n)
+        {
             return Err(range(
                 "ride.samples",
-                ride.samples as f64,
+                n as f64,
                 &format!(
-                    "must be between {MIN_RIDE_SAMPLES} and {MAX_RIDE_SAMPLES} \
+                    "must be auto or between {MIN_RIDE_SAMPLES} and {MAX_RIDE_SAMPLES} \
                      (P5 and P95 need at least five samples beyond them)"
                 ),
+            ));
+        }
+        let batch = crate::config::RIDE_BATCH;
+        if !(batch..=MAX_RIDE_SAMPLES).contains(&ride.max_samples) {
+            return Err(range(
+                "ride.max_samples",
+                ride.max_samples as f64,
+                &format!("must be between {batch} (one batch) and {MAX_RIDE_SAMPLES}"),
+            ));
+        }
+        if !(ride.tolerance_pp > 0.0 && ride.tolerance_pp <= 50.0) {
+            return Err(range(
+                "ride.tolerance_pp",
+                ride.tolerance_pp,
+                "must be above 0 and at most 50 (percentage points, e.g. 1)",
+            ));
+        }
+        if !(ride.tolerance > 0.0 && ride.tolerance < 1.0) {
+            return Err(range(
+                "ride.tolerance",
+                ride.tolerance,
+                "must be above 0 and below 1 (a fraction of the P50, e.g. 0.01)",
             ));
         }
         let duration = self.motion.duration;

@@ -17,7 +17,8 @@ pub use error::ConfigError;
 pub use parameter::{Enters, PARAMETER_NAMES, PARAMETERS, Parameter, ParameterValues};
 pub use random::RandomConfig;
 pub use ride::{
-    MAX_RIDE_SAMPLES, MILLI_G, MIN_RIDE_SAMPLES, RideConfig, RideWeighting, RideWindow,
+    MAX_RIDE_SAMPLES, MILLI_G, MIN_RIDE_SAMPLES, RIDE_BATCH, RideConfig, RideSamples,
+    RideWeighting, RideWindow,
 };
 pub use scenario::*;
 

@@ -241,7 +241,7 @@ const RAIL_MOTION_SOLVER: [PathSpec; 20] = [
     ),
 ];
 
-const EXPANSION_AND_SAMPLING: [PathSpec; 14] = [
+const EXPANSION_AND_SAMPLING: [PathSpec; 17] = [
     spec(
         "pce.order",
         Kind::Other("a whole number or auto"),
@@ -291,11 +291,29 @@ const EXPANSION_AND_SAMPLING: [PathSpec; 14] = [
     spec("ride.limit_mg", Number, "mg", Positive),
     spec(
         "ride.samples",
-        Integer,
+        Kind::Other("auto or a whole number"),
         "",
-        Bound::Checked("100 to 1 000 000"),
+        Bound::Checked("auto, or 100 to 1 000 000"),
     ),
     spec("ride.seed", Integer, "", Finite),
+    spec(
+        "ride.tolerance_pp",
+        Number,
+        "percentage points",
+        Bound::Checked("above 0, at most 50"),
+    ),
+    spec(
+        "ride.tolerance",
+        Number,
+        "",
+        Bound::Checked("above 0 and below 1"),
+    ),
+    spec(
+        "ride.max_samples",
+        Integer,
+        "",
+        Bound::Checked("1 000 to 1 000 000"),
+    ),
 ];
 
 /// Every path, in the scenario's order of sections.

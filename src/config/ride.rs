@@ -14,6 +14,58 @@ pub const MIN_RIDE_SAMPLES: usize = 100;
 /// Most samples accepted (the surrogate streams them; this bounds the time).
 pub const MAX_RIDE_SAMPLES: usize = 1_000_000;
 
+/// Samples of a batch of the sequential rule (docs/model.md §12), and the
+/// fewest it draws.
+pub const RIDE_BATCH: usize = 1000;
+
+/// How many samples the ride figures' distribution draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RideSamples {
+    /// Batches of `RIDE_BATCH` until P(exceed) and the rated figure's
+    /// P5/P50/P95 reach `ride.tolerance_pp` and `ride.tolerance`.
+    #[default]
+    Auto,
+    Fixed(usize),
+}
+
+impl RideSamples {
+    /// The most samples a run may draw.
+    pub fn at_most(self, max_samples: usize) -> usize {
+        match self {
+            RideSamples::Auto => max_samples,
+            RideSamples::Fixed(n) => n,
+        }
+    }
+}
+
+impl Serialize for RideSamples {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            RideSamples::Fixed(n) => s.serialize_u64(*n as u64),
+            RideSamples::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for RideSamples {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let bad = || serde::de::Error::custom("expected a whole number ≥ 100 or \"auto\"");
+        match serde_json::Value::deserialize(d)? {
+            serde_json::Value::Number(n) => n
+                .as_u64()
+                .and_then(|p| usize::try_from(p).ok())
+                .map(RideSamples::Fixed)
+                .ok_or_else(bad),
+            // `--set ride.samples=2000` after `auto` arrives as text
+            serde_json::Value::String(t) if t == "auto" => Ok(RideSamples::Auto),
+            serde_json::Value::String(t) => {
+                t.trim().parse().map(RideSamples::Fixed).map_err(|_| bad())
+            }
+            _ => Err(bad()),
+        }
+    }
+}
+
 /// The part of the run the ride figures are taken over.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum RideWindow {
@@ -94,9 +146,17 @@ pub struct RideConfig {
     pub weighting: RideWeighting,
     /// The contract's limit on the (weighted) max peak-to-peak (mg).
     pub limit_mg: f64,
-    /// Samples of the ride figures' distribution.
-    pub samples: usize,
+    /// Samples of the ride figures' distribution: `auto` or a number.
+    pub samples: RideSamples,
     pub seed: u64,
+    /// `auto`: the largest half-width of P(exceed)'s Wilson interval
+    /// (percentage points).
+    pub tolerance_pp: f64,
+    /// `auto`: the largest half-width of the P5, P50 and P95 intervals of
+    /// the rated figure, as a fraction of its P50.
+    pub tolerance: f64,
+    /// `auto`: the most samples drawn.
+    pub max_samples: usize,
 }
 
 impl Default for RideConfig {
@@ -105,8 +165,11 @@ impl Default for RideConfig {
             window: RideWindow::Cruise,
             weighting: RideWeighting::Wd,
             limit_mg: 15.0,
-            samples: 10_000,
+            samples: RideSamples::Auto,
             seed: 3,
+            tolerance_pp: 1.0,
+            tolerance: 0.01,
+            max_samples: 100_000,
         }
     }
 }

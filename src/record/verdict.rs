@@ -54,12 +54,16 @@ fn distribution_lines(
     e: &Exceedance,
 ) -> Vec<String> {
     let (max, a95) = rated(weighting, d);
-    vec![
+    let mut lines = vec![
         format!("over {} {}:", d.samples, source_name(d.source)),
         spread_line("  max pk-pk", max),
         spread_line("  A95 pk-pk", a95),
         format!("  {}", exceedance_line(limit_mg, e)),
-    ]
+    ];
+    if let Some(s) = &d.sampling {
+        lines.push(format!("  {}", s.describe(d.samples)));
+    }
+    lines
 }
 
 /// `/ride/quality`'s `verdict`.

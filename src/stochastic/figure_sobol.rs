@@ -99,40 +99,73 @@ fn top_degree(families: &[Family], n: usize) -> Option<usize> {
 
 /// The fit of the degree with the least leave-one-out error. A
 /// total-degree basis in graded order holds every lower degree's basis as
-/// its first terms, so one QR factorisation of the highest degree's design
-/// gives every degree's fit: degree d takes the first P_d columns of Q and
-/// R, its residual is `y − Σ_{j<P_d} q_j (q_jᵀ y)` and its hat diagonal
-/// `h_i = Σ_{j<P_d} Q_ij²`; e_LOO = mean((r_i / (1 − h_i))²).
-fn best_fit(families: &[Family], points: &[Vec<f64>], values: &[f64]) -> Option<Fit> {
-    let n = points.len();
-    let top = Basis::new(
-        families.to_vec(),
-        top_degree(families, n)?,
-        BasisKind::Total,
-    );
-    let mut design = DMatrix::zeros(n, top.len());
-    for (i, xi) in points.iter().enumerate() {
-        for (j, v) in top.evaluate(xi).into_iter().enumerate() {
-            design[(i, j)] = v;
+/// its first terms, so one factorisation of the highest degree's design
+/// gives every degree's fit. The Cholesky factor L of the Gram matrix XᵀX
+/// holds the factor of every leading block, and `W = X L⁻ᵀ` has
+/// orthonormal columns whose first P_d span degree d's terms (L⁻ᵀ is upper
+/// triangular): degree d's residual is `y − Σ_{j<P_d} w_j (w_jᵀ y)` and its
+/// hat diagonal `h_i = Σ_{j<P_d} W_ij²`; e_LOO = mean((r_i / (1 − h_i))²).
+/// Products, not Householder reflections: XᵀX and X L⁻ᵀ run in the blocked
+/// matrix kernel, about 10× faster than a QR here, and the orthonormal
+/// polynomials keep XᵀX/N near the identity, so squaring its condition
+/// number costs nothing that matters.
+struct Design {
+    families: Vec<Family>,
+    top: Basis,
+    /// Samples × terms of the highest degree.
+    design: DMatrix<f64>,
+    gram: DMatrix<f64>,
+    l: DMatrix<f64>,
+    w: DMatrix<f64>,
+}
+
+impl Design {
+    /// The factorised design of the highest degree the samples allow.
+    fn new(families: &[Family], points: &[Vec<f64>]) -> Option<Self> {
+        let n = points.len();
+        let top = Basis::new(
+            families.to_vec(),
+            top_degree(families, n)?,
+            BasisKind::Total,
+        );
+        let mut design = DMatrix::zeros(n, top.len());
+        for (i, xi) in points.iter().enumerate() {
+            for (j, v) in top.evaluate(xi).into_iter().enumerate() {
+                design[(i, j)] = v;
+            }
         }
+        let gram = design.transpose() * &design;
+        let l = gram.clone().cholesky()?.l();
+        let w = &design * l.clone().try_inverse()?.transpose();
+        Some(Self {
+            families: families.to_vec(),
+            top,
+            design,
+            gram,
+            l,
+            w,
+        })
     }
+}
+
+fn best_fit(d: &Design, values: &[f64]) -> Option<Fit> {
+    let (families, top, design, gram, l, w) = (&d.families, &d.top, &d.design, &d.gram, &d.l, &d.w);
+    let n = design.nrows();
     let y = DVector::from_column_slice(values);
-    let qr = design.clone().qr();
-    let (q, r) = (qr.q(), qr.r());
-    let z = q.transpose() * &y;
+    let z = w.transpose() * &y;
     let (mut residual, mut hat) = (y.clone(), DVector::<f64>::zeros(n));
     let mut best: Option<(usize, f64)> = None;
     let mut column = 0;
-    for degree in 1..=top.order {
+    'degrees: for degree in 1..=top.order {
         let terms = Basis::new(families.to_vec(), degree, BasisKind::Total).len();
         for j in column..terms {
-            // a column the lower ones already span: this degree and the
+            // a column the lower ones nearly span: this degree and the
             // higher ones are not identifiable from these samples
-            if r[(j, j)].abs() <= 1e-10 * r[(0, 0)].abs() {
-                return finish(best, families, &design, &q, &r, &z, &y);
+            if l[(j, j)] <= 1e-8 * l[(0, 0)] {
+                break 'degrees;
             }
-            residual.axpy(-z[j], &q.column(j), 1.0);
-            hat += q.column(j).map(|v| v * v);
+            residual.axpy(-z[j], &w.column(j), 1.0);
+            hat += w.column(j).map(|v| v * v);
         }
         column = terms;
         if hat.iter().any(|&h| h >= 1.0 - 1e-12) {
@@ -153,30 +186,33 @@ fn best_fit(families: &[Family], points: &[Vec<f64>], values: &[f64]) -> Option<
             _ => best = Some((degree, loo)),
         }
     }
-    finish(best, families, &design, &q, &r, &z, &y)
+    let (degree, loo) = best?;
+    finish(degree, loo, families, design, gram, l, &z, &y)
 }
 
 /// The fit of the chosen degree from the factorisation of the highest.
+#[allow(clippy::too_many_arguments)]
 fn finish(
-    best: Option<(usize, f64)>,
+    degree: usize,
+    loo: f64,
     families: &[Family],
     design: &DMatrix<f64>,
-    q: &DMatrix<f64>,
-    r: &DMatrix<f64>,
+    gram: &DMatrix<f64>,
+    l: &DMatrix<f64>,
     z: &DVector<f64>,
     y: &DVector<f64>,
 ) -> Option<Fit> {
-    let (degree, loo) = best?;
     let basis = Basis::new(families.to_vec(), degree, BasisKind::Total);
     let (n, p) = (design.nrows(), basis.len());
-    let r = r.view((0, 0), (p, p)).into_owned();
-    let coefficients = r.solve_upper_triangular(&z.rows(0, p).into_owned())?;
-    let r_inverse = r.clone().try_inverse()?;
-    let gram_inverse = &r_inverse * r_inverse.transpose();
+    let l_inverse = l.view((0, 0), (p, p)).into_owned().try_inverse()?;
+    // c = L⁻ᵀ z, (XᵀX)⁻¹ = L⁻ᵀ L⁻¹ on the leading block
+    let coefficients = l_inverse.transpose() * z.rows(0, p);
+    let gram_inverse = l_inverse.transpose() * &l_inverse;
     let design = design.columns(0, p).into_owned();
-    let residuals = y - q.columns(0, p) * z.rows(0, p);
+    let residuals = y - &design * &coefficients;
     let column_means = design.row_mean().transpose();
-    let term_covariance = r.transpose() * &r / n as f64 - &column_means * column_means.transpose();
+    let term_covariance =
+        gram.view((0, 0), (p, p)) / n as f64 - &column_means * column_means.transpose();
     // (XᵀX)⁻¹ Xᵀ diag(r²) X (XᵀX)⁻¹: the residual is the fit's model
     // error, not noise of one variance
     let mut weighted = design.clone();
@@ -201,16 +237,33 @@ pub fn regression_sensitivity(
     points: &[Vec<f64>],
     values: &[f64],
 ) -> FigureSensitivity {
-    let (r, n) = (families.len(), values.len());
-    let mean = values.iter().sum::<f64>() / n.max(1) as f64;
-    let variance = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n.max(1) as f64;
-    if r == 0 || variance <= 0.0 || !variance.is_finite() {
-        return FigureSensitivity::flat(r, n);
-    }
-    match best_fit(families, points, values) {
-        Some(fit) => indices_of(&fit, r, n, variance),
-        None => FigureSensitivity::flat(r, n),
-    }
+    regression_sensitivities(families, points, &[values]).remove(0)
+}
+
+/// Indices of several figures at the same points (one design for all).
+pub fn regression_sensitivities(
+    families: &[Family],
+    points: &[Vec<f64>],
+    figures: &[&[f64]],
+) -> Vec<FigureSensitivity> {
+    let r = families.len();
+    let n = points.len();
+    let mut design = None;
+    figures
+        .iter()
+        .map(|values| {
+            let mean = values.iter().sum::<f64>() / n.max(1) as f64;
+            let variance = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n.max(1) as f64;
+            if r == 0 || variance <= 0.0 || !variance.is_finite() {
+                return FigureSensitivity::flat(r, n);
+            }
+            let design = design.get_or_insert_with(|| Design::new(families, points));
+            match design.as_ref().and_then(|d| best_fit(d, values)) {
+                Some(fit) => indices_of(&fit, r, n, variance),
+                None => FigureSensitivity::flat(r, n),
+            }
+        })
+        .collect()
 }
 
 /// The variance on the samples of the terms in `mask`: its value

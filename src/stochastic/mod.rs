@@ -14,6 +14,7 @@ pub mod poly;
 pub mod process;
 pub mod recorded;
 pub mod ride;
+pub mod sampling;
 pub mod sensitivity;
 pub mod sizes;
 pub mod solve;
@@ -121,7 +122,7 @@ pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, St
             .as_ref()
             .map(|g| (g, crate::random::Purpose::SampleRailNoise, s.rail.seed));
         let (mc, figures) = montecarlo::run_observed(
-            s.montecarlo.samples,
+            0..s.montecarlo.samples,
             mean.len(),
             &draw,
             &vars,
@@ -262,6 +263,114 @@ pub fn sample_groups(
     observation_groups(&cars, loads, h, model.scheme, dt, sections)
 }
 
+/// The ride distribution's samples on the surrogate by the scenario's
+/// rule: their standard variables, figures and how they were counted.
+fn surrogate_samples(
+    s: &crate::config::Scenario,
+    ctx: &ride::RideContext,
+    surrogate: &ride::Surrogate,
+    progress: Progress,
+) -> (
+    Vec<Vec<f64>>,
+    Vec<Option<ride::RideFigures>>,
+    sampling::Sampling,
+) {
+    let total = s.ride.samples.at_most(s.ride.max_samples) as u64;
+    let stage = |done| Stage {
+        label: "ride samples",
+        done,
+        total,
+    };
+    progress(stage(0));
+    let mut points = Vec::new();
+    let (figures, sampling) = sampling::draw(
+        &s.ride,
+        ctx.limit,
+        |range| {
+            let batch: Vec<Vec<f64>> = range
+                .map(|i| surrogate.draw(crate::random::Purpose::RideParameters, s.ride.seed, i))
+                .collect();
+            let figures = surrogate.figures(&batch);
+            points.extend(batch);
+            progress(stage(points.len() as u64));
+            Ok::<_, std::convert::Infallible>(figures)
+        },
+        |f| f.map_or(0.0, |f| ride::RideQuality::rated(ctx.weighting, &f)),
+    )
+    .unwrap_or_else(|never| match never {});
+    (points, figures, sampling)
+}
+
+/// Process mode's joint samples of parameters and rail noise by the
+/// scenario's rule, each integrated: their figures, how they were counted
+/// and the per-step band of the first `BAND_SAMPLES`.
+#[allow(clippy::type_complexity)]
+fn joint_samples(
+    model: &Model,
+    result: &StochasticResult,
+    ctx: &ride::RideContext,
+    progress: Progress,
+) -> Result<
+    (
+        Vec<Option<ride::RideFigures>>,
+        sampling::Sampling,
+        Vec<f64>,
+        Vec<f64>,
+    ),
+    StochasticError,
+> {
+    let s = &model.scenario;
+    let grid = NoiseGrid::of(model);
+    let draw = montecarlo::Draw {
+        purpose: crate::random::Purpose::RideParameters,
+        seed: s.ride.seed,
+        means: s.parameter_means(),
+    };
+    let noise = Some((&grid, crate::random::Purpose::RideRailNoise, s.ride.seed));
+    let total = s.ride.samples.at_most(s.ride.max_samples);
+    let mut traces: Vec<Vec<f32>> = Vec::new();
+    let (figures, sampling) = sampling::draw(
+        &s.ride,
+        ctx.limit,
+        |range| {
+            let start = range.start;
+            let (_, observed) = montecarlo::run_observed(
+                range,
+                result.mean.len(),
+                &draw,
+                &result.variables,
+                |batch| sample_groups(model, noise, batch, &ctx.filter.sections),
+                |samples, groups| {
+                    let figures = ctx.figures_groups(groups);
+                    let lanes = groups.iter().flat_map(|g| (0..g.cars).map(move |s| (g, s)));
+                    figures
+                        .into_iter()
+                        .zip(samples.iter().zip(lanes))
+                        .map(|(figures, (&(i, _), (g, s)))| {
+                            let trace = (i < ride::BAND_SAMPLES)
+                                .then(|| g.accel.iter().map(|a| a[s] as f32).collect::<Vec<f32>>());
+                            (figures, trace)
+                        })
+                        .collect()
+                },
+                &|done| {
+                    progress(Stage {
+                        label: "joint samples",
+                        done: (start + done) as u64,
+                        total: total as u64,
+                    })
+                },
+            )?;
+            let (figures, batch_traces): (Vec<_>, Vec<_>) = observed.into_iter().unzip();
+            traces.extend(batch_traces.into_iter().flatten());
+            Ok::<_, StochasticError>(figures)
+        },
+        |f| f.map_or(0.0, |f| ride::RideQuality::rated(ctx.weighting, &f)),
+    )?;
+    let (p5, p95) = band::band_of_traces(&traces);
+    Ok((figures, sampling, p5, p95))
+}
+
 /// The run's verdict: ride quality, the acceleration's P5–P95 band and the
 /// sensitivity indices.
 #[derive(Debug, Clone)]
@@ -288,76 +397,36 @@ pub fn judge(
     let ctx = RideContext::of(s);
     let (at_mean_parameters, short_window) = ctx.at_mean(at_mean)?;
     let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
-    let n = s.ride.samples;
-    let band_points = n.min(ride::BAND_SAMPLES);
-    let points: Vec<Vec<f64>> = (0..n)
-        .map(|i| surrogate.draw(crate::random::Purpose::RideParameters, s.ride.seed, i))
-        .collect();
-    let mut surrogate_figures = None;
-    let (sampled, p5, p95) = match s.stats.mode {
+    let draw_points = |range: std::ops::Range<usize>| -> Vec<Vec<f64>> {
+        range
+            .map(|i| surrogate.draw(crate::random::Purpose::RideParameters, s.ride.seed, i))
+            .collect()
+    };
+    let (points, figures, sampled, p5, p95) = match s.stats.mode {
         StatsMode::Realization => {
-            let stage = |done| Stage {
-                label: "ride samples",
-                done,
-                total: n as u64,
-            };
-            progress(stage(0));
-            let figures = surrogate.figures(&points);
-            progress(stage(n as u64));
+            let (points, figures, sampling) = surrogate_samples(s, &ctx, &surrogate, progress);
+            let band_points = points.len().min(ride::BAND_SAMPLES);
             let (p5, p95) = surrogate.band(&points[..band_points]);
-            let summary = ctx.summarise(RideSource::Surrogate, &figures);
-            surrogate_figures = Some(figures);
-            (summary, p5, p95)
+            let mut summary = ctx.summarise(RideSource::Surrogate, &figures);
+            summary.distribution.sampling = Some(sampling);
+            (points, figures, summary, p5, p95)
         }
         StatsMode::Process => {
-            let grid = NoiseGrid::of(model);
-            let draw = montecarlo::Draw {
-                purpose: crate::random::Purpose::RideParameters,
-                seed: s.ride.seed,
-                means: s.parameter_means(),
-            };
-            let noise = Some((&grid, crate::random::Purpose::RideRailNoise, s.ride.seed));
-            let (_, observed) = montecarlo::run_observed(
-                n,
-                result.mean.len(),
-                &draw,
-                &result.variables,
-                |batch| sample_groups(model, noise, batch, &ctx.filter.sections),
-                |samples, groups| {
-                    let figures = ctx.figures_groups(groups);
-                    let lanes = groups.iter().flat_map(|g| (0..g.cars).map(move |s| (g, s)));
-                    figures
-                        .into_iter()
-                        .zip(samples.iter().zip(lanes))
-                        .map(|(figures, (&(i, _), (g, s)))| {
-                            let trace = (i < band_points)
-                                .then(|| g.accel.iter().map(|a| a[s] as f32).collect::<Vec<f32>>());
-                            (figures, trace)
-                        })
-                        .collect()
-                },
-                &|done| {
-                    progress(Stage {
-                        label: "joint samples",
-                        done: done as u64,
-                        total: n as u64,
-                    })
-                },
-            )?;
-            let (figures, traces): (Vec<_>, Vec<_>) = observed.into_iter().unzip();
-            let traces: Vec<Vec<f32>> = traces.into_iter().flatten().collect();
-            let (p5, p95) = band::band_of_traces(&traces);
-            (ctx.summarise(RideSource::JointSampling, &figures), p5, p95)
+            let (joint, sampling, p5, p95) = joint_samples(model, result, &ctx, progress)?;
+            let mut summary = ctx.summarise(RideSource::JointSampling, &joint);
+            summary.distribution.sampling = Some(sampling);
+            // the figures' indices are the surrogate's (the joint samples
+            // hold the rail noise, which it does not), at as many draws
+            let points = draw_points(0..joint.len());
+            let figures = surrogate.figures(&points);
+            (points, figures, summary, p5, p95)
         }
     };
+    let band_samples = points.len().min(ride::BAND_SAMPLES);
     let montecarlo = result
         .montecarlo_ride
         .as_ref()
         .map(|f| ctx.summarise(RideSource::Montecarlo, f));
-    // The figures' indices are the surrogate's: from the distribution's
-    // own samples, or in process mode (whose joint samples hold the rail
-    // noise too) from the surrogate at as many draws of the parameters.
-    let figures = surrogate_figures.unwrap_or_else(|| surrogate.figures(&points));
     let families: Vec<_> = result.variables.iter().map(|v| v.family).collect();
     let figure_sensitivity =
         sensitivity::RideSensitivity::of(&families, &points, &figures, ctx.weighting);
@@ -402,7 +471,7 @@ pub fn judge(
             exceedance: sampled.exceedance,
             montecarlo,
             surrogate: surrogate.info,
-            band_samples: band_points,
+            band_samples,
             warnings,
         },
         p5,

@@ -265,7 +265,7 @@ pub fn run(
         means,
     };
     let ignore = |chunk: &[Sample], _: &Vec<Vec<f64>>| vec![(); chunk.len()];
-    run_observed(samples, len, &draw, vars, responses, ignore, progress).map(|(mc, _)| mc)
+    run_observed(0..samples, len, &draw, vars, responses, ignore, progress).map(|(mc, _)| mc)
 }
 
 /// Where a sampling run draws its parameters from.
@@ -286,7 +286,7 @@ pub type Sample = (usize, [f64; PARAMETERS]);
 /// layout), or the position of the one that failed; `observe(samples,
 /// histories)` one value per sample.
 pub fn run_observed<O: Send, H: ChunkHistories>(
-    samples: usize,
+    samples: std::ops::Range<usize>,
     len: usize,
     draw: &Draw,
     vars: &[RandomVariable],
@@ -294,6 +294,9 @@ pub fn run_observed<O: Send, H: ChunkHistories>(
     observe: impl Fn(&[Sample], &H) -> Vec<O> + Sync,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<(McResult, Vec<O>), MonteCarloError> {
+    // chunks of CHUNK from the range's start
+    let (first, samples_end) = (samples.start, samples.end);
+    let samples = samples_end.saturating_sub(first);
     let chunks = samples.div_ceil(CHUNK);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let mut total = Accumulator::new(len);
@@ -316,7 +319,8 @@ pub fn run_observed<O: Send, H: ChunkHistories>(
             .map(|((acc, seen), c)| {
                 acc.reset();
                 seen.clear();
-                let chunk: Vec<Sample> = (c * CHUNK..((c + 1) * CHUNK).min(samples))
+                let chunk: Vec<Sample> = (first + c * CHUNK
+                    ..(first + (c + 1) * CHUNK).min(samples_end))
                     .map(|i| {
                         sample_parameters_of(draw.purpose, draw.means, vars, draw.seed, i)
                             .map(|p| (i, p))
@@ -393,7 +397,7 @@ mod tests {
             means: [1.0; PARAMETERS],
         };
         let (mc, seen) = run_observed(
-            samples,
+            0..samples,
             len,
             &draw,
             &[],

@@ -111,6 +111,10 @@ pub struct RideDistribution {
     pub a95_pkpk_unweighted: Spread,
     /// Histogram of the rated max pk-pk (the one the limit applies to).
     pub histogram: Histogram,
+    /// How the samples were counted (the surrogate's and the joint
+    /// samples'; a Monte Carlo run has its own count).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sampling: Option<super::sampling::Sampling>,
 }
 
 /// P(rated max pk-pk > limit) with its 95 % Wilson interval.
@@ -303,6 +307,7 @@ impl RideContext {
                 max_pkpk_unweighted: spread(|f| f.max_pkpk_unweighted),
                 a95_pkpk_unweighted: spread(|f| f.a95_pkpk_unweighted),
                 histogram: Histogram::of(&rated, HISTOGRAM_BINS),
+                sampling: None,
             },
             exceedance: Exceedance {
                 probability: exceeding as f64 / samples.len().max(1) as f64,

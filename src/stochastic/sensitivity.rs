@@ -5,7 +5,7 @@
 
 use super::basis::Family;
 pub use super::figure_sobol::FigureSensitivity;
-use super::figure_sobol::regression_sensitivity;
+use super::figure_sobol::regression_sensitivities;
 use super::recorded::CoefficientHistory;
 use super::ride::RideFigures;
 use crate::config::RideWeighting;
@@ -52,10 +52,11 @@ impl RideSensitivity {
             RideWeighting::Wd => (|f| f.max_pkpk, |f| f.a95_pkpk),
             RideWeighting::None => (|f| f.max_pkpk_unweighted, |f| f.a95_pkpk_unweighted),
         };
-        Self {
-            max_pkpk: regression_sensitivity(families, points, &rated(max)),
-            a95_pkpk: regression_sensitivity(families, points, &rated(a95)),
-        }
+        let [max_pkpk, a95_pkpk]: [FigureSensitivity; 2] =
+            regression_sensitivities(families, points, &[&rated(max), &rated(a95)])
+                .try_into()
+                .expect("two figures");
+        Self { max_pkpk, a95_pkpk }
     }
 }
 

@@ -123,7 +123,8 @@ fn grid_indices(surrogate: &Surrogate, ctx: &RideContext, m: usize) -> ([f64; 2]
     )
 }
 
-/// On the default run (l1, l2 normal, weighted max pk-pk) the reported
+/// On the default run (l1, l2 normal, weighted max pk-pk; its auto sample
+/// count and 10⁴ samples) the reported
 /// indices lie within ±0.03 (docs/model.md §12) of the grid's, the
 /// intervals hold the grid values, and first order ≤ total. The grid's
 /// own error is held below 0.005 by comparing 150² with 75² points.
@@ -136,19 +137,28 @@ fn ride_figure_indices_match_an_equal_probability_grid() {
     let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
     let (first, total) = grid_indices(&surrogate, &ctx, 150);
     let (coarse_first, coarse_total) = grid_indices(&surrogate, &ctx, 75);
-    let verdict = stochastic::judge(
-        &model,
-        &model.deterministic_response().unwrap().accel,
-        &result,
-        &|_| {},
-    )
-    .unwrap();
-    let report = Report::new(
-        &model,
-        &model.deterministic_response().unwrap(),
-        &result,
-        verdict,
-    );
+    for overrides in [&[][..], &["ride.samples=10000"][..]] {
+        let s = Scenario::default().with_overrides(overrides).unwrap();
+        let model = Model::build(&s.validate().unwrap(), None).unwrap();
+        let det = model.deterministic_response().unwrap();
+        let verdict = stochastic::judge(&model, &det.accel, &result, &|_| {}).unwrap();
+        let report = Report::new(&model, &det, &result, verdict);
+        eprintln!(
+            "{overrides:?}: {} samples",
+            report.ride.distribution.samples
+        );
+        holds_grid(&report, &result, first, total, coarse_first, coarse_total);
+    }
+}
+
+fn holds_grid(
+    report: &Report,
+    result: &stochastic::StochasticResult,
+    first: [f64; 2],
+    total: [f64; 2],
+    coarse_first: [f64; 2],
+    coarse_total: [f64; 2],
+) {
     let got = &report.sensitivity.ride.max_pkpk;
     for i in 0..2 {
         eprintln!(

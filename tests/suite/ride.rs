@@ -356,7 +356,7 @@ fn ride_paths_are_validated_with_their_names() {
         ),
         (
             "ride.samples=99",
-            "`ride.samples` = 99: must be between 100",
+            "`ride.samples` = 99: must be auto or between 100",
         ),
         ("ride.weighting=wk", "ride.weighting"),
         (
