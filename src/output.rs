@@ -18,7 +18,9 @@ type BoxError = Box<dyn std::error::Error + Send + Sync>;
 /// Environment variable (tests only): when set to a path, each finished
 /// temporary file is held before its rename: the path is created (holding
 /// the temporary's name) and the write waits until it is removed, 60 s at
-/// most — the moment a kill test kills.
+/// most — the moment a kill test kills. Read only by a build with the
+/// `test-hooks` feature, which the tests turn on (a dev-dependency of the
+/// crate on itself), so no user's environment can stall a release binary.
 pub const HOLD_BEFORE_RENAME: &str = "ELEVIB_TEST_HOLD_BEFORE_RENAME";
 
 const PREFIX: &str = ".elevib-";
@@ -317,6 +319,12 @@ pub fn write_atomically(path: &Path, replace: Replace, bytes: &[u8]) -> Result<(
     create_atomically(path, replace, |w| w.write_all(bytes))
 }
 
+/// Only in a build with the `test-hooks` feature (the tests' build turns
+/// it on): a release binary never reads the variable.
+#[cfg(not(feature = "test-hooks"))]
+fn hold_for_kill_tests(_tmp: &Path) {}
+
+#[cfg(feature = "test-hooks")]
 fn hold_for_kill_tests(tmp: &Path) {
     let Some(flag) = std::env::var_os(HOLD_BEFORE_RENAME) else {
         return;
