@@ -143,36 +143,42 @@ fn flatten(v: &Value, prefix: &str, out: &mut Vec<(String, Value)>) {
 }
 
 /// A CSV cell: numbers as serde_json writes them (shortest round trip),
-/// text quoted when it needs to be.
+/// text as it is (the writer quotes what needs quoting).
 fn cell(v: &Value) -> String {
     match v {
-        Value::String(s) => quote(s),
+        Value::String(s) => s.clone(),
         Value::Null => String::new(),
         other => other.to_string(),
     }
 }
 
-fn quote(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
-fn header(schema: &Value, columns: &[String]) -> String {
+/// The header cells: each column with its unit from the schema.
+fn header(schema: &Value, columns: &[String]) -> Vec<String> {
     columns
         .iter()
         .map(|c| {
             let unit = column_unit(schema, c);
-            quote(&if unit.is_empty() {
+            if unit.is_empty() {
                 c.clone()
             } else {
                 format!("{c} ({unit})")
-            })
+            }
         })
-        .collect::<Vec<_>>()
-        .join(",")
+        .collect()
+}
+
+/// Rows as CSV text, quoted where a cell needs it (csv's `Necessary`).
+fn csv_text(rows: impl IntoIterator<Item = Vec<String>>) -> String {
+    let mut writer = csv::WriterBuilder::new()
+        .flexible(true)
+        .from_writer(Vec::new());
+    for row in rows {
+        writer
+            .write_record(&row)
+            .expect("writing CSV into memory cannot fail");
+    }
+    let bytes = writer.into_inner().expect("an in-memory CSV flushes");
+    String::from_utf8(bytes).expect("CSV of UTF-8 cells is UTF-8")
 }
 
 /// One message of equal-length arrays of numbers as one row per element
@@ -196,17 +202,19 @@ fn element_rows(stem: &str, schema: &Value, msg: &Value) -> Option<Vec<CsvFile>>
         return None;
     }
     let names: Vec<String> = arrays.iter().map(|(k, _)| (*k).clone()).collect();
-    let mut text = format!("index,{}\n", header(schema, &names));
-    for i in 0..longest {
-        let row: Vec<String> = arrays
-            .iter()
-            .map(|(_, v)| cell(&v.as_array().expect("partitioned")[i]))
-            .collect();
-        text.push_str(&format!("{i},{}\n", row.join(",")));
-    }
+    let head = std::iter::once("index".to_string()).chain(header(schema, &names));
+    let rows = (0..longest).map(|i| {
+        std::iter::once(i.to_string())
+            .chain(
+                arrays
+                    .iter()
+                    .map(|(_, v)| cell(&v.as_array().expect("partitioned")[i])),
+            )
+            .collect()
+    });
     let mut files = vec![CsvFile {
         name: format!("{stem}.csv"),
-        text,
+        text: csv_text(std::iter::once(head.collect()).chain(rows)),
     }];
     if !rest.is_empty() {
         let mut flat = Vec::new();
@@ -217,7 +225,7 @@ fn element_rows(stem: &str, schema: &Value, msg: &Value) -> Option<Vec<CsvFile>>
         let values: Vec<String> = flat.iter().map(|(_, v)| cell(v)).collect();
         files.push(CsvFile {
             name: format!("{stem}_fields.csv"),
-            text: format!("{}\n{}\n", header(schema, &columns), values.join(",")),
+            text: csv_text([header(schema, &columns), values]),
         });
     }
     Some(files)
@@ -306,20 +314,22 @@ fn per_message_rows(schema: &Value, messages: &[(u64, Value)]) -> String {
         }
     }
     let first = if has_t { "t (s)" } else { "log_time (s)" };
-    let mut text = format!("{first},{}\n", header(schema, &columns));
-    for ((log_time, _), f) in messages.iter().zip(&flat) {
+    let head = std::iter::once(first.to_string()).chain(header(schema, &columns));
+    let rows = messages.iter().zip(&flat).map(|((log_time, _), f)| {
         let lookup: BTreeMap<&str, &Value> = f.iter().map(|(c, v)| (c.as_str(), v)).collect();
         let time = match lookup.get("t") {
             Some(t) if has_t => cell(t),
             _ => (*log_time as f64 / 1e9).to_string(),
         };
-        let row: Vec<String> = columns
-            .iter()
-            .map(|c| lookup.get(c.as_str()).map_or(String::new(), |v| cell(v)))
-            .collect();
-        text.push_str(&format!("{time},{}\n", row.join(",")));
-    }
-    text
+        std::iter::once(time)
+            .chain(
+                columns
+                    .iter()
+                    .map(|c| lookup.get(c.as_str()).map_or(String::new(), |v| cell(v))),
+            )
+            .collect()
+    });
+    csv_text(std::iter::once(head.collect()).chain(rows))
 }
 
 #[cfg(test)]

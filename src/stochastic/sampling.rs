@@ -98,24 +98,23 @@ pub struct Sampling {
 
 impl Sampling {
     /// How precise the distribution is and how its samples were counted:
-    /// "P95 ± 0.39 %, P(exceed) ± 0.04 pp after 2000 samples (auto: …)".
+    /// "P5/P50/P95 ± 0.45/0.44/0.94 %, P(exceed) ± 0.19 pp after 2000
+    /// samples (auto to 1 pp / 1 %)".
     pub fn describe(&self, samples: usize) -> String {
         let s = self;
         let q = &s.precision.quantiles;
         let rule = match (s.rule.as_str(), s.met) {
             ("auto", true) => format!(
-                "auto: {} of 1000, tolerance {} pp and {} %",
-                crate::text::plural(s.batches, "batch", "batches"),
+                "auto to {} pp / {} %",
                 crate::text::num(s.tolerance_pp),
                 crate::text::num(100.0 * s.tolerance)
             ),
             ("auto", false) => format!(
-                "auto: stopped at ride.max_samples = {} short of {} pp and {} %",
-                s.max_samples,
+                "auto, stopped at ride.max_samples short of {} pp / {} %",
                 crate::text::num(s.tolerance_pp),
                 crate::text::num(100.0 * s.tolerance)
             ),
-            _ => "a fixed ride.samples".to_string(),
+            _ => "fixed ride.samples".to_string(),
         };
         format!(
             "P5/P50/P95 ± {:.2}/{:.2}/{:.2} %, P(exceed) ± {:.2} pp after {samples} samples ({rule})",
