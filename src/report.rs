@@ -409,15 +409,7 @@ impl Report {
                 d.name,
                 100.0 * d.share,
                 match at {
-                    Some(i) => format!(
-                        "; its max pk-pk Sobol index {:.2} [{:.2}, {:.2}], total {:.2} [{:.2}, {:.2}]",
-                        figure.first_order[i],
-                        figure.first_order_ci95[i][0],
-                        figure.first_order_ci95[i][1],
-                        figure.total[i],
-                        figure.total_ci95[i][0],
-                        figure.total_ci95[i][1]
-                    ),
+                    Some(i) => format!("; its max pk-pk {}", figure.describe(i)),
                     None => String::new(),
                 }
             );

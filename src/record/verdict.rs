@@ -107,15 +107,7 @@ pub fn ride_lines(report: &Report) -> Vec<String> {
     let sens = &report.sensitivity;
     let f = &sens.ride.max_pkpk;
     for (i, name) in sens.variables.iter().enumerate() {
-        lines.push(format!(
-            "{name}: max pk-pk Sobol index {:.2} [{:.2}, {:.2}], total {:.2} [{:.2}, {:.2}]",
-            f.first_order[i],
-            f.first_order_ci95[i][0],
-            f.first_order_ci95[i][1],
-            f.total[i],
-            f.total_ci95[i][0],
-            f.total_ci95[i][1]
-        ));
+        lines.push(format!("{name}: max pk-pk {}", f.describe(i)));
     }
     lines.extend(r.warnings.iter().map(|w| format!("warning: {w}")));
     lines

@@ -58,6 +58,20 @@ pub struct FigureSensitivity {
 }
 
 impl FigureSensitivity {
+    /// Variable i's indices in words: "Sobol index 0.75 [0.73, 0.77],
+    /// total 0.77 [0.76, 0.78]".
+    pub fn describe(&self, i: usize) -> String {
+        format!(
+            "Sobol index {:.2} [{:.2}, {:.2}], total {:.2} [{:.2}, {:.2}]",
+            self.first_order[i],
+            self.first_order_ci95[i][0],
+            self.first_order_ci95[i][1],
+            self.total[i],
+            self.total_ci95[i][0],
+            self.total_ci95[i][1]
+        )
+    }
+
     /// Indices of a figure that does not vary (or of no variables).
     fn flat(variables: usize, samples: usize) -> Self {
         Self {
