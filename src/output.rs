@@ -342,13 +342,25 @@ fn hold_for_kill_tests(tmp: &Path) {
     }
 }
 
-/// A folder held by one process: `.elevib.lock` with the owner's pid and
-/// host, removed when dropped. A lock left by a dead process of this host
-/// is taken over.
+/// A folder held by one process: an exclusive `File::try_lock` on
+/// `.elevib.lock`, which holds the owner's pid and host for messages. The
+/// kernel releases the lock when its holder dies, however it dies, so no
+/// process ever decides that another is dead. Dropped, the lock removes
+/// its file while still holding it; a process that opened the old file
+/// meanwhile finds, once it holds the lock, that the path names another
+/// file, and tries again.
+///
+/// On NFS, Linux carries the lock (flock, emulated as a whole-file POSIX
+/// lock since 2.6.12) to the server: NFSv4 natively, v3 through its lock
+/// manager. A mount with `nolock` or `local_lock=flock|all` keeps locks on
+/// the client, and two machines could then both hold a folder: give each
+/// machine its own shard (`--shard`), whose locks are its own.
 #[derive(Debug)]
 pub struct FolderLock {
     path: PathBuf,
-    /// The pid of a dead owner whose lock was taken over.
+    file: Option<std::fs::File>,
+    /// The pid of an owner that died holding the lock (its words were
+    /// still in the file).
     pub took_over_from: Option<u32>,
 }
 
@@ -361,59 +373,65 @@ impl FolderLock {
     /// A lock of its own name in the folder: shards of one campaign share
     /// its folder and write disjoint files, so each takes its own.
     pub fn acquire_named(dir: &Path, name: &str) -> Result<Self, OutputError> {
+        use std::io::{Read, Seek};
+        use std::os::unix::fs::MetadataExt;
         let path = dir.join(name);
         let mine = format!("{} {}\n", std::process::id(), host_name());
-        let mut took_over_from = None;
-        for _ in 0..3 {
-            match std::fs::OpenOptions::new()
+        for _ in 0..10 {
+            let mut file = std::fs::OpenOptions::new()
+                .read(true)
                 .write(true)
-                .create_new(true)
+                .create(true)
+                .truncate(false)
                 .open(&path)
-            {
-                Ok(mut f) => {
-                    register(&path);
-                    f.write_all(mine.as_bytes())
-                        .map_err(io_error("write", &path))?;
-                    return Ok(FolderLock {
-                        path,
-                        took_over_from,
-                    });
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let mut text = std::fs::read_to_string(&path).unwrap_or_default();
-                    if text.is_empty() {
-                        // its owner is between creating and writing it
-                        std::thread::sleep(std::time::Duration::from_millis(50));
-                        text = std::fs::read_to_string(&path).unwrap_or_default();
-                    }
+                .map_err(io_error("create", &path))?;
+            let mut text = String::new();
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(std::fs::TryLockError::WouldBlock) => {
+                    let _ = file.read_to_string(&mut text);
                     let mut words = text.split_whitespace();
-                    let pid: u32 = words.next().and_then(|p| p.parse().ok()).unwrap_or(0);
-                    let host = words.next().unwrap_or("").to_string();
-                    if host == host_name() && !process_alive(pid) {
-                        let _ = std::fs::remove_file(&path);
-                        took_over_from = Some(pid);
-                        continue;
-                    }
                     return Err(OutputError::Locked {
                         dir: dir.display().to_string(),
-                        pid,
-                        host,
+                        pid: words.next().and_then(|p| p.parse().ok()).unwrap_or(0),
+                        host: words.next().unwrap_or("").to_string(),
                         lock: path.display().to_string(),
                     });
                 }
-                Err(e) => return Err(io_error("create", &path)(e)),
+                Err(std::fs::TryLockError::Error(e)) => return Err(io_error("lock", &path)(e)),
             }
+            // the previous holder removed the file between our open and lock
+            let held = file.metadata().map(|m| (m.dev(), m.ino()));
+            let named = std::fs::metadata(&path).map(|m| (m.dev(), m.ino()));
+            if held.ok() != named.ok() {
+                continue;
+            }
+            register(&path);
+            let _ = file.read_to_string(&mut text);
+            // a clean holder removes its file: words left are a dead one's
+            let took_over_from = text.split_whitespace().next().and_then(|p| p.parse().ok());
+            file.set_len(0)
+                .and_then(|()| file.rewind())
+                .and_then(|()| file.write_all(mine.as_bytes()))
+                .map_err(io_error("write", &path))?;
+            return Ok(FolderLock {
+                path,
+                file: Some(file),
+                took_over_from,
+            });
         }
         Err(io_error("create", &path)(std::io::Error::other(
-            "the lock file keeps reappearing",
+            "the lock file keeps being replaced",
         )))
     }
 }
 
 impl Drop for FolderLock {
     fn drop(&mut self) {
+        // removed while held; closing the file releases the lock
         let _ = std::fs::remove_file(&self.path);
         unregister(&self.path);
+        drop(self.file.take());
     }
 }
 
@@ -454,6 +472,26 @@ mod tests {
         assert!(!dead.exists() && live.exists() && other_host.exists());
     }
 
+    /// The lock is the kernel's: a second holder is refused with the
+    /// first's pid while it lives, the file goes when it is dropped, and
+    /// words a dead holder left are reported as taken over.
+    #[test]
+    fn a_folder_lock_is_exclusive_and_released_with_its_holder() {
+        let dir = tempfile::tempdir().unwrap();
+        let first = FolderLock::acquire(dir.path()).unwrap();
+        assert_eq!(first.took_over_from, None);
+        match FolderLock::acquire(dir.path()) {
+            Err(OutputError::Locked { pid, .. }) => assert_eq!(pid, std::process::id()),
+            other => panic!("{other:?}"),
+        }
+        drop(first);
+        assert!(!dir.path().join(LOCK_NAME).exists());
+        // a holder killed with its words in the file: the kernel freed the lock
+        std::fs::write(dir.path().join(LOCK_NAME), "2147483632 somewhere\n").unwrap();
+        let again = FolderLock::acquire(dir.path()).unwrap();
+        assert_eq!(again.took_over_from, Some(2147483632));
+    }
+
     #[test]
     fn no_clobber_unless_allowed() {
         let dir = tempfile::tempdir().unwrap();
@@ -486,30 +524,5 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(!e.contains(".partial"), "{e}");
-    }
-
-    #[test]
-    fn a_folder_lock_refuses_a_second_owner_and_takes_over_a_dead_ones() {
-        let dir = tempfile::tempdir().unwrap();
-        let lock = FolderLock::acquire(dir.path()).unwrap();
-        assert!(lock.took_over_from.is_none());
-        // a second acquire by a live process (this one, as another owner) is refused
-        std::fs::write(
-            dir.path().join(LOCK_NAME),
-            format!("1 {}\n", host_name()), // pid 1 is always alive
-        )
-        .unwrap();
-        let e = FolderLock::acquire(dir.path()).unwrap_err().to_string();
-        assert!(e.contains("in use by another elevib process (pid 1"), "{e}");
-        std::fs::write(
-            dir.path().join(LOCK_NAME),
-            format!("2147483632 {}\n", host_name()),
-        )
-        .unwrap();
-        let again = FolderLock::acquire(dir.path()).unwrap();
-        assert_eq!(again.took_over_from, Some(2147483632));
-        drop(again);
-        assert!(!dir.path().join(LOCK_NAME).exists());
-        drop(lock);
     }
 }
