@@ -47,6 +47,9 @@ pub enum CampaignAction {
     /// checks every run file against its shard's manifest, copies files from
     /// the other folders, writes manifest.json, summary.md and the plots in
     /// the campaign's order.
+    #[command(after_help = "Examples:
+  elevib campaign merge runs/paper                  shards that shared one folder
+  elevib campaign merge runs/a runs/b runs/c        shard folders from three machines, gathered into runs/a")]
     Merge {
         #[arg(required = true, value_name = "DIR")]
         dirs: Vec<PathBuf>,

@@ -42,6 +42,10 @@ pub enum Command {
     /// Rewrite an MCAP file as JSON (for Foxglove) or packed (for archives), losslessly.
     Convert(convert::ConvertArgs),
     /// List every scenario path (for --set and scenario files) with its type, unit, default and range.
+    #[command(after_help = "Examples:
+  elevib paths                          every path, its type, unit, default and range
+  elevib paths | grep ride.             the ride verdict's paths
+  elevib simulate --set ride.samples=5000 --set ride.limit_mg=40   set two of them")]
     Paths,
 }
 

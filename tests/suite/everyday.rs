@@ -362,12 +362,20 @@ fn analyse_says_what_it_used() {
 fn every_subcommand_teaches_by_example() {
     let dir = tempfile::tempdir().unwrap();
     for sub in [
-        "simulate", "analyse", "import", "inspect", "campaign", "export",
+        &["simulate"][..],
+        &["analyse"],
+        &["import"],
+        &["inspect"],
+        &["campaign"],
+        &["campaign", "merge"],
+        &["export"],
+        &["convert"],
+        &["paths"],
     ] {
-        let o = elevib(&[sub, "--help"], dir.path());
+        let o = elevib(&[sub, &["--help"]].concat(), dir.path());
         assert!(o.status.success());
         let help = stdout(&o);
-        assert!(help.contains("Examples:\n  elevib "), "{sub}: {help}");
+        assert!(help.contains("Examples:\n  elevib "), "{sub:?}: {help}");
     }
     let o = elevib(&["campaign", "merge", "--help"], dir.path());
     assert!(stdout(&o).contains("checks every run file against its shard's manifest"));
