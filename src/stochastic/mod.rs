@@ -287,9 +287,7 @@ fn surrogate_samples(
         &s.ride,
         ctx.limit,
         |range| {
-            let batch: Vec<Vec<f64>> = range
-                .map(|i| surrogate.draw(crate::random::Purpose::RideParameters, s.ride.seed, i))
-                .collect();
+            let batch = surrogate.ride_points(s.ride.seed, range);
             let figures = surrogate.figures(&batch);
             points.extend(batch);
             progress(stage(points.len() as u64));
@@ -397,11 +395,6 @@ pub fn judge(
     let ctx = RideContext::of(s);
     let (at_mean_parameters, short_window) = ctx.at_mean(at_mean)?;
     let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
-    let draw_points = |range: std::ops::Range<usize>| -> Vec<Vec<f64>> {
-        range
-            .map(|i| surrogate.draw(crate::random::Purpose::RideParameters, s.ride.seed, i))
-            .collect()
-    };
     let (points, figures, sampled, p5, p95) = match s.stats.mode {
         StatsMode::Realization => {
             let (points, figures, sampling) = surrogate_samples(s, &ctx, &surrogate, progress);
@@ -417,7 +410,7 @@ pub fn judge(
             summary.distribution.sampling = Some(sampling);
             // the figures' indices are the surrogate's (the joint samples
             // hold the rail noise, which it does not), at as many draws
-            let points = draw_points(0..joint.len());
+            let points = surrogate.ride_points(s.ride.seed, 0..joint.len());
             let figures = surrogate.figures(&points);
             (points, figures, summary, p5, p95)
         }

@@ -412,6 +412,14 @@ impl<'a> Surrogate<'a> {
             .collect()
     }
 
+    /// The ride distribution's standard variables of samples `range`
+    /// (`ride.seed`'s own streams, one a sample).
+    pub fn ride_points(&self, seed: u64, range: std::ops::Range<usize>) -> Vec<Vec<f64>> {
+        range
+            .map(|i| self.draw(Purpose::RideParameters, seed, i))
+            .collect()
+    }
+
     /// K × n matrix of ψ at the given points.
     fn psi_matrix(&self, points: &[Vec<f64>]) -> DMatrix<f64> {
         let mut m = DMatrix::zeros(self.kept.len(), points.len());
