@@ -17,7 +17,7 @@ panel crops) for a run opened with samples/foxglove-layout.json, and fails
 - the ride verdict or the summary lacks its text (figures in mg,
   P(exceed) with its interval, the truncation estimate).
 
-Usage: viewer_check.py REPORT_DIR LAYOUT.json [--expect-montecarlo]
+Usage: viewer_check.py REPORT_DIR LAYOUT.json [--expect-montecarlo] [--expect-measured]
 """
 
 import json
@@ -50,7 +50,7 @@ def drawn_pixels(png, colour, left):
     return int(close.sum())
 
 
-def main(out, layout_path, expect_montecarlo):
+def main(out, layout_path, expect_montecarlo, expect_measured=False):
     report = json.load(open(os.path.join(out, "report.json")))
     layout = json.load(open(layout_path))["configById"]
     problems = []
@@ -93,6 +93,8 @@ def main(out, layout_path, expect_montecarlo):
             for label in ("MC mean", "MC SD"):
                 if counts.get(label, 0) < MIN_PIXELS:
                     problems.append(f"{key}: Monte Carlo series {label!r} not drawn: {counts}")
+        if key == "Plot!band" and expect_measured and counts.get("measured y", 0) < MIN_PIXELS:
+            problems.append(f"{key}: the measured ride is not drawn over the band: {counts}")
     text = "\n".join(q["text"] for q in panels)
     for needle, what in [
         ("RideQuality", "the ride verdict panel"),
@@ -114,4 +116,4 @@ def main(out, layout_path, expect_montecarlo):
 
 if __name__ == "__main__":
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    sys.exit(main(args[0], args[1], "--expect-montecarlo" in sys.argv))
+    sys.exit(main(args[0], args[1], "--expect-montecarlo" in sys.argv, "--expect-measured" in sys.argv))

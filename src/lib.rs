@@ -10,6 +10,7 @@
 //! - [`integrate`]: Wilson-θ and Newmark for any linear second-order system;
 //! - [`sparse`]: block-CSR Kronecker sums, preconditioners, PCG;
 //! - [`stochastic`]: bases, Galerkin system, Monte Carlo, excitation variance;
+//! - [`measured`]: measured rides — meter CSV import, rating, comparison with a prediction;
 //! - [`report`]: the run summary and the machine-readable report;
 //! - [`output`]: atomic writes, stale temporaries, folder locks;
 //! - [`text`]: numbers and echoed input in messages.
@@ -26,10 +27,12 @@
 pub mod analyse;
 pub mod campaign;
 pub mod config;
+pub mod csv_input;
 pub mod export;
 pub mod footprint;
 pub mod integrate;
 pub mod kinematics;
+pub mod measured;
 pub mod model;
 pub mod output;
 pub mod plot;

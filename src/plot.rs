@@ -1,99 +1,24 @@
 //! SVG plots of a run: the acceleration band (mean ± SD, P5–P95, Monte
 //! Carlo when present, the moments the shoes pass joints), its spectrum,
 //! the ride histogram, the Sobol indices, the rail profile with its joints,
-//! the shoe force laws, and the campaign comparisons.
-//!
-//! Over 600 lines because every chart is drawn through the one frame
-//! (`chart`) and legend keys defined here; the charts are short each.
-//!
-//! Length: every figure of elevib in one place, sharing the axes, palette and legend helpers at the top; each figure is one function.
+//! the shoe force laws, and the campaign comparisons. Every chart is drawn
+//! in the one frame of `frame.rs`; the ride figures' plots are in `ride.rs`,
+//! a measured ride's rated axis in `measured.rs`, a campaign's sweeps in
+//! `sweep.rs`.
 
 use crate::model::Model;
 use crate::model::rail::joint_heights;
 use crate::report::Report;
 use plotters::prelude::*;
 
+mod frame;
+pub mod measured;
+mod ride;
 pub mod sweep;
 
-#[derive(Debug, thiserror::Error)]
-#[error("cannot draw {what}: {message}")]
-pub struct PlotError {
-    pub what: &'static str,
-    pub message: String,
-}
-
-fn err<E: std::fmt::Display>(what: &'static str) -> impl Fn(E) -> PlotError {
-    move |e| PlotError {
-        what,
-        message: e.to_string(),
-    }
-}
-
-fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-        (a.min(v), b.max(v))
-    });
-    if !lo.is_finite() || !hi.is_finite() {
-        return (-1.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.05).max(1e-9);
-    (lo - pad, hi + pad)
-}
-
-const SIZE: (u32, u32) = (1000, 520);
-
-type Chart<'a, 'b> = ChartContext<
-    'a,
-    SVGBackend<'b>,
-    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
->;
-
-/// One SVG chart: frame, axes and legend around what `draw` puts in it.
-#[allow(clippy::too_many_arguments)] // the chart's frame, spelled out once
-fn chart(
-    what: &'static str,
-    size: (u32, u32),
-    title: &str,
-    axes: (&str, &str),
-    x: std::ops::Range<f64>,
-    y: std::ops::Range<f64>,
-    legend: SeriesLabelPosition,
-    draw: impl FnOnce(&mut Chart<'_, '_>) -> Result<(), PlotError>,
-) -> Result<String, PlotError> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        root.fill(&WHITE).map_err(err(what))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(70)
-            .build_cartesian_2d(x, y)
-            .map_err(err(what))?;
-        chart
-            .configure_mesh()
-            .x_desc(axes.0)
-            .y_desc(axes.1)
-            .draw()
-            .map_err(err(what))?;
-        draw(&mut chart)?;
-        chart
-            .configure_series_labels()
-            .position(legend)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err(what))?;
-        root.present().map_err(err(what))?;
-    }
-    Ok(svg)
-}
-
-/// A legend entry drawn as a short line.
-fn line_key(color: RGBAColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
-    move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color)
-}
+use frame::{Chart, SIZE, chart, err, line_key, range};
+pub use frame::{PlotError, distinct};
+pub use ride::{measured_vs_predicted, ride_histogram, sobol};
 
 /// Times (s) at which a shoe passes a joint of a generated rail: the upper
 /// shoe's and the lower shoe's.
@@ -470,195 +395,20 @@ pub fn shoe(model: &Model) -> Result<String, PlotError> {
     )
 }
 
-/// Histogram of the rated max peak-to-peak (mg) with the limit and
-/// P(exceed), and the Monte Carlo histogram beside it when it ran.
-/// Length: one figure built through plotters' chained builders (bars, limit line, labels, legend).
-pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
-    use crate::config::{MILLI_G, RideWeighting};
-    let what = "the ride histogram";
-    let ride = &report.ride;
-    let h = &ride.distribution.histogram;
-    let mg = |v: f64| v / MILLI_G;
-    let mc = ride.montecarlo.as_ref().map(|m| &m.distribution.histogram);
-    let edges = h.edges.iter().chain(mc.iter().flat_map(|m| m.edges.iter()));
-    let (x0, x1) = range(edges.map(|&e| mg(e)).chain(std::iter::once(ride.limit_mg)));
-    let density = |h: &crate::stochastic::ride::Histogram| -> Vec<(f64, f64, f64)> {
-        let total: usize = h.counts.iter().sum();
-        h.counts
-            .iter()
-            .enumerate()
-            .map(|(k, &c)| {
-                let (a, b) = (mg(h.edges[k]), mg(h.edges[k + 1]));
-                let width = (b - a).max(f64::MIN_POSITIVE);
-                (a, b, c as f64 / total.max(1) as f64 / width)
-            })
-            .collect()
-    };
-    let bars = density(h);
-    let mc_bars = mc.map(density);
-    let top = bars
-        .iter()
-        .chain(mc_bars.iter().flatten())
-        .map(|b| b.2)
-        .fold(0.0, f64::max)
-        .max(1e-12)
-        * 1.25;
-    let label = match ride.weighting {
-        RideWeighting::Wd => "Wd-weighted max peak-to-peak (mg)",
-        RideWeighting::None => "unweighted max peak-to-peak (mg)",
-    };
-    let e = &ride.exceedance;
-    let title = format!(
-        "Ride: P(max pk-pk > {} mg) = {:.2} % [{:.2}, {:.2}] %",
-        crate::text::num(ride.limit_mg),
-        100.0 * e.probability,
-        100.0 * e.ci95[0],
-        100.0 * e.ci95[1]
-    );
-    chart(
-        what,
-        SIZE,
-        &title,
-        (label, "probability density (1/mg)"),
-        x0..x1,
-        0.0..top,
-        SeriesLabelPosition::UpperRight,
-        |chart| {
-            let blue = BLUE.mix(0.45);
-            chart
-                .draw_series(
-                    bars.iter()
-                        .map(|&(a, b, d)| Rectangle::new([(a, 0.0), (b, d)], blue.filled())),
-                )
-                .map_err(err(what))?
-                .label(format!(
-                    "{} samples of the expansion",
-                    ride.distribution.samples
-                ))
-                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], blue.filled()));
-            if let (Some(bars), Some(m)) = (&mc_bars, &ride.montecarlo) {
-                let outline: Vec<(f64, f64)> = bars
-                    .iter()
-                    .flat_map(|&(a, b, d)| [(a, d), (b, d)])
-                    .collect();
-                chart
-                    .draw_series(LineSeries::new(outline, RED.stroke_width(2)))
-                    .map_err(err(what))?
-                    .label(format!("{} Monte Carlo samples", m.distribution.samples))
-                    .legend(line_key(RED.to_rgba()));
-            }
-            let limit = ride.limit_mg;
-            chart
-                .draw_series(LineSeries::new(
-                    [(limit, 0.0), (limit, top)],
-                    BLACK.stroke_width(2),
-                ))
-                .map_err(err(what))?
-                .label(format!("limit {} mg", crate::text::num(limit)))
-                .legend(line_key(BLACK.to_rgba()));
-            let at = mg(crate::stochastic::ride::RideQuality::rated(
-                ride.weighting,
-                &ride.at_mean_parameters,
-            ));
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [(at, 0.0), (at, top)],
-                    6,
-                    4,
-                    RGBColor(0, 140, 60).stroke_width(2),
-                ))
-                .map_err(err(what))?
-                .label(format!("at the mean parameters, {at:.2} mg"))
-                .legend(line_key(RGBColor(0, 140, 60).to_rgba()));
-            Ok(())
-        },
-    )
-}
-
-/// First-order Sobol indices over time, stacked, with the interactions
-/// (1 − Σ S_i) on top; process mode scales them by the parameters' share
-/// and adds the rail noise.
-pub fn sobol(report: &Report) -> Result<String, PlotError> {
-    let what = "the Sobol plot";
-    let sens = &report.sensitivity;
-    let t = &report.response.t;
-    let t_end = *t.last().unwrap_or(&1.0);
-    let mut layers: Vec<(String, Vec<f64>)> = Vec::new();
-    let scale: Vec<f64> = match &sens.excitation_share {
-        Some(e) => e.iter().map(|x| 1.0 - x).collect(),
-        None => vec![1.0; t.len()],
-    };
-    for (name, s) in sens.variables.iter().zip(&sens.first_order) {
-        layers.push((
-            format!("{name} (first order)"),
-            s.iter().zip(&scale).map(|(a, b)| a * b).collect(),
-        ));
-    }
-    let any_variance: Vec<bool> = (0..t.len())
-        .map(|n| sens.total.iter().any(|v| v[n] > 0.0))
-        .collect();
-    let interactions: Vec<f64> = (0..t.len())
-        .map(|n| {
-            let first: f64 = sens.first_order.iter().map(|v| v[n]).sum();
-            if any_variance[n] {
-                (1.0 - first).max(0.0) * scale[n]
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    layers.push(("interactions".into(), interactions));
-    if let Some(e) = &sens.excitation_share {
-        layers.push(("rail noise".into(), e.clone()));
-    }
-    let title = format!(
-        "Which variable drives the scatter: {} ({:.0} % of the variance in the window)",
-        sens.dominant.name,
-        100.0 * sens.dominant.share
-    );
-    chart(
-        what,
-        SIZE,
-        &title,
-        ("time (s)", "share of the variance"),
-        0.0..t_end,
-        0.0..1.3,
-        SeriesLabelPosition::UpperRight,
-        |chart| {
-            let mut base = vec![0.0; t.len()];
-            for (i, (name, layer)) in layers.iter().enumerate() {
-                let top: Vec<f64> = base.iter().zip(layer).map(|(b, l)| b + l).collect();
-                let color = Palette99::pick(i).mix(0.7);
-                let polygon: Vec<(f64, f64)> = t
-                    .iter()
-                    .zip(&top)
-                    .map(|(&x, &y)| (x, y))
-                    .chain(t.iter().zip(&base).rev().map(|(&x, &y)| (x, y)))
-                    .collect();
-                chart
-                    .draw_series(std::iter::once(Polygon::new(polygon, color.filled())))
-                    .map_err(err(what))?
-                    .label(name.clone())
-                    .legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.filled())
-                    });
-                base = top;
-            }
-            Ok(())
-        },
-    )
-}
-
 /// All plots of a run, as (file name, SVG text).
 pub fn all(model: &Model, report: &Report) -> Result<Vec<(&'static str, String)>, PlotError> {
-    Ok(vec![
+    let mut plots = vec![
         ("acceleration-band.svg", band(model, report)?),
         ("acceleration-spectrum.svg", spectrum(model, report)?),
         ("ride-histogram.svg", ride_histogram(report)?),
         ("sobol-indices.svg", sobol(report)?),
         ("rail-profile.svg", rail(model)?),
         ("shoe-force.svg", shoe(model)?),
-    ])
+    ];
+    if report.measured.is_some() {
+        plots.push(("measured-vs-predicted.svg", measured_vs_predicted(report)?));
+    }
+    Ok(plots)
 }
 
 /// Several runs' histories on one chart (campaign comparisons).
@@ -706,29 +456,4 @@ pub fn compare(
             Ok(())
         },
     )
-}
-
-/// Line colour and dash of series i: ten well-separated colours, solid,
-/// then the same colours dashed, then again in other shades.
-pub fn distinct(i: usize) -> (RGBAColor, bool) {
-    const TEN: [(u8, u8, u8); 10] = [
-        (31, 119, 180),
-        (255, 127, 14),
-        (44, 160, 44),
-        (214, 39, 40),
-        (148, 103, 189),
-        (140, 86, 75),
-        (227, 119, 194),
-        (127, 127, 127),
-        (188, 189, 34),
-        (23, 190, 207),
-    ];
-    let (r, g, b) = TEN[i % 10];
-    let shade = 1.0 - 0.3 * ((i / 20) % 3) as f64;
-    let c = RGBColor(
-        (r as f64 * shade) as u8,
-        (g as f64 * shade) as u8,
-        (b as f64 * shade) as u8,
-    );
-    (c.to_rgba(), (i / 10) % 2 == 1)
 }

@@ -42,6 +42,9 @@ pub struct Report {
     pub sensitivity: Sensitivity,
     /// What to watch in this run's numbers (e.g. a step too coarse for the car's modes).
     pub warnings: Vec<String>,
+    /// A measured ride held against the prediction (`analyse --ride`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured: Option<crate::measured::comparison::MeasuredComparison>,
 }
 
 /// Steps per period of the car's fastest mode below which a run warns:
@@ -194,16 +197,33 @@ pub struct MonteCarloSection {
     pub agreement: Agreement,
 }
 
+pub mod measured;
+
 /// Run the stochastic analysis of a model and assemble its report.
 pub fn run(
     model: &Model,
     progress: crate::progress::Progress,
 ) -> Result<(StochasticResult, Report), crate::stochastic::StochasticError> {
+    run_keeping_samples(model, progress).map(|(result, report, _)| (result, report))
+}
+
+type RunWithSamples = (
+    StochasticResult,
+    Report,
+    Vec<Option<crate::stochastic::ride::RideFigures>>,
+);
+
+/// [`run`], with the figures of the ride distribution's samples.
+pub(crate) fn run_keeping_samples(
+    model: &Model,
+    progress: crate::progress::Progress,
+) -> Result<RunWithSamples, crate::stochastic::StochasticError> {
     let deterministic = model.deterministic_response()?;
     let result = crate::stochastic::analyse(model, progress)?;
-    let verdict = crate::stochastic::judge(model, &deterministic.accel, &result, progress)?;
+    let mut verdict = crate::stochastic::judge(model, &deterministic.accel, &result, progress)?;
+    let samples = std::mem::take(&mut verdict.distribution_samples);
     let report = Report::new(model, &deterministic, &result, verdict);
-    Ok((result, report))
+    Ok((result, report, samples))
 }
 
 /// Indices of ten equal instants `duration·k/10`, k = 1…10.
@@ -311,6 +331,7 @@ impl Report {
             ride: verdict.ride,
             sensitivity: verdict.sensitivity,
             warnings: input_warnings(model),
+            measured: None,
         }
     }
 

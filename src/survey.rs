@@ -81,33 +81,15 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
         file: file.to_string(),
         message,
     };
-    let header_line = text
-        .lines()
-        .map(str::trim)
-        .find(|l| !l.is_empty() && !l.starts_with('#'));
-    let Some(header_line) = header_line else {
+    let Some(header_line) = crate::csv_input::header_line(text) else {
         return Err(file_err(
             "empty: no header row and no data (a survey starts with a header row, e.g. \
              `position_m,deviation_mm`)"
                 .into(),
         ));
     };
-    // a comma file, or a semicolon / tab one recognised by its header
-    let delimiter = if header_line.contains(',') {
-        b','
-    } else if header_line.contains(';') {
-        b';'
-    } else if header_line.contains('\t') {
-        b'\t'
-    } else {
-        b','
-    };
-    let mut reader = csv::ReaderBuilder::new()
-        .delimiter(delimiter)
-        .comment(Some(b'#'))
-        .trim(csv::Trim::All)
-        .flexible(false)
-        .from_reader(text.as_bytes());
+    let (delimiter, delimiter_name) = crate::csv_input::delimiter_of(header_line);
+    let mut reader = crate::csv_input::reader(text, delimiter);
     let headers = reader
         .headers()
         .map_err(|e| file_err(format!("cannot read the header row: {e}")))?
@@ -119,11 +101,7 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
                  columns with --position-column / --deviation-column)",
                 clip(name),
                 clip(&format!("{:?}", headers.iter().collect::<Vec<_>>())),
-                match delimiter {
-                    b';' => "semicolons",
-                    b'\t' => "tabs",
-                    _ => "commas",
-                }
+                delimiter_name
             ))
         })
     };
@@ -152,13 +130,7 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
                 column: name.to_string(),
                 message,
             };
-            let v: f64 = raw
-                .parse()
-                .map_err(|_| bad(format!("`{}` is not a number", clip(raw))))?;
-            if !v.is_finite() {
-                return Err(bad(format!("`{}` is not a finite number", clip(raw))));
-            }
-            Ok(v)
+            crate::csv_input::finite_number(raw).map_err(bad)
         };
         let y = cell(pi, &format.position_column)?;
         let d = cell(di, &format.deviation_column)? * format.units.to_mm();

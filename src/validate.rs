@@ -213,6 +213,14 @@ impl Scenario {
             ));
         }
         self.validate_ride()?;
+        let lag = self.measured.max_lag;
+        if !(lag > 0.0 && lag <= 600.0) {
+            return Err(range(
+                "measured.max_lag",
+                lag,
+                "must be above 0 and at most 600 (s, e.g. 5)",
+            ));
+        }
         crate::footprint::check(self)?;
         Ok(Validated::vouched(self.clone()))
     }

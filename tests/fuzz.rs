@@ -1,5 +1,5 @@
 //! In-repo fuzzing on stable Rust: property tests that feed every reader
-//! mutated and random input — survey CSV, MCAP files (bit flips,
+//! mutated and random input — survey and meter CSV, MCAP files (bit flips,
 //! truncations, huge length fields, duplicated and spliced records),
 //! scenario JSON and `--set` values, campaign files — and assert no panic,
 //! bounded memory (this binary runs under a 4 GiB address-space limit, so
@@ -100,6 +100,73 @@ fn survey_csv_never_panics() {
         .unwrap();
 }
 
+fn meter_csv_text() -> impl Strategy<Value = String> {
+    let valid = "# meter\ntime_s,acc_x,acc_y [mg],z\n0,0.1,3,0\n0.002,-0.2,4,0.1\n0.004,0.05,-2,0\n0.006,0.3,1,0.2\n";
+    let cell = prop_oneof![
+        Just("".to_string()),
+        "-?[0-9]{0,4}(\\.[0-9]{0,3})?(e-?[0-9]{1,3})?",
+        Just("NaN".to_string()),
+        Just("-inf".to_string()),
+        "[ a-z\"#;\t,\\[\\]()]{0,6}",
+        Just("9".repeat(400)),
+    ];
+    let header = prop_oneof![
+        Just("t,y".to_string()),
+        Just("time_ms,ax,ay,az".to_string()),
+        Just("Time [s];Acc Y (g)".to_string()),
+        "[a-z_ \\[\\]()]{0,8}(,[a-z_ \\[\\]()]{0,8}){0,3}",
+    ];
+    let row = prop::collection::vec(cell, 0..5).prop_map(|c| c.join(","));
+    prop_oneof![
+        (header, prop::collection::vec(row, 0..12))
+            .prop_map(|(h, rows)| format!("{h}\n{}", rows.join("\n"))),
+        (0..valid.len(), any::<u8>(), 0..valid.len()).prop_map(move |(at, byte, cut)| {
+            let mut b = valid.as_bytes().to_vec();
+            b[at] = byte;
+            b.truncate(cut.max(1));
+            String::from_utf8_lossy(&b).into_owned()
+        }),
+        "[\\PC]{0,200}",
+    ]
+}
+
+#[test]
+fn meter_csv_never_panics() {
+    use elevib::measured::import::{RideFormat, parse};
+    let formats = [
+        RideFormat::default(),
+        RideFormat {
+            time_column: Some("time_ms".into()),
+            axis_columns: vec![(elevib::measured::MeterAxis::Y, "ay".into())],
+            accept_large: true,
+            ..RideFormat::default()
+        },
+    ];
+    runner(cases(3000))
+        .run(&(meter_csv_text(), 0..formats.len()), |(text, which)| {
+            match parse(&text, "fuzz.csv", &formats[which]) {
+                Ok(r) => {
+                    let ride = &r.ride;
+                    prop_assert!(ride.t.len() >= 2);
+                    prop_assert!(ride.t.windows(2).all(|w| w[0] < w[1]));
+                    prop_assert!(!ride.axes.is_empty());
+                    for (_, v) in &ride.axes {
+                        prop_assert_eq!(v.len(), ride.t.len());
+                        prop_assert!(v.iter().all(|a| a.is_finite()));
+                    }
+                    let step = ride.step();
+                    prop_assert!(step > 0.0);
+                    if let Err(e) = elevib::measured::rating::rate(ride, None, step, false) {
+                        short_message(&e)?;
+                    }
+                }
+                Err(e) => short_message(&e)?,
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
 // ---------------------------------------------------------------- MCAP
 
 /// A real run file (short, so each case is cheap) and a foreign lz4 one.
@@ -141,7 +208,38 @@ fn seed_files() -> Vec<Vec<u8>> {
         b"{\"type\":\"object\"}",
         b"{\"position_m\": [0, 1], \"deviation_mm\": [0, 0]}",
     );
-    vec![run, lz4, packed]
+    // a measured ride: the meter's record of a short run
+    let ride = elevib::measured::synthetic::record(
+        &model.excitation.t,
+        &result.mean,
+        elevib::measured::MeterAxis::Y,
+        true,
+        &elevib::measured::synthetic::Meter {
+            rate_hz: 256.0,
+            lead_s: 0.02,
+            tail_s: 0.0,
+            noise: 1e-3,
+            seed: 1,
+        },
+    );
+    let source = elevib::record::MeasuredSourceMsg {
+        file_name: "m.csv".into(),
+        sha256: "00".into(),
+        time_column: "t".into(),
+        axes: vec!["x".into(), "y".into(), "z".into()],
+        columns: vec!["x".into(), "y".into(), "z".into()],
+        units: "m/s2".into(),
+        time_units: "s".into(),
+        rate_hz: 256.0,
+        samples: ride.t.len() as u64,
+        start_s: 0.0,
+        duration_s: ride.duration(),
+    };
+    let ride_file =
+        elevib::record::measured::write_ride(std::io::Cursor::new(Vec::new()), &ride, &source)
+            .unwrap()
+            .into_inner();
+    vec![run, lz4, packed, ride_file]
 }
 
 #[derive(Debug, Clone)]
@@ -299,6 +397,22 @@ fn mcap_reader_never_panics_or_allocates_by_a_damaged_field() {
             }
             if let Err(e) = elevib::analyse::load(&bytes, "fuzz.mcap", "/rail/profile") {
                 short_message(&e)?;
+            }
+            // the measured-ride reader, and a rating of what it reads
+            match elevib::record::measured::read_rateable(&bytes, "fuzz.mcap") {
+                Ok(elevib::record::measured::Rateable::Measured { ride, .. })
+                | Ok(elevib::record::measured::Rateable::Run { ride, .. }) => {
+                    prop_assert!(ride.t.len() >= 2 && ride.t.windows(2).all(|w| w[0] < w[1]));
+                    prop_assert!(ride.axes.iter().all(|(_, v)| v.len() == ride.t.len()));
+                    let step = ride.step();
+                    if step > 0.0
+                        && step.is_finite()
+                        && let Err(e) = elevib::measured::rating::rate(&ride, None, step, false)
+                    {
+                        short_message(&e)?;
+                    }
+                }
+                Err(e) => short_message(&e)?,
             }
             prop_assert_eq!(&bytes, &before, "the input was modified");
             Ok(())

@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
   elevib analyse survey.mcap -o survey-run.mcap   # the default car on a measured rail
   elevib analyse run.mcap --no-record --set random.l1.cv=0.005
   elevib analyse survey.mcap --print-config       # the scenario it would use
+  elevib analyse survey.mcap --ride ride.mcap --plot plots   # a measured ride against the prediction
 
 The scenario is the file's recorded one (defaults for a survey), then
 --config's keys over it, then --set; the output says which and what part of
@@ -30,6 +31,19 @@ pub struct AnalyseArgs {
     /// Topic of the rail profile.
     #[arg(long, default_value = "/rail/profile")]
     pub rail_topic: String,
+    /// A measured ride (`elevib import-ride`) to hold against the prediction:
+    /// aligned, ranked in the distribution, compared with the band.
+    #[arg(long, value_name = "RIDE.mcap")]
+    pub ride: Option<PathBuf>,
+    /// The ride's lag (s): the meter's clock at the run's t = 0 (found by
+    /// cross-correlation within ±measured.max_lag otherwise).
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        requires = "ride",
+        allow_hyphen_values = true
+    )]
+    pub lag: Option<f64>,
     /// Run on the intact part of a truncated file instead of refusing it.
     #[arg(long)]
     pub accept_truncated: bool,
@@ -109,7 +123,7 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
         .input
         .file_name()
         .map_or(name.clone(), |f| f.to_string_lossy().into_owned());
-    let record = RecordOptions {
+    let mut record = RecordOptions {
         record_every: args.output.record_every as usize,
         encoding: args.output.encoding(),
         command_line: super::simulate::recorded_command("analyse", &args.scenario, &args.output),
@@ -120,8 +134,41 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
         ]),
     };
     let target = (!args.no_record).then_some(mcap.as_path());
-    let report = run_and_record(&model, &args.output, target, record)?;
+    let ride = match &args.ride {
+        Some(path) => Some(measured_ride(path, &mut record)?),
+        None => None,
+    };
+    let measured = ride
+        .as_ref()
+        .map(|ride| elevib::report::measured::MeasuredInput {
+            ride,
+            alignment: match args.lag {
+                Some(lag) => elevib::measured::comparison::Alignment::Fixed(lag),
+                None => elevib::measured::comparison::Alignment::Search {
+                    max_lag: model.scenario.measured.max_lag,
+                },
+            },
+        });
+    let report = run_and_record(&model, &args.output, target, record, measured).with_context(
+        || match &args.ride {
+            Some(r) => format!("cannot hold {} against the run", r.display()),
+            None => "the run failed".into(),
+        },
+    )?;
     print!("{}", report.summary_table());
+    let lines = report.measured_lines();
+    if !lines.is_empty() {
+        println!();
+        println!(
+            "measured ride ({}):",
+            args.ride
+                .as_ref()
+                .map_or(String::new(), |p| p.display().to_string())
+        );
+        for line in lines {
+            println!("  {line}");
+        }
+    }
     if !input.recorded.is_empty() {
         let c = compare(&input.recorded, &report);
         let unchanged = recorded.as_ref() == Some(&scenario);
@@ -150,6 +197,29 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
         println!("recorded to {}", mcap.display());
     }
     Ok(())
+}
+
+/// The measured ride of `--ride`, its name and sha256 noted in the run
+/// file's metadata.
+fn measured_ride(
+    path: &Path,
+    record: &mut RecordOptions,
+) -> Result<elevib::measured::MeasuredRide> {
+    let name = path.display().to_string();
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {name}"))?;
+    let ride = match elevib::record::measured::read_rateable(&bytes, &name)? {
+        elevib::record::measured::Rateable::Measured { ride, .. } => ride,
+        // a run's own response stands in for a meter on its lateral axis
+        elevib::record::measured::Rateable::Run { ride, .. } => ride,
+    };
+    let file_name = path
+        .file_name()
+        .map_or(name.clone(), |f| f.to_string_lossy().into_owned());
+    record.extra_metadata.insert("ride_file".into(), file_name);
+    record
+        .extra_metadata
+        .insert("ride_sha256".into(), sha256_hex(&bytes));
+    Ok(ride)
 }
 
 /// Where the scenario came from and which part of the rail the run used.

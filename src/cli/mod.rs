@@ -5,7 +5,9 @@ mod campaign;
 mod convert;
 mod export;
 mod import;
+mod import_ride;
 mod inspect;
+mod rate;
 mod simulate;
 
 use anyhow::{Context, Result};
@@ -33,6 +35,10 @@ pub enum Command {
     Inspect(inspect::InspectArgs),
     /// Import a measured rail survey (CSV) as an MCAP rail profile.
     Import(import::ImportArgs),
+    /// Import a ride-quality meter's recording (CSV) as an MCAP measured ride.
+    ImportRide(import_ride::ImportRideArgs),
+    /// Rate a measured ride (or a run file) by its ISO 18738-1 ride figures.
+    Rate(rate::RateArgs),
     /// Re-run the stochastic response on the rail of a recorded MCAP file.
     Analyse(analyse::AnalyseArgs),
     /// Run a campaign of variants (parallel, shardable, resumable), or merge shards.
@@ -122,6 +128,7 @@ pub fn run_and_record(
     out: &OutputArgs,
     mcap: Option<&Path>,
     record: elevib::record::writer::RecordOptions,
+    measured: Option<elevib::report::measured::MeasuredInput>,
 ) -> Result<elevib::report::Report> {
     for path in mcap.iter().copied().chain(out.report.as_deref()) {
         check_overwrite(path, out.force)?;
@@ -130,7 +137,8 @@ pub fn run_and_record(
         check_output_folder(dir, "plots")?;
     }
     let bar = out.progress();
-    let (result, report) = elevib::report::run(model, &|stage| follow(&bar, stage))?;
+    let (result, report) =
+        elevib::report::measured::run_with_ride(model, measured, &|stage| follow(&bar, stage))?;
     bar.finish_and_clear();
     // Every output is written to a temporary first and all are renamed at
     // the end: they appear together or not at all.
@@ -286,6 +294,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate(args) => simulate::run(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Import(args) => import::run(args),
+        Command::ImportRide(args) => import_ride::run(args),
+        Command::Rate(args) => rate::run(args),
         Command::Analyse(args) => analyse::run(args),
         Command::Campaign(args) => campaign::run(args),
         Command::Export(args) => export::run(args),

@@ -67,7 +67,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         rail_source: elevib::record::RailSource::Generated,
         extra_metadata: Default::default(),
     };
-    let report = run_and_record(&model, &args.output, mcap, record)?;
+    let report = run_and_record(&model, &args.output, mcap, record, None)?;
     print!("{}", report.summary_table());
     if let Some(path) = mcap {
         println!("recorded to {}", path.display());

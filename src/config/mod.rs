@@ -7,6 +7,7 @@
 //! The dotted paths (`car.m`, `random.l1.cv`, …) are a public interface.
 
 mod error;
+mod measured;
 pub mod parameter;
 pub mod paths;
 mod random;
@@ -14,6 +15,7 @@ mod ride;
 mod scenario;
 
 pub use error::ConfigError;
+pub use measured::{MeasuredAxis, MeasuredConfig};
 pub use parameter::{Enters, PARAMETER_NAMES, PARAMETERS, Parameter, ParameterValues};
 pub use random::RandomConfig;
 pub use ride::{

@@ -241,7 +241,7 @@ const RAIL_MOTION_SOLVER: [PathSpec; 20] = [
     ),
 ];
 
-const EXPANSION_AND_SAMPLING: [PathSpec; 17] = [
+const EXPANSION_AND_SAMPLING: [PathSpec; 19] = [
     spec(
         "pce.order",
         Kind::Other("a whole number or auto"),
@@ -313,6 +313,13 @@ const EXPANSION_AND_SAMPLING: [PathSpec; 17] = [
         Integer,
         "",
         Bound::Checked("1 000 to 1 000 000"),
+    ),
+    spec("measured.axis", Kind::Choice(&["x", "y"]), "", Finite),
+    spec(
+        "measured.max_lag",
+        Number,
+        "s",
+        Bound::Checked("above 0, at most 600"),
     ),
 ];
 

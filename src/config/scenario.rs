@@ -388,6 +388,7 @@ pub struct Scenario {
     pub stats: StatsConfig,
     pub montecarlo: MonteCarloConfig,
     pub ride: RideConfig,
+    pub measured: super::measured::MeasuredConfig,
 }
 
 /// Largest number of basis terms accepted (a 2·P-DOF dense system).

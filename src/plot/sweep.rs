@@ -1,7 +1,7 @@
 //! Figures of a campaign against its swept values: one line per
 //! combination of the other overrides, the figure's interval as whiskers.
 
-use super::{PlotError, SIZE, chart, distinct, err, line_key, range};
+use super::frame::{PlotError, SIZE, chart, distinct, err, line_key, range};
 use plotters::prelude::*;
 
 /// One line of a figure against a swept value: runs that differ only in

@@ -10,6 +10,7 @@
 pub mod convert;
 pub mod integrity;
 mod lengths;
+pub mod measured;
 pub mod packed;
 pub mod reader;
 pub mod recording;
@@ -86,6 +87,23 @@ pub const TOPICS: [Topic; 9] = [
     SENSITIVITY_SOBOL,
     RESPONSE_SUMMARY,
     RIDE_QUALITY,
+];
+
+/// Every channel of any file elevib writes: a run's, and those of measured
+/// rides and of a run held against one (`record::measured`).
+pub const ALL_TOPICS: [Topic; 12] = [
+    RUN_CONFIG,
+    RAIL_PROFILE,
+    SHOE_FORCES,
+    PCE_COEFFICIENTS,
+    RESPONSE_ACCELERATION,
+    MONTECARLO_ACCELERATION,
+    SENSITIVITY_SOBOL,
+    RESPONSE_SUMMARY,
+    RIDE_QUALITY,
+    MEASURED_ACCELERATION,
+    MEASURED_SOURCE,
+    COMPARISON_SUMMARY,
 ];
 
 /// The channels with a message every recorded step: packed by
@@ -343,4 +361,184 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         .iter()
         .map(|b| format!("{b:02x}"))
         .collect()
+}
+
+// Measured rides (`record::measured` writes and reads their files; a run
+// held against one adds the aligned trace and the comparison).
+
+pub const MEASURED_ACCELERATION: Topic = Topic {
+    topic: "/measured/acceleration",
+    schema_name: "elevib.MeasuredAcceleration",
+    schema: include_str!("../../schemas/measured-acceleration.schema.json"),
+};
+pub const MEASURED_SOURCE: Topic = Topic {
+    topic: "/measured/source",
+    schema_name: "elevib.MeasuredSource",
+    schema: include_str!("../../schemas/measured-source.schema.json"),
+};
+pub const COMPARISON_SUMMARY: Topic = Topic {
+    topic: "/comparison/summary",
+    schema_name: "elevib.ComparisonSummary",
+    schema: include_str!("../../schemas/comparison-summary.schema.json"),
+};
+
+/// `/measured/acceleration`: the axes present, in m/s².
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasuredAccelerationMsg {
+    pub t: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z: Option<f64>,
+}
+
+impl MeasuredAccelerationMsg {
+    pub(crate) fn set(&mut self, axis: crate::measured::MeterAxis, value: f64) {
+        match axis {
+            crate::measured::MeterAxis::X => self.x = Some(value),
+            crate::measured::MeterAxis::Y => self.y = Some(value),
+            crate::measured::MeterAxis::Z => self.z = Some(value),
+        }
+    }
+
+    pub(crate) fn get(&self, axis: crate::measured::MeterAxis) -> Option<f64> {
+        match axis {
+            crate::measured::MeterAxis::X => self.x,
+            crate::measured::MeterAxis::Y => self.y,
+            crate::measured::MeterAxis::Z => self.z,
+        }
+    }
+}
+
+/// `/measured/source`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasuredSourceMsg {
+    pub file_name: String,
+    pub sha256: String,
+    pub time_column: String,
+    pub axes: Vec<String>,
+    pub columns: Vec<String>,
+    pub units: String,
+    pub time_units: String,
+    pub rate_hz: f64,
+    pub samples: u64,
+    pub start_s: f64,
+    pub duration_s: f64,
+}
+
+impl MeasuredSourceMsg {
+    pub fn of(
+        imported: &crate::measured::import::ImportedRide,
+        file_name: &str,
+        sha256: &str,
+    ) -> Self {
+        let ride = &imported.ride;
+        Self {
+            file_name: file_name.to_string(),
+            sha256: sha256.to_string(),
+            time_column: imported.time_column.clone(),
+            axes: imported
+                .axis_columns
+                .iter()
+                .map(|(a, _)| a.name().to_string())
+                .collect(),
+            columns: imported
+                .axis_columns
+                .iter()
+                .map(|(_, c)| c.clone())
+                .collect(),
+            units: imported.units.name().to_string(),
+            time_units: imported.time_units.name().to_string(),
+            rate_hz: ride.rate_hz(),
+            samples: ride.t.len() as u64,
+            start_s: ride.t[0],
+            duration_s: ride.duration(),
+        }
+    }
+}
+
+/// `/comparison/summary`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ComparisonSummaryMsg {
+    pub axis: String,
+    pub lag_s: f64,
+    pub lag_fixed: bool,
+    pub correlation: f64,
+    pub record_window: Vec<f64>,
+    pub rate_hz: f64,
+    pub max_pkpk: f64,
+    pub a95_pkpk: f64,
+    pub max_pkpk_unweighted: f64,
+    pub a95_pkpk_unweighted: f64,
+    pub rank_max_pkpk: f64,
+    pub rank_a95_pkpk: f64,
+    pub inside_max_pkpk: bool,
+    pub inside_a95_pkpk: bool,
+    pub band_fraction: f64,
+    pub rms_z: f64,
+    pub verdict: Vec<String>,
+}
+
+impl ComparisonSummaryMsg {
+    pub fn of(c: &crate::measured::comparison::MeasuredComparison, verdict: Vec<String>) -> Self {
+        Self {
+            axis: c.axis.name().to_string(),
+            lag_s: c.lag_s,
+            lag_fixed: c.lag_fixed,
+            correlation: c.correlation,
+            record_window: c.record_window.to_vec(),
+            rate_hz: c.rate_hz,
+            max_pkpk: c.figures.max_pkpk,
+            a95_pkpk: c.figures.a95_pkpk,
+            max_pkpk_unweighted: c.figures.max_pkpk_unweighted,
+            a95_pkpk_unweighted: c.figures.a95_pkpk_unweighted,
+            rank_max_pkpk: c.rank.max_pkpk,
+            rank_a95_pkpk: c.rank.a95_pkpk,
+            inside_max_pkpk: c.inside_p5_p95.max_pkpk,
+            inside_a95_pkpk: c.inside_p5_p95.a95_pkpk,
+            band_fraction: c.band_fraction,
+            rms_z: c.rms_z,
+            verdict,
+        }
+    }
+}
+
+/// The messages of an imported record, one a sample.
+pub fn samples(ride: &crate::measured::MeasuredRide) -> Vec<MeasuredAccelerationMsg> {
+    (0..ride.t.len())
+        .map(|i| {
+            let mut m = MeasuredAccelerationMsg {
+                t: ride.t[i],
+                x: None,
+                y: None,
+                z: None,
+            };
+            for (axis, v) in &ride.axes {
+                m.set(*axis, v[i]);
+            }
+            m
+        })
+        .collect()
+}
+
+/// The aligned trace of a comparison at run time `t` of step n, if the
+/// record covers it.
+pub fn aligned_sample(
+    c: &crate::measured::comparison::MeasuredComparison,
+    t: f64,
+    n: usize,
+) -> Option<MeasuredAccelerationMsg> {
+    let mut m = MeasuredAccelerationMsg {
+        t,
+        x: None,
+        y: None,
+        z: None,
+    };
+    m.set(c.axis, c.aligned.get(n).copied().flatten()?);
+    Some(m)
 }

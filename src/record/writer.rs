@@ -59,7 +59,11 @@ pub struct RecordOptions {
 /// bytes `null`, so only a message containing them (a non-finite number, or
 /// text such as the scenario inside `scenario_json`) is walked as a JSON tree
 /// to tell the two apart and name the field.
-fn encode<T: Serialize>(topic: &'static str, t: f64, msg: &T) -> Result<Vec<u8>, RecordError> {
+pub(crate) fn encode_json<T: Serialize>(
+    topic: &'static str,
+    t: f64,
+    msg: &T,
+) -> Result<Vec<u8>, RecordError> {
     let encode_error = |e: serde_json::Error| RecordError::Encode {
         topic,
         message: e.to_string(),
@@ -247,7 +251,7 @@ struct Channels<W: Write + Seek> {
 
 impl<W: Write + Seek> Channels<W> {
     fn write<T: Serialize>(&mut self, topic: &Topic, t: f64, msg: &T) -> Result<(), RecordError> {
-        let data = encode(topic.topic, t, msg)?;
+        let data = encode_json(topic.topic, t, msg)?;
         self.write_encoded(topic, t, data)
     }
 
@@ -324,7 +328,7 @@ impl StepEncoding for Rows {
         {
             return Ok((topic, t, Payload::Row(numbers)));
         }
-        Ok((topic, t, Payload::Json(encode(topic.topic, t, msg)?)))
+        Ok((topic, t, Payload::Json(encode_json(topic.topic, t, msg)?)))
     }
 }
 
@@ -339,7 +343,7 @@ impl StepEncoding for Templates {
         t: f64,
         msg: &T,
     ) -> Result<Self::Out, RecordError> {
-        let json = encode(topic.topic, t, msg)?;
+        let json = encode_json(topic.topic, t, msg)?;
         Ok(take_apart(msg, json.len())
             .and_then(|taken| Template::new(taken, &json))
             .map(|template| (topic.topic, Arc::new(template))))
@@ -410,7 +414,11 @@ fn step_messages<E: StepEncoding>(
             },
         )?);
     }
-
+    if let Some(m) = &report.measured
+        && let Some(sample) = aligned_sample(m, t, n)
+    {
+        out.push(encoding.encoded(&MEASURED_ACCELERATION, t, &sample)?);
+    }
     Ok(out)
 }
 
@@ -445,6 +453,21 @@ pub fn write_run<W: Write + Seek>(
         };
         ids.insert(topic.topic, sink.add_channel(channel, packed)?);
     }
+    if report.measured.is_some() {
+        for topic in [MEASURED_ACCELERATION, COMPARISON_SUMMARY] {
+            let schema =
+                sink.writer
+                    .add_schema(topic.schema_name, "jsonschema", topic.schema.as_bytes())?;
+            let channel = NewChannel {
+                id: None,
+                schema_id: schema,
+                topic: topic.topic,
+                encoding: "json",
+                metadata: &BTreeMap::new(),
+            };
+            ids.insert(topic.topic, sink.add_channel(channel, false)?);
+        }
+    }
     let mut ch = Channels {
         sink,
         ids,
@@ -468,7 +491,14 @@ pub fn write_run<W: Write + Seek>(
         Encoding::Json => Rows(BTreeMap::new()),
         Encoding::Packed => {
             let first = step_messages(&Templates, model, result, report, steps[0], kept, &by_law)?;
-            Rows(first.into_iter().flatten().collect())
+            // only the per-step channels are packed (a measured trace stays JSON)
+            Rows(
+                first
+                    .into_iter()
+                    .flatten()
+                    .filter(|(topic, _)| PER_STEP.iter().any(|p| p.topic == *topic))
+                    .collect(),
+            )
         }
     };
     for batch in steps.chunks(ENCODE_BATCH) {
@@ -486,6 +516,10 @@ pub fn write_run<W: Write + Seek>(
     let t_end = *e.t.last().expect("at least one step");
     ch.write(&RESPONSE_SUMMARY, t_end, &summary(report))?;
     ch.write(&RIDE_QUALITY, t_end, &ride_quality(report))?;
+    if let Some(m) = &report.measured {
+        let msg = ComparisonSummaryMsg::of(m, report.measured_lines());
+        ch.write(&COMPARISON_SUMMARY, t_end, &msg)?;
+    }
     let mut metadata = BTreeMap::from([
         ("version".to_string(), crate::VERSION.to_string()),
         (
@@ -536,7 +570,7 @@ pub fn write_survey<W: Write + Seek>(
         noise_mm: Vec::new(),
         joints_m: Vec::new(),
     };
-    let data = encode(RAIL_PROFILE.topic, 0.0, &msg)?;
+    let data = encode_json(RAIL_PROFILE.topic, 0.0, &msg)?;
     writer.write_to_known_channel(
         &MessageHeader {
             channel_id: id,

@@ -377,6 +377,9 @@ pub struct Verdict {
     pub p5: Vec<f64>,
     pub p95: Vec<f64>,
     pub sensitivity: sensitivity::Sensitivity,
+    /// The figures of every sample of the distribution, in sample order
+    /// (what a measured ride is ranked among).
+    pub distribution_samples: Vec<Option<ride::RideFigures>>,
 }
 
 /// Judge a run: `at_mean` is the acceleration at the mean parameters.
@@ -395,14 +398,15 @@ pub fn judge(
     let ctx = RideContext::of(s);
     let (at_mean_parameters, short_window) = ctx.at_mean(at_mean)?;
     let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
-    let (points, figures, sampled, p5, p95) = match s.stats.mode {
+    let (points, figures, sampled, p5, p95, distribution_samples) = match s.stats.mode {
         StatsMode::Realization => {
             let (points, figures, sampling) = surrogate_samples(s, &ctx, &surrogate, progress);
             let band_points = points.len().min(ride::BAND_SAMPLES);
             let (p5, p95) = surrogate.band(&points[..band_points]);
             let mut summary = ctx.summarise(RideSource::Surrogate, &figures);
             summary.distribution.sampling = Some(sampling);
-            (points, figures, summary, p5, p95)
+            let samples = figures.clone();
+            (points, figures, summary, p5, p95, samples)
         }
         StatsMode::Process => {
             let (joint, sampling, p5, p95) = joint_samples(model, result, &ctx, progress)?;
@@ -412,7 +416,7 @@ pub fn judge(
             // hold the rail noise, which it does not), at as many draws
             let points = surrogate.ride_points(s.ride.seed, 0..joint.len());
             let figures = surrogate.figures(&points);
-            (points, figures, summary, p5, p95)
+            (points, figures, summary, p5, p95, joint)
         }
     };
     let band_samples = points.len().min(ride::BAND_SAMPLES);
@@ -470,5 +474,6 @@ pub fn judge(
         p5,
         p95,
         sensitivity,
+        distribution_samples,
     })
 }

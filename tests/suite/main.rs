@@ -8,6 +8,7 @@ mod expansion;
 mod figure_sobol;
 mod hardening;
 mod lanes;
+mod measured;
 mod packed;
 mod pins;
 mod readme;
