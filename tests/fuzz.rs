@@ -58,6 +58,16 @@ fn short_message(e: &dyn std::fmt::Display) -> Result<(), TestCaseError> {
 
 // ---------------------------------------------------------------- CSV
 
+/// A valid text with one byte changed and cut short somewhere.
+fn damaged(valid: &'static str) -> impl Strategy<Value = String> {
+    (0..valid.len(), any::<u8>(), 0..valid.len()).prop_map(move |(at, byte, cut)| {
+        let mut b = valid.as_bytes().to_vec();
+        b[at] = byte;
+        b.truncate(cut.max(1));
+        String::from_utf8_lossy(&b).into_owned()
+    })
+}
+
 fn csv_text() -> impl Strategy<Value = String> {
     let valid = "# survey\nposition_m,deviation_mm\n0,0.1\n0.5,-0.2\n1.0,0.05\n2.5,0.3\n";
     let cell = prop_oneof![
@@ -72,12 +82,7 @@ fn csv_text() -> impl Strategy<Value = String> {
     prop_oneof![
         prop::collection::vec(row, 0..12)
             .prop_map(|rows| format!("position_m,deviation_mm\n{}", rows.join("\n"))),
-        (0..valid.len(), any::<u8>(), 0..valid.len()).prop_map(move |(at, byte, cut)| {
-            let mut b = valid.as_bytes().to_vec();
-            b[at] = byte;
-            b.truncate(cut.max(1));
-            String::from_utf8_lossy(&b).into_owned()
-        }),
+        damaged(valid),
         "[\\PC]{0,200}",
     ]
 }
@@ -120,12 +125,7 @@ fn meter_csv_text() -> impl Strategy<Value = String> {
     prop_oneof![
         (header, prop::collection::vec(row, 0..12))
             .prop_map(|(h, rows)| format!("{h}\n{}", rows.join("\n"))),
-        (0..valid.len(), any::<u8>(), 0..valid.len()).prop_map(move |(at, byte, cut)| {
-            let mut b = valid.as_bytes().to_vec();
-            b[at] = byte;
-            b.truncate(cut.max(1));
-            String::from_utf8_lossy(&b).into_owned()
-        }),
+        damaged(valid),
         "[\\PC]{0,200}",
     ]
 }

@@ -89,22 +89,15 @@ pub const TOPICS: [Topic; 9] = [
     RIDE_QUALITY,
 ];
 
+/// The channels of measured rides and of a run held against one.
+pub const MEASURED_TOPICS: [Topic; 3] =
+    [MEASURED_ACCELERATION, MEASURED_SOURCE, COMPARISON_SUMMARY];
+
 /// Every channel of any file elevib writes: a run's, and those of measured
-/// rides and of a run held against one (`record::measured`).
-pub const ALL_TOPICS: [Topic; 12] = [
-    RUN_CONFIG,
-    RAIL_PROFILE,
-    SHOE_FORCES,
-    PCE_COEFFICIENTS,
-    RESPONSE_ACCELERATION,
-    MONTECARLO_ACCELERATION,
-    SENSITIVITY_SOBOL,
-    RESPONSE_SUMMARY,
-    RIDE_QUALITY,
-    MEASURED_ACCELERATION,
-    MEASURED_SOURCE,
-    COMPARISON_SUMMARY,
-];
+/// rides (`record::measured`) and of a run held against one.
+pub fn all_topics() -> Vec<Topic> {
+    TOPICS.iter().chain(&MEASURED_TOPICS).copied().collect()
+}
 
 /// The channels with a message every recorded step: packed by
 /// `--encoding packed`.

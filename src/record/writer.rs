@@ -436,25 +436,8 @@ pub fn write_run<W: Write + Seek>(
     let mut sink = Sink::new(writer);
     let mut ids = BTreeMap::new();
     let with_mc = result.montecarlo.is_some();
-    for topic in TOPICS {
-        if topic == MONTECARLO_ACCELERATION && !with_mc {
-            continue;
-        }
-        let schema =
-            sink.writer
-                .add_schema(topic.schema_name, "jsonschema", topic.schema.as_bytes())?;
-        let packed = opts.encoding == Encoding::Packed && PER_STEP.contains(&topic);
-        let channel = NewChannel {
-            id: None,
-            schema_id: schema,
-            topic: topic.topic,
-            encoding: "json",
-            metadata: &BTreeMap::new(),
-        };
-        ids.insert(topic.topic, sink.add_channel(channel, packed)?);
-    }
-    if report.measured.is_some() {
-        for topic in [MEASURED_ACCELERATION, COMPARISON_SUMMARY] {
+    let mut register =
+        |sink: &mut Sink<W>, topic: Topic, packed: bool| -> Result<(), RecordError> {
             let schema =
                 sink.writer
                     .add_schema(topic.schema_name, "jsonschema", topic.schema.as_bytes())?;
@@ -465,7 +448,20 @@ pub fn write_run<W: Write + Seek>(
                 encoding: "json",
                 metadata: &BTreeMap::new(),
             };
-            ids.insert(topic.topic, sink.add_channel(channel, false)?);
+            ids.insert(topic.topic, sink.add_channel(channel, packed)?);
+            Ok(())
+        };
+    for topic in TOPICS {
+        if topic == MONTECARLO_ACCELERATION && !with_mc {
+            continue;
+        }
+        let packed = opts.encoding == Encoding::Packed && PER_STEP.contains(&topic);
+        register(&mut sink, topic, packed)?;
+    }
+    if report.measured.is_some() {
+        // a measured trace stays JSON whatever the encoding
+        for topic in [MEASURED_ACCELERATION, COMPARISON_SUMMARY] {
+            register(&mut sink, topic, false)?;
         }
     }
     let mut ch = Channels {
