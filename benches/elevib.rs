@@ -549,6 +549,59 @@ fn ride() {
 /// runs at the core's peak (the ceiling the products of the ride verdict
 /// are measured against).
 #[multiversion::multiversion(targets = "simd")]
+/// `calibrate` on the sample ride (samples/ride.csv on samples/survey.csv):
+/// two variables (k, c) and six (m, J, k, c, shoe_E, shoe_k), whole
+/// calibration after the prior run, wall time.
+fn calibration() {
+    println!("\n## Calibration on the sample ride (3 149 samples fitted)\n");
+    println!("| case | min (ms) | median (ms) |\n|---|---|---|");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples");
+    let survey = std::fs::read_to_string(root.join("survey.csv")).unwrap();
+    let rail = elevib::survey::parse(&survey, "survey.csv", &Default::default()).unwrap();
+    let text = std::fs::read_to_string(root.join("ride.csv")).unwrap();
+    let ride = elevib::measured::import::parse(&text, "ride.csv", &Default::default())
+        .unwrap()
+        .ride;
+    let cases: [(&str, Vec<String>); 2] = [
+        (
+            "two variables (k, c)",
+            [
+                "random.l1.cv=0",
+                "random.l2.cv=0",
+                "random.k.cv=0.1",
+                "random.c.cv=0.2",
+            ]
+            .map(String::from)
+            .to_vec(),
+        ),
+        (
+            "six variables (m, J, k, c, shoe_E, shoe_k)",
+            [
+                "random.l1.cv=0",
+                "random.l2.cv=0",
+                "random.m.cv=0.05",
+                "random.J.cv=0.05",
+                "random.k.cv=0.1",
+                "random.c.cv=0.2",
+                "random.shoe_E.cv=0.1",
+                "random.shoe_k.cv=0.1",
+                "pce.order=2",
+            ]
+            .map(String::from)
+            .to_vec(),
+        ),
+    ];
+    for (name, overrides) in cases {
+        let s = scenario(&overrides);
+        let model = Model::build(&s.validate().unwrap(), Some(&rail)).unwrap();
+        let result = stochastic::analyse(&model, &|_| {}).unwrap();
+        let (a, b) = time(3, || {
+            elevib::calibrate::calibrate(&model, Some(&rail), &result, &ride, 3.0, &|_| {}).unwrap()
+        });
+        println!("| {name} | {} | {} |", ms(a), ms(b));
+    }
+}
+
 fn fma_chains(rounds: usize, x: f64) -> f64 {
     let mut acc = [[0.0f64; 8]; 12];
     let (a, b) = ([x; 8], [1.0 - 1e-12; 8]);
@@ -583,7 +636,7 @@ fn main() {
         .skip(1)
         .filter(|a| !a.starts_with("--"))
         .collect();
-    let groups: [(&str, fn()); 9] = [
+    let groups: [(&str, fn()); 10] = [
         ("machine", machine),
         ("ride", ride),
         ("pce", pce),
@@ -593,6 +646,7 @@ fn main() {
         ("simulate", simulate),
         ("steps", steps),
         ("scaling", scaling),
+        ("calibration", calibration),
     ];
     println!(
         "# elevib benchmarks ({} threads available)",

@@ -11,6 +11,7 @@
 //! - [`sparse`]: block-CSR Kronecker sums, preconditioners, PCG;
 //! - [`stochastic`]: bases, Galerkin system, Monte Carlo, excitation variance;
 //! - [`measured`]: measured rides — meter CSV import, rating, comparison with a prediction;
+//! - [`calibrate`]: the random parameters updated by a measured ride;
 //! - [`report`]: the run summary and the machine-readable report;
 //! - [`output`]: atomic writes, stale temporaries, folder locks;
 //! - [`text`]: numbers and echoed input in messages.
@@ -25,6 +26,7 @@
 //! ```
 
 pub mod analyse;
+pub mod calibrate;
 pub mod campaign;
 pub mod config;
 pub mod csv_input;

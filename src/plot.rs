@@ -11,6 +11,7 @@ use crate::model::rail::joint_heights;
 use crate::report::Report;
 use plotters::prelude::*;
 
+pub mod calibration;
 mod frame;
 pub mod measured;
 mod ride;

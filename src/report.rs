@@ -45,6 +45,9 @@ pub struct Report {
     /// A measured ride held against the prediction (`analyse --ride`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub measured: Option<crate::measured::comparison::MeasuredComparison>,
+    /// The random parameters updated by the measured ride (`calibrate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<crate::calibrate::Calibration>,
 }
 
 /// Steps per period of the car's fastest mode below which a run warns:
@@ -332,6 +335,7 @@ impl Report {
             sensitivity: verdict.sensitivity,
             warnings: input_warnings(model),
             measured: None,
+            calibration: None,
         }
     }
 

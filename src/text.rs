@@ -18,6 +18,17 @@ pub fn num(value: f64) -> String {
     }
 }
 
+/// A number to `digits` significant digits, in plain form (8398.9, 96.300,
+/// 0.0012345).
+pub fn significant(value: f64, digits: usize) -> String {
+    if value == 0.0 || !value.is_finite() {
+        return format!("{value}");
+    }
+    let magnitude = value.abs().log10().floor() as i32;
+    let decimals = (digits as i32 - 1 - magnitude).max(0) as usize;
+    format!("{value:.decimals$}")
+}
+
 /// `text`, cut to [`ECHO_LIMIT`] characters with a note of how long it was.
 pub fn clip(text: &str) -> String {
     let count = text.chars().count();

@@ -61,7 +61,7 @@ pub struct AnalyseArgs {
 
 /// The scenario of the re-run: the recorded one (defaults for a survey),
 /// then the keys of `--config` over it, then `--set`.
-fn resolve(recorded: Option<Scenario>, args: &ScenarioArgs) -> Result<Validated> {
+pub(super) fn resolve(recorded: Option<Scenario>, args: &ScenarioArgs) -> Result<Validated> {
     let mut tree = serde_json::to_value(recorded.unwrap_or_default())?;
     if let Some(path) = &args.config {
         let text = std::fs::read_to_string(path)
@@ -86,7 +86,7 @@ fn merge(base: &mut serde_json::Value, overlay: serde_json::Value) {
     }
 }
 
-fn default_output(input: &Path) -> PathBuf {
+pub(super) fn default_output(input: &Path) -> PathBuf {
     let stem = input
         .file_stem()
         .map_or("input".into(), |s| s.to_string_lossy().into_owned());
@@ -201,7 +201,7 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
 
 /// The measured ride of `--ride`, its name and sha256 noted in the run
 /// file's metadata.
-fn measured_ride(
+pub(super) fn measured_ride(
     path: &Path,
     record: &mut RecordOptions,
 ) -> Result<elevib::measured::MeasuredRide> {

@@ -1,6 +1,7 @@
 //! Command-line structure (clap) and what the subcommands share.
 
 mod analyse;
+mod calibrate;
 mod campaign;
 mod convert;
 mod export;
@@ -41,6 +42,8 @@ pub enum Command {
     Rate(rate::RateArgs),
     /// Re-run the stochastic response on the rail of a recorded MCAP file.
     Analyse(analyse::AnalyseArgs),
+    /// Update the random parameters by a measured ride (Bayesian, on the surrogate).
+    Calibrate(calibrate::CalibrateArgs),
     /// Run a campaign of variants (parallel, shardable, resumable), or merge shards.
     Campaign(campaign::CampaignArgs),
     /// Write a recording's channels as CSV files (one per channel, units in the header).
@@ -130,6 +133,25 @@ pub fn run_and_record(
     record: elevib::record::writer::RecordOptions,
     measured: Option<elevib::report::measured::MeasuredInput>,
 ) -> Result<elevib::report::Report> {
+    run_amend_and_record(model, out, mcap, record, measured, |_, _| Ok(Vec::new()))
+}
+
+/// Plots a command adds to the run's: (file name, SVG).
+pub type ExtraPlots = Vec<(&'static str, String)>;
+
+/// [`run_and_record`], with `amend` changing the report (and naming more
+/// plots) after the run and before anything is written.
+pub fn run_amend_and_record(
+    model: &elevib::model::Model,
+    out: &OutputArgs,
+    mcap: Option<&Path>,
+    record: elevib::record::writer::RecordOptions,
+    measured: Option<elevib::report::measured::MeasuredInput>,
+    amend: impl FnOnce(
+        &elevib::stochastic::StochasticResult,
+        &mut elevib::report::Report,
+    ) -> Result<ExtraPlots>,
+) -> Result<elevib::report::Report> {
     for path in mcap.iter().copied().chain(out.report.as_deref()) {
         check_overwrite(path, out.force)?;
     }
@@ -137,9 +159,10 @@ pub fn run_and_record(
         check_output_folder(dir, "plots")?;
     }
     let bar = out.progress();
-    let (result, report) =
+    let (result, mut report) =
         elevib::report::measured::run_with_ride(model, measured, &|stage| follow(&bar, stage))?;
     bar.finish_and_clear();
+    let extra_plots = amend(&result, &mut report)?;
     // Every output is written to a temporary first and all are renamed at
     // the end: they appear together or not at all.
     let replace = elevib::output::Replace::from_force(out.force);
@@ -170,7 +193,10 @@ pub fn run_and_record(
     if let Some(dir) = &out.plot {
         // staged beside the folder, which is created only when all is ready
         let staging = folder_of(dir);
-        for (name, svg) in elevib::plot::all(model, &report)? {
+        for (name, svg) in elevib::plot::all(model, &report)?
+            .into_iter()
+            .chain(extra_plots)
+        {
             staged.push(elevib::output::prepare(
                 &dir.join(name),
                 staging,
@@ -297,6 +323,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::ImportRide(args) => import_ride::run(args),
         Command::Rate(args) => rate::run(args),
         Command::Analyse(args) => analyse::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
         Command::Campaign(args) => campaign::run(args),
         Command::Export(args) => export::run(args),
         Command::Convert(args) => convert::run(args),

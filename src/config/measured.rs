@@ -39,3 +39,28 @@ impl Default for MeasuredConfig {
         }
     }
 }
+
+/// `calibration.*`: how `calibrate` fits the random parameters to a
+/// measured ride (docs/calibration.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationConfig {
+    /// Every `stride`-th sample of the record enters the likelihood.
+    pub stride: usize,
+    /// The meter noise's SD (mg); `None`: unknown, marginalised.
+    pub noise_mg: Option<f64>,
+    pub seed: u64,
+    /// Draws kept per chain (after as many of warm-up).
+    pub draws: usize,
+}
+
+impl Default for CalibrationConfig {
+    fn default() -> Self {
+        Self {
+            stride: 1,
+            noise_mg: None,
+            seed: 5,
+            draws: 5000,
+        }
+    }
+}

@@ -15,7 +15,7 @@ mod ride;
 mod scenario;
 
 pub use error::ConfigError;
-pub use measured::{MeasuredAxis, MeasuredConfig};
+pub use measured::{CalibrationConfig, MeasuredAxis, MeasuredConfig};
 pub use parameter::{Enters, PARAMETER_NAMES, PARAMETERS, Parameter, ParameterValues};
 pub use random::RandomConfig;
 pub use ride::{

@@ -241,7 +241,7 @@ const RAIL_MOTION_SOLVER: [PathSpec; 20] = [
     ),
 ];
 
-const EXPANSION_AND_SAMPLING: [PathSpec; 19] = [
+const EXPANSION_AND_SAMPLING: [PathSpec; 23] = [
     spec(
         "pce.order",
         Kind::Other("a whole number or auto"),
@@ -315,6 +315,28 @@ const EXPANSION_AND_SAMPLING: [PathSpec; 19] = [
         Bound::Checked("1 000 to 1 000 000"),
     ),
     spec("measured.axis", Kind::Choice(&["x", "y"]), "", Finite),
+    spec(
+        "calibration.stride",
+        Integer,
+        "",
+        Bound::Between {
+            lo: 1.0,
+            hi: 1000.0,
+            open_hi: false,
+        },
+    ),
+    spec("calibration.noise_mg", OptionalNumber, "mg", Positive),
+    spec("calibration.seed", Integer, "", Finite),
+    spec(
+        "calibration.draws",
+        Integer,
+        "",
+        Bound::Between {
+            lo: 100.0,
+            hi: 1_000_000.0,
+            open_hi: false,
+        },
+    ),
     spec(
         "measured.max_lag",
         Number,

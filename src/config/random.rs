@@ -110,6 +110,11 @@ impl RandomConfig {
         &self.0[p.index()]
     }
 
+    /// One parameter's randomness, to change.
+    pub fn of_mut(&mut self, p: Parameter) -> &mut RandomParam {
+        &mut self.0[p.index()]
+    }
+
     /// Whether a parameter of the shoe law is random (the excitation depends on ξ).
     pub fn shoe_is_random(&self) -> bool {
         Parameter::ALL

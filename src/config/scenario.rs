@@ -389,6 +389,7 @@ pub struct Scenario {
     pub montecarlo: MonteCarloConfig,
     pub ride: RideConfig,
     pub measured: super::measured::MeasuredConfig,
+    pub calibration: super::measured::CalibrationConfig,
 }
 
 /// Largest number of basis terms accepted (a 2·P-DOF dense system).
@@ -411,6 +412,21 @@ impl Scenario {
             Parameter::ShoeModulus => self.shoe.modulus,
             Parameter::ShoeSpring => self.shoe.k,
         }
+    }
+
+    /// Set a parameter's mean value.
+    pub fn set_mean(&mut self, p: Parameter, value: f64) {
+        let slot = match p {
+            Parameter::Mass => &mut self.car.m,
+            Parameter::Inertia => &mut self.car.j,
+            Parameter::Stiffness => &mut self.car.k,
+            Parameter::Damping => &mut self.car.c,
+            Parameter::UpperArm => &mut self.car.l1,
+            Parameter::LowerArm => &mut self.car.l2,
+            Parameter::ShoeModulus => &mut self.shoe.modulus,
+            Parameter::ShoeSpring => &mut self.shoe.k,
+        };
+        *slot = value;
     }
 
     /// Mean values of every parameter.

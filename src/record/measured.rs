@@ -4,14 +4,33 @@
 
 use super::reader::{self, ReadError};
 use super::{
-    MEASURED_ACCELERATION, MEASURED_SOURCE, MeasuredAccelerationMsg, MeasuredSourceMsg,
-    RESPONSE_ACCELERATION, RUN_CONFIG, Topic, nanos, samples,
+    COMPARISON_SUMMARY, MEASURED_ACCELERATION, MEASURED_SOURCE, MeasuredAccelerationMsg,
+    MeasuredSourceMsg, RESPONSE_ACCELERATION, RUN_CONFIG, Topic, nanos, samples,
 };
 use crate::config::Scenario;
 use crate::measured::{MeasuredRide, MeterAxis};
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
+
+/// The channels of measured rides, of a run held against one and of a
+/// calibration.
+pub const MEASURED_TOPICS: [Topic; 4] = [
+    MEASURED_ACCELERATION,
+    MEASURED_SOURCE,
+    COMPARISON_SUMMARY,
+    super::calibration::CALIBRATION_POSTERIOR,
+];
+
+/// Every channel of any file elevib writes: a run's, and those of measured
+/// rides, of a run held against one and of a calibration.
+pub fn all_topics() -> Vec<Topic> {
+    super::TOPICS
+        .iter()
+        .chain(&MEASURED_TOPICS)
+        .copied()
+        .collect()
+}
 
 /// Write an imported ride: `/measured/source` and `/measured/acceleration`
 /// (log time = the meter's clock less its first sample, so it starts at 0)

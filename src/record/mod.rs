@@ -7,6 +7,7 @@
 //! ns from the start of the run. Topic names and fields are a public
 //! interface, documented in `schemas/README.md`.
 
+pub mod calibration;
 pub mod convert;
 pub mod integrity;
 mod lengths;
@@ -88,16 +89,6 @@ pub const TOPICS: [Topic; 9] = [
     RESPONSE_SUMMARY,
     RIDE_QUALITY,
 ];
-
-/// The channels of measured rides and of a run held against one.
-pub const MEASURED_TOPICS: [Topic; 3] =
-    [MEASURED_ACCELERATION, MEASURED_SOURCE, COMPARISON_SUMMARY];
-
-/// Every channel of any file elevib writes: a run's, and those of measured
-/// rides (`record::measured`) and of a run held against one.
-pub fn all_topics() -> Vec<Topic> {
-    TOPICS.iter().chain(&MEASURED_TOPICS).copied().collect()
-}
 
 /// The channels with a message every recorded step: packed by
 /// `--encoding packed`.

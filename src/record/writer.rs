@@ -464,6 +464,9 @@ pub fn write_run<W: Write + Seek>(
             register(&mut sink, topic, false)?;
         }
     }
+    if report.calibration.is_some() {
+        register(&mut sink, super::calibration::CALIBRATION_POSTERIOR, false)?;
+    }
     let mut ch = Channels {
         sink,
         ids,
@@ -515,6 +518,13 @@ pub fn write_run<W: Write + Seek>(
     if let Some(m) = &report.measured {
         let msg = ComparisonSummaryMsg::of(m, report.measured_lines());
         ch.write(&COMPARISON_SUMMARY, t_end, &msg)?;
+    }
+    if let Some(c) = &report.calibration {
+        ch.write(
+            &super::calibration::CALIBRATION_POSTERIOR,
+            t_end,
+            &super::calibration::CalibrationPosteriorMsg::of(c),
+        )?;
     }
     let mut metadata = BTreeMap::from([
         ("version".to_string(), crate::VERSION.to_string()),

@@ -84,6 +84,23 @@ impl Family {
         p
     }
 
+    /// Derivatives p'_0 … p'_n at x of the orthonormal polynomials, by the
+    /// derivative of their recurrence.
+    pub fn orthonormal_derivative(self, n: usize, x: f64) -> Vec<f64> {
+        let p = self.orthonormal(n, x);
+        let mut d = Vec::with_capacity(n + 1);
+        d.push(0.0);
+        if n >= 1 {
+            d.push(1.0 / self.off_diagonal(1));
+        }
+        for k in 1..n {
+            let next = ((x - self.diagonal(k)) * d[k] + p[k] - self.off_diagonal(k) * d[k - 1])
+                / self.off_diagonal(k + 1);
+            d.push(next);
+        }
+        d
+    }
+
     /// The n-point Gauss rule of the family's measure.
     pub fn gauss(self, n: usize) -> Rule {
         golub_welsch(n, |k| self.diagonal(k), |k| self.off_diagonal(k))

@@ -1,6 +1,7 @@
 //! All integration tests in one binary (one link, shared helpers).
 
 mod architecture;
+mod calibration;
 mod campaign;
 mod cli;
 mod everyday;

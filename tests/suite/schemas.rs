@@ -107,7 +107,9 @@ fn foxglove_layout_paths_exist() {
         if let Some(t) = panel["topicPath"].as_str() {
             let t = t.split_once('.').map_or(t, |(topic, _)| topic);
             assert!(
-                elevib::record::all_topics().iter().any(|x| x.topic == t),
+                elevib::record::measured::all_topics()
+                    .iter()
+                    .any(|x| x.topic == t),
                 "{id}: {t}"
             );
         }
@@ -122,7 +124,7 @@ fn foxglove_layout_paths_exist() {
         // `/sensitivity/sobol.indices[:]{variable=="l2"}.first_order`
         let (topic, rest) = path.split_once('.').unwrap();
         let field = rest.split(['[', '{', '.']).next().unwrap();
-        let t = elevib::record::all_topics()
+        let t = elevib::record::measured::all_topics()
             .into_iter()
             .find(|t| t.topic == topic)
             .unwrap_or_else(|| panic!("{topic}"));

@@ -134,7 +134,7 @@ fn every_channel_schema_in_schemas_is_readable_by_the_viewer() {
         }
         let text = std::fs::read_to_string(format!("{dir}/{name}")).unwrap();
         assert!(
-            elevib::record::all_topics()
+            elevib::record::measured::all_topics()
                 .iter()
                 .any(|t| t.schema == text),
             "{name} is no channel's schema: add it to the channels or to not_channels"
@@ -143,7 +143,7 @@ fn every_channel_schema_in_schemas_is_readable_by_the_viewer() {
         assert!(v.is_empty(), "{v:#?}");
         channels += 1;
     }
-    assert_eq!(channels, elevib::record::all_topics().len());
+    assert_eq!(channels, elevib::record::measured::all_topics().len());
 }
 
 fn run_file(overrides: &[&str], encoding: Encoding) -> Vec<u8> {

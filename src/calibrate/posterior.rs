@@ -1,0 +1,260 @@
+//! The log posterior of the random parameters (and the meter's lag) given
+//! a measured lateral acceleration, on the expansion's surrogate
+//! `a(t, ξ) = Σ_α a_α(t) ψ_α(ξ)` (docs/calibration.md): Gaussian meter
+//! noise of unknown σ under Jeffreys' prior (marginalised: −N/2·ln S) or of
+//! a given σ, the scenario's distributions as the prior, a flat prior on
+//! the lag. Value and exact gradient, for any sampler.
+
+use crate::stochastic::StochasticResult;
+use crate::stochastic::basis::{Basis, Family, RandomVariable};
+use nalgebra::{DMatrix, DVector};
+
+/// The expansion of the acceleration as a function of the physical
+/// parameters: every sampled term's coefficient trace.
+#[derive(Debug, Clone)]
+pub struct TraceSurrogate {
+    basis: Basis,
+    /// The expansion's variables (its centre and scale of each parameter).
+    pub variables: Vec<RandomVariable>,
+    kept: Vec<usize>,
+    /// steps × K: row n holds the kept coefficients of step n, so a run of
+    /// steps is a block of rows and a trace one product with ψ.
+    coefficients: DMatrix<f64>,
+    pub dt: f64,
+}
+
+impl TraceSurrogate {
+    pub fn of(result: &StochasticResult, dt: f64) -> Self {
+        let (kept, traces) = result.pce.sampled();
+        let steps = result.pce.steps();
+        Self {
+            basis: result.basis.clone(),
+            variables: result.variables.clone(),
+            kept: kept.to_vec(),
+            coefficients: DMatrix::from_row_slice(steps, kept.len(), traces),
+            dt,
+        }
+    }
+
+    pub fn steps(&self) -> usize {
+        self.coefficients.nrows()
+    }
+
+    /// The expansion's standard variables at physical values `theta`.
+    pub fn xi(&self, theta: &[f64]) -> Vec<f64> {
+        self.variables
+            .iter()
+            .zip(theta)
+            .map(|(v, &p)| (p - v.mean) / v.scale + v.family.mean())
+            .collect()
+    }
+
+    /// ψ of the kept terms at ξ, and (with `gradient`) ∂ψ/∂ξ_i for each i.
+    fn psi(&self, xi: &[f64], gradient: bool) -> (DVector<f64>, Vec<DVector<f64>>) {
+        let order = self.basis.order;
+        let tables: Vec<Vec<f64>> = self
+            .basis
+            .families
+            .iter()
+            .zip(xi)
+            .map(|(f, &x)| f.orthonormal(order, x))
+            .collect();
+        let value = |alpha: &[usize], skip: Option<(usize, &[f64])>| -> f64 {
+            alpha
+                .iter()
+                .enumerate()
+                .map(|(i, &a)| match skip {
+                    Some((j, d)) if j == i => d[a],
+                    _ => tables[i][a],
+                })
+                .product()
+        };
+        let psi = DVector::from_iterator(
+            self.kept.len(),
+            self.kept
+                .iter()
+                .map(|&k| value(&self.basis.indices[k], None)),
+        );
+        let mut grads = Vec::new();
+        if gradient {
+            for (i, (f, &x)) in self.basis.families.iter().zip(xi).enumerate() {
+                let d = f.orthonormal_derivative(order, x);
+                grads.push(DVector::from_iterator(
+                    self.kept.len(),
+                    self.kept
+                        .iter()
+                        .map(|&k| value(&self.basis.indices[k], Some((i, &d)))),
+                ));
+            }
+        }
+        (psi, grads)
+    }
+
+    /// The acceleration at physical values `theta` over steps `first..=last`.
+    pub fn trace(&self, theta: &[f64], (first, last): (usize, usize)) -> Vec<f64> {
+        let (psi, _) = self.psi(&self.xi(theta), false);
+        let block = self.coefficients.rows(first, last - first + 1);
+        (block * psi).iter().copied().collect()
+    }
+
+    /// The trace and its derivative along each physical parameter.
+    fn trace_and_gradient(
+        &self,
+        theta: &[f64],
+        (first, last): (usize, usize),
+    ) -> (Vec<f64>, Vec<Vec<f64>>) {
+        let (psi, grads) = self.psi(&self.xi(theta), true);
+        let block = self.coefficients.rows(first, last - first + 1);
+        let trace = (block * psi).iter().copied().collect();
+        let d = grads
+            .iter()
+            .zip(&self.variables)
+            .map(|(g, v)| (block * g).iter().map(|x| x / v.scale).collect())
+            .collect();
+        (trace, d)
+    }
+}
+
+/// The log prior density of a parameter under its scenario distribution
+/// (up to a constant), −∞ outside its support.
+pub fn log_prior(v: &RandomVariable, value: f64) -> f64 {
+    let xi = (value - v.mean) / v.scale + v.family.mean();
+    match v.family {
+        Family::Hermite => -0.5 * xi * xi,
+        Family::Legendre if xi.abs() <= 1.0 => 0.0,
+        Family::Laguerre if xi >= 0.0 => -xi,
+        _ => f64::NEG_INFINITY,
+    }
+}
+
+/// The measured samples a calibration fits: times on the meter's clock and
+/// the lateral acceleration (m/s²).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Data {
+    pub t: Vec<f64>,
+    pub y: Vec<f64>,
+}
+
+/// The log posterior over `x = [θ_1 … θ_d, τ]` (physical units, τ in s).
+#[derive(Debug, Clone, Copy)]
+pub struct LogPosterior<'a> {
+    pub surrogate: &'a TraceSurrogate,
+    /// The prior of each θ_i (the scenario's random variables, in the
+    /// surrogate's order).
+    pub priors: &'a [RandomVariable],
+    pub data: &'a Data,
+    /// σ of the meter noise (m/s²) if known; marginalised otherwise.
+    pub noise: Option<f64>,
+    /// The flat prior's support of τ (s).
+    pub lag_range: [f64; 2],
+}
+
+impl LogPosterior<'_> {
+    pub fn dims(&self) -> usize {
+        self.priors.len() + 1
+    }
+
+    /// Run steps the model is read at for every τ in the lag range.
+    fn steps(&self) -> (usize, usize) {
+        let dt = self.surrogate.dt;
+        let t0 = self.data.t[0] - self.lag_range[1];
+        let t1 = self.data.t[self.data.t.len() - 1] - self.lag_range[0];
+        let first = ((t0 / dt).floor().max(0.0)) as usize;
+        let last = ((t1 / dt).ceil() as usize + 1).min(self.surrogate.steps() - 1);
+        (first, last)
+    }
+
+    /// The model at every data time, with ∂/∂τ, from a trace over `steps`.
+    fn at_data<'t>(
+        &'t self,
+        trace: &'t [f64],
+        first: usize,
+        tau: f64,
+    ) -> impl Iterator<Item = (f64, f64, usize, f64)> + 't {
+        let dt = self.surrogate.dt;
+        let n_max = trace.len() - 2;
+        self.data.t.iter().map(move |&t| {
+            let u = (t - tau) / dt - first as f64;
+            let n = (u.floor().max(0.0) as usize).min(n_max);
+            let f = (u - n as f64).clamp(0.0, 1.0);
+            let value = (1.0 - f) * trace[n] + f * trace[n + 1];
+            let slope = (trace[n + 1] - trace[n]) / dt;
+            (value, -slope, n, f)
+        })
+    }
+
+    /// Residuals y − a(t − τ, θ) at the data times.
+    pub fn residuals(&self, x: &[f64]) -> Vec<f64> {
+        let (theta, tau) = x.split_at(self.priors.len());
+        let steps = self.steps();
+        let trace = self.surrogate.trace(theta, steps);
+        self.at_data(&trace, steps.0, tau[0])
+            .zip(&self.data.y)
+            .map(|((m, ..), &y)| y - m)
+            .collect()
+    }
+
+    /// Whether x lies in the prior's support.
+    fn log_prior(&self, x: &[f64]) -> f64 {
+        let (theta, tau) = x.split_at(self.priors.len());
+        if !(self.lag_range[0]..=self.lag_range[1]).contains(&tau[0]) {
+            return f64::NEG_INFINITY;
+        }
+        self.priors
+            .iter()
+            .zip(theta)
+            .map(|(v, &p)| log_prior(v, p))
+            .sum()
+    }
+
+    fn log_likelihood_of(&self, s: f64) -> f64 {
+        let n = self.data.y.len() as f64;
+        match self.noise {
+            Some(sigma) => -0.5 * s / (sigma * sigma),
+            None => -0.5 * n * s.max(f64::MIN_POSITIVE).ln(),
+        }
+    }
+
+    /// log p(x | data) up to a constant.
+    pub fn log_density(&self, x: &[f64]) -> f64 {
+        let prior = self.log_prior(x);
+        if !prior.is_finite() || x.iter().any(|v| !v.is_finite()) {
+            return f64::NEG_INFINITY;
+        }
+        let s: f64 = self.residuals(x).iter().map(|r| r * r).sum();
+        prior + self.log_likelihood_of(s)
+    }
+
+    /// The log density and its exact gradient along x.
+    pub fn gradient(&self, x: &[f64]) -> (f64, Vec<f64>) {
+        let d = self.priors.len();
+        let (theta, tau) = x.split_at(d);
+        let steps = self.steps();
+        let (trace, dtrace) = self.surrogate.trace_and_gradient(theta, steps);
+        let mut s = 0.0;
+        let mut ds = vec![0.0; d + 1];
+        for ((m, dm_dtau, n, f), &y) in self.at_data(&trace, steps.0, tau[0]).zip(&self.data.y) {
+            let r = y - m;
+            s += r * r;
+            for (i, g) in dtrace.iter().enumerate() {
+                ds[i] -= 2.0 * r * ((1.0 - f) * g[n] + f * g[n + 1]);
+            }
+            ds[d] -= 2.0 * r * dm_dtau;
+        }
+        let nobs = self.data.y.len() as f64;
+        let dl_ds = match self.noise {
+            Some(sigma) => -0.5 / (sigma * sigma),
+            None => -0.5 * nobs / s.max(f64::MIN_POSITIVE),
+        };
+        let mut grad: Vec<f64> = ds.iter().map(|v| dl_ds * v).collect();
+        for (i, (v, &p)) in self.priors.iter().zip(theta).enumerate() {
+            let xi = (p - v.mean) / v.scale + v.family.mean();
+            grad[i] += match v.family {
+                Family::Hermite => -xi / v.scale,
+                Family::Legendre => 0.0,
+                Family::Laguerre => -1.0 / v.scale,
+            };
+        }
+        (self.log_prior(x) + self.log_likelihood_of(s), grad)
+    }
+}
