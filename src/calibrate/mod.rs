@@ -261,11 +261,22 @@ fn complete(
 /// One pass's chains: from the mode Nelder–Mead finds near `start`.
 fn sample_pass(
     lp: &LogPosterior,
-    start: &[f64],
-    scale: &[f64],
-    draws: usize,
-    seed: u64,
+    (start, scale): (&[f64], &[f64]),
+    (settings, last): (&Settings, bool),
+    (pass, progress): (usize, crate::progress::Progress),
 ) -> sampler::Chains {
+    // a pass that will be refined needs the posterior's mean and SD only
+    let draws = if last {
+        settings.draws
+    } else {
+        settings.draws.div_ceil(8).max(250)
+    };
+    let seed = settings.seed.wrapping_add(pass as u64);
+    progress(crate::progress::Stage {
+        label: "calibration pass",
+        done: pass as u64,
+        total: MAX_PASSES as u64,
+    });
     let density = |x: &[f64]| lp.log_density(x);
     let mode = sampler::maximise(&density, start, scale, 600 * lp.dims());
     let schedule = sampler::Schedule {
@@ -321,22 +332,14 @@ pub fn calibrate(
     let mut previous: Option<(Vec<f64>, Vec<f64>)> = None;
     loop {
         let surrogate = TraceSurrogate::of(&current.1, current.0.scenario.solver.dt);
-        let lp = LogPosterior {
-            surrogate: &surrogate,
-            priors: &priors,
-            data: &data,
-            noise: settings.noise,
-            lag_range,
-        };
-        // a pass that will be refined needs the posterior's mean and SD only
+        let lp = LogPosterior::new(&surrogate, &priors, &data, settings.noise, lag_range);
         let last = passes.len() + 1 >= MAX_PASSES || previous.is_some();
-        let draws = if last {
-            settings.draws
-        } else {
-            settings.draws.div_ceil(8).max(250)
-        };
-        let seed = settings.seed.wrapping_add(passes.len() as u64);
-        let chains = sample_pass(&lp, &start, &scale, draws, seed);
+        let chains = sample_pass(
+            &lp,
+            (&start, &scale),
+            (&settings, last),
+            (passes.len(), progress),
+        );
         let (mean, sd) = result::moments(&chains);
         let values = &mean[..parameters.len()];
         let (error, size) = surrogate_error(&current.0, rail, &surrogate, &parameters, values)?;

@@ -149,7 +149,23 @@ pub struct LogPosterior<'a> {
     pub lag_range: [f64; 2],
 }
 
-impl LogPosterior<'_> {
+impl<'a> LogPosterior<'a> {
+    pub fn new(
+        surrogate: &'a TraceSurrogate,
+        priors: &'a [RandomVariable],
+        data: &'a Data,
+        noise: Option<f64>,
+        lag_range: [f64; 2],
+    ) -> Self {
+        Self {
+            surrogate,
+            priors,
+            data,
+            noise,
+            lag_range,
+        }
+    }
+
     pub fn dims(&self) -> usize {
         self.priors.len() + 1
     }
