@@ -119,20 +119,13 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
         .mcap
         .clone()
         .unwrap_or_else(|| default_output(&args.input));
-    let file_name = args
-        .input
-        .file_name()
-        .map_or(name.clone(), |f| f.to_string_lossy().into_owned());
-    let mut record = RecordOptions {
-        record_every: args.output.record_every as usize,
-        encoding: args.output.encoding(),
-        command_line: super::simulate::recorded_command("analyse", &args.scenario, &args.output),
-        rail_source: input.rail_source,
-        extra_metadata: BTreeMap::from([
-            ("input_file".to_string(), file_name),
-            ("input_sha256".to_string(), sha256_hex(&bytes)),
-        ]),
-    };
+    let mut record = record_options(
+        "analyse",
+        (&args.input, &bytes),
+        &input,
+        &args.scenario,
+        &args.output,
+    );
     let target = (!args.no_record).then_some(mcap.as_path());
     let ride = match &args.ride {
         Some(path) => Some(measured_ride(path, &mut record)?),
@@ -220,6 +213,30 @@ pub(super) fn measured_ride(
         .extra_metadata
         .insert("ride_sha256".into(), sha256_hex(&bytes));
     Ok(ride)
+}
+
+/// What a re-run on `input` records: the command line, the rail's source
+/// and the input file's name and sha256 in the metadata.
+pub(super) fn record_options(
+    command: &str,
+    (path, bytes): (&Path, &[u8]),
+    input: &elevib::analyse::Input,
+    scenario: &ScenarioArgs,
+    output: &OutputArgs,
+) -> RecordOptions {
+    let file_name = path.file_name().map_or(path.display().to_string(), |f| {
+        f.to_string_lossy().into_owned()
+    });
+    RecordOptions {
+        record_every: output.record_every as usize,
+        encoding: output.encoding(),
+        command_line: super::simulate::recorded_command(command, scenario, output),
+        rail_source: input.rail_source,
+        extra_metadata: BTreeMap::from([
+            ("input_file".to_string(), file_name),
+            ("input_sha256".to_string(), sha256_hex(bytes)),
+        ]),
+    }
 }
 
 /// Where the scenario came from and which part of the rail the run used.

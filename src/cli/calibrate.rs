@@ -5,9 +5,6 @@ use anyhow::{Context, Result};
 use clap::Args;
 use elevib::measured::comparison::Alignment;
 use elevib::model::Model;
-use elevib::record::sha256_hex;
-use elevib::record::writer::RecordOptions;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -66,20 +63,13 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
                 .replace(".analysis.mcap", ".calibration.mcap"),
         )
     });
-    let file_name = args
-        .input
-        .file_name()
-        .map_or(name.clone(), |f| f.to_string_lossy().into_owned());
-    let mut record = RecordOptions {
-        record_every: args.output.record_every as usize,
-        encoding: args.output.encoding(),
-        command_line: super::simulate::recorded_command("calibrate", &args.scenario, &args.output),
-        rail_source: input.rail_source,
-        extra_metadata: BTreeMap::from([
-            ("input_file".to_string(), file_name),
-            ("input_sha256".to_string(), sha256_hex(&bytes)),
-        ]),
-    };
+    let mut record = super::analyse::record_options(
+        "calibrate",
+        (&args.input, &bytes),
+        &input,
+        &args.scenario,
+        &args.output,
+    );
     let ride = super::analyse::measured_ride(&args.ride, &mut record)?;
     let measured = elevib::report::measured::MeasuredInput {
         ride: &ride,
