@@ -8,12 +8,16 @@
 //! moving. Then the diagnostics ([`diagnostics`]), the posterior predictive
 //! ride figures and every warning in words.
 
+mod chains;
 pub mod diagnostics;
 pub mod posterior;
 mod result;
 pub mod sampler;
 
+pub use chains::{CHAINS, SETTLED, WARMUP};
 pub use result::{Calibration, Outcome, ParameterPosterior, Pass, Quantiles};
+
+use chains::{Moments, sample_pass, sampler_covariance};
 
 use crate::config::{Parameter, Scenario};
 use crate::measured::{MeasuredRide, MeterAxis};
@@ -26,22 +30,27 @@ use posterior::{Data, LogPosterior, TraceSurrogate};
 /// Half-width of the lag's flat prior around the alignment (s): wide
 /// enough for the joint hits a 10 % change of l1 or l2 moves at 8 m/s.
 pub const LAG_HALF_WIDTH: f64 = 0.05;
-/// Chains of the sampler.
-pub const CHAINS: usize = 4;
-/// Warm-up iterations of a chain at most (the proposal has adapted long
-/// before on the posteriors of rides).
-pub const WARMUP: usize = 2000;
 /// Most passes of the refinement.
 pub const MAX_PASSES: usize = 6;
-/// The re-centred expansion's SD in posterior SDs: the surrogate is then
-/// right over ±3 of its own SDs, fifteen posterior SDs.
+/// The re-centred expansion's SD in posterior SDs at first: the surrogate
+/// is then right over ±3 of its own SDs, fifteen posterior SDs. A
+/// re-centred pass whose likelihood is still off across its posterior
+/// halves it (down to [`NARROWEST`]): a response that is rough in a
+/// parameter (the guide distances move the joints' hits in time) needs
+/// the expansion over a narrower range.
 pub const WIDENING: f64 = 5.0;
-/// The posterior has settled when no mean moved by more than this many
-/// posterior SDs from the pass before.
-pub const SETTLED: f64 = 0.2;
+/// The narrowest re-centred expansion in posterior SDs.
+pub const NARROWEST: f64 = 1.25;
 /// The surrogate is right enough when its RMS error at the posterior mean
-/// is at most this fraction of the noise.
+/// is at most this fraction of the noise,
 pub const SURROGATE_TOLERANCE: f64 = 0.2;
+/// and its log likelihood differs from the model's by amounts that spread
+/// over at most this many nats across the posterior (a constant offset
+/// leaves the posterior as it is).
+pub const LIKELIHOOD_TOLERANCE: f64 = 1.0;
+/// Evenly spaced posterior draws the likelihood is checked at (besides
+/// the two farthest from the mean).
+pub const LIKELIHOOD_CHECKS: usize = 8;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
@@ -153,6 +162,80 @@ fn expansion(
     Ok((model, result))
 }
 
+/// The car-floor acceleration of a deterministic run at `values`, every
+/// step.
+fn exact_trace(
+    model: &Model,
+    rail: Option<&RailProfile>,
+    parameters: &[Parameter],
+    values: &[f64],
+) -> Result<Vec<f64>, CalibrationError> {
+    let s = at_values(&model.scenario, parameters, values);
+    let validated = s
+        .validate()
+        .map_err(|e| CalibrationError::Recentred(e.to_string()))?;
+    let exact_model =
+        Model::build(&validated, rail).map_err(|e| CalibrationError::Recentred(e.to_string()))?;
+    Ok(exact_model
+        .deterministic_response()
+        .map_err(|e| CalibrationError::Stochastic(e.into()))?
+        .accel)
+}
+
+/// Draws the surrogate's likelihood is held to deterministic runs at:
+/// [`LIKELIHOOD_CHECKS`] spaced evenly through the pooled chains, and the
+/// two farthest from the mean in posterior SDs (the ends of a ridge).
+fn check_draws(chains: &sampler::Chains, moments: &Moments) -> Vec<Vec<f64>> {
+    let all: Vec<&Vec<f64>> = chains.all().collect();
+    let every = (all.len() / LIKELIHOOD_CHECKS).max(1);
+    let mut picked: Vec<Vec<f64>> = all.iter().step_by(every).map(|x| x.to_vec()).collect();
+    let distance = |x: &[f64]| -> f64 {
+        x.iter()
+            .zip(&moments.mean)
+            .zip(&moments.sd)
+            .map(|((v, m), s)| ((v - m) / s.max(f64::MIN_POSITIVE)).powi(2))
+            .sum()
+    };
+    let mut far: Vec<(f64, usize)> = all
+        .iter()
+        .enumerate()
+        .map(|(i, x)| (distance(x), i))
+        .collect();
+    far.sort_by(|a, b| b.0.total_cmp(&a.0));
+    picked.extend(far.iter().take(2).map(|&(_, i)| all[i].to_vec()));
+    picked
+}
+
+/// How far the surrogate's likelihood is from the model's across the
+/// posterior: the spread (largest less smallest) of `log L_exact − log
+/// L_surrogate` over [`check_draws`], in nats. A constant offset does not
+/// move the posterior; a spread does, by that much in log density.
+fn log_weight_spread(
+    model: &Model,
+    rail: Option<&RailProfile>,
+    lp: &LogPosterior,
+    parameters: &[Parameter],
+    draws: &[Vec<f64>],
+) -> Result<f64, CalibrationError> {
+    let d = parameters.len();
+    let mut weights = Vec::with_capacity(draws.len());
+    for x in draws {
+        let exact = exact_trace(model, rail, parameters, &x[..d])?;
+        let w = lp.log_likelihood_of_trace(&exact, 0, x[d]) - lp.surrogate_log_likelihood(x);
+        weights.push(w);
+    }
+    let (lo, hi) = weights
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &w| {
+            (a.min(w), b.max(w))
+        });
+    Ok(if weights.iter().all(|w| w.is_finite()) {
+        hi - lo
+    } else {
+        f64::INFINITY
+    })
+}
+
 /// The deterministic response at `values` over the window's steps, and the
 /// surrogate's there: (RMS of their difference, RMS of the response).
 fn surrogate_error(
@@ -162,20 +245,7 @@ fn surrogate_error(
     parameters: &[Parameter],
     values: &[f64],
 ) -> Result<(f64, f64), CalibrationError> {
-    let s = at_values(&model.scenario, parameters, values);
-    let (exact_model, _) = (
-        Model::build(
-            &s.validate()
-                .map_err(|e| CalibrationError::Recentred(e.to_string()))?,
-            rail,
-        )
-        .map_err(|e| CalibrationError::Recentred(e.to_string()))?,
-        (),
-    );
-    let exact = exact_model
-        .deterministic_response()
-        .map_err(|e| CalibrationError::Stochastic(e.into()))?
-        .accel;
+    let exact = exact_trace(model, rail, parameters, values)?;
     let ctx = crate::stochastic::ride::RideContext::of(&model.scenario);
     let approx = surrogate.trace(values, (ctx.first, ctx.last));
     let n = approx.len() as f64;
@@ -213,7 +283,7 @@ fn pass_of(
     surrogate: &TraceSurrogate,
     (mean, sd): (&[f64], &[f64]),
     (error, size): (f64, f64),
-    sigma: f64,
+    (sigma, spread): (f64, f64),
 ) -> Pass {
     Pass {
         pass,
@@ -224,19 +294,8 @@ fn pass_of(
         surrogate_rms_mg: error / crate::config::MILLI_G,
         surrogate_relative_rms: error / size.max(f64::MIN_POSITIVE),
         noise_mg: sigma / crate::config::MILLI_G,
+        log_weight_spread: spread,
     }
-}
-
-/// The largest move of a posterior mean from the pass before, in that
-/// pass's posterior SDs (infinite for the first pass).
-fn moved_by(previous: Option<&(Vec<f64>, Vec<f64>)>, mean: &[f64]) -> f64 {
-    previous.map_or(f64::INFINITY, |(m, s)| {
-        m.iter()
-            .zip(mean)
-            .zip(s)
-            .map(|((a, b), s)| (a - b).abs() / s.max(f64::MIN_POSITIVE))
-            .fold(0.0, f64::max)
-    })
 }
 
 /// The re-centred scenario and the measured trace of a finished outcome.
@@ -258,37 +317,6 @@ fn complete(
     Ok(())
 }
 
-/// One pass's chains: from the mode Nelder–Mead finds near `start`.
-fn sample_pass(
-    lp: &LogPosterior,
-    (start, scale): (&[f64], &[f64]),
-    (settings, last): (&Settings, bool),
-    (pass, progress): (usize, crate::progress::Progress),
-) -> sampler::Chains {
-    // a pass that will be refined needs the posterior's mean and SD only
-    let draws = if last {
-        settings.draws
-    } else {
-        settings.draws.div_ceil(8).max(250)
-    };
-    let seed = settings.seed.wrapping_add(pass as u64);
-    progress(crate::progress::Stage {
-        label: "calibration pass",
-        done: pass as u64,
-        total: MAX_PASSES as u64,
-    });
-    let density = |x: &[f64]| lp.log_density(x);
-    let mode = sampler::maximise(&density, start, scale, 600 * lp.dims());
-    let schedule = sampler::Schedule {
-        chains: CHAINS,
-        warmup: draws.min(WARMUP),
-        draws,
-        seed,
-    };
-    let step: Vec<f64> = scale.iter().map(|s| s / 10.0).collect();
-    sampler::sample(&density, &mode, &step, &schedule)
-}
-
 /// The record's lateral axis at the band's times, at the posterior lag.
 fn measured_at(
     model: &Model,
@@ -304,6 +332,85 @@ fn measured_at(
         .iter()
         .map(|&t| crate::measured::comparison::interpolate(&ride.t, y, t + tau))
         .collect())
+}
+
+/// A pass's checks of its surrogate: against a deterministic run at the
+/// posterior mean, and the log likelihood against the model's at posterior
+/// draws (its `pass` number left 0).
+fn assess(
+    model: &Model,
+    rail: Option<&RailProfile>,
+    lp: &LogPosterior,
+    parameters: &[Parameter],
+    (chains, moments): (&sampler::Chains, &Moments),
+) -> Result<Pass, CalibrationError> {
+    let values = &moments.mean[..parameters.len()];
+    let (error, size) = surrogate_error(model, rail, lp.surrogate, parameters, values)?;
+    let sigma = noise_at(lp, &moments.mean);
+    let draws = check_draws(chains, moments);
+    let spread = log_weight_spread(model, rail, lp, parameters, &draws)?;
+    Ok(pass_of(
+        0,
+        lp.surrogate,
+        (&moments.mean, &moments.sd),
+        (error, size),
+        (sigma, spread),
+    ))
+}
+
+/// The next expansion's SD of each parameter: `widening` posterior SDs, or
+/// as far as the posterior moved from this expansion's centre when it moved
+/// more than half the trust region (so a posterior pressed against the edge
+/// can go on); never wider than the prior (whose expansion was the first
+/// pass's) nor than a CV of 0.2 (a normal parameter stays positive over ±5
+/// SDs).
+fn recentred_sds(
+    sd: &[f64],
+    priors: &[RandomVariable],
+    values: &[f64],
+    surrogate: &TraceSurrogate,
+    widening: f64,
+) -> Vec<f64> {
+    sd.iter()
+        .zip(priors)
+        .zip(values.iter().zip(&surrogate.variables))
+        .map(|((s, p), (m, v))| {
+            let moved = (m - v.mean).abs();
+            let edge = moved > 0.5 * posterior::TRUST * v.sd;
+            let wide = if edge {
+                moved.max(s * widening)
+            } else {
+                s * widening
+            };
+            wide.min(p.sd).min(0.2 * m.abs())
+        })
+        .collect()
+}
+
+/// One pass's chains on `lp`: short while it will be refined (it needs the
+/// posterior's mean and SD only), seeded by the pass.
+fn run_pass(
+    lp: &LogPosterior,
+    proposal: (&[f64], &[f64], Option<&nalgebra::DMatrix<f64>>),
+    settings: &Settings,
+    (pass, last): (usize, bool),
+    progress: crate::progress::Progress,
+) -> sampler::Chains {
+    let draws = if last {
+        settings.draws
+    } else {
+        settings.draws.div_ceil(8).max(250)
+    };
+    progress(crate::progress::Stage {
+        label: "calibration pass",
+        done: pass as u64,
+        total: MAX_PASSES as u64,
+    });
+    sample_pass(
+        lp,
+        proposal,
+        (draws, settings.seed.wrapping_add(pass as u64)),
+    )
 }
 
 /// Calibrate the random parameters of `result` (the run of `model` on
@@ -329,32 +436,31 @@ pub fn calibrate(
     // the prior's means and SDs, the lag to a step
     let (mut start, mut scale) = starting_point(&priors, lag, model.scenario.solver.dt);
     let mut passes: Vec<Pass> = Vec::new();
-    let mut previous: Option<(Vec<f64>, Vec<f64>)> = None;
+    let mut previous: Option<Moments> = None;
+    let mut covariance: Option<nalgebra::DMatrix<f64>> = None;
+    let mut widening = WIDENING;
     loop {
         let surrogate = TraceSurrogate::of(&current.1, current.0.scenario.solver.dt);
         let lp = LogPosterior::new(&surrogate, &priors, &data, settings.noise, lag_range);
         let last = passes.len() + 1 >= MAX_PASSES || previous.is_some();
-        let chains = sample_pass(
-            &lp,
-            (&start, &scale),
-            (&settings, last),
-            (passes.len(), progress),
-        );
-        let (mean, sd) = result::moments(&chains);
+        let proposal = (&start[..], &scale[..], covariance.as_ref());
+        let chains = run_pass(&lp, proposal, &settings, (passes.len(), last), progress);
+        let moments = Moments::of(&chains);
+        let (mean, sd) = (&moments.mean, &moments.sd);
         let values = &mean[..parameters.len()];
-        let (error, size) = surrogate_error(&current.0, rail, &surrogate, &parameters, values)?;
-        let sigma = noise_at(&lp, &mean);
-        let moved = moved_by(previous.as_ref(), &mean);
-        passes.push(pass_of(
-            passes.len() + 1,
-            &surrogate,
-            (&mean, &sd),
-            (error, size),
-            sigma,
-        ));
-        let good = error <= SURROGATE_TOLERANCE * sigma;
+        let pass = assess(&current.0, rail, &lp, &parameters, (&chains, &moments))?;
+        let good = pass.surrogate_rms_mg <= SURROGATE_TOLERANCE * pass.noise_mg
+            && pass.log_weight_spread <= LIKELIHOOD_TOLERANCE;
+        let spread = pass.log_weight_spread;
+        passes.push(Pass {
+            pass: passes.len() + 1,
+            ..pass
+        });
         // the posterior of a re-centred expansion must confirm the last one's
-        let settled = moved < SETTLED;
+        let settled = moments.settled_since(previous.as_ref());
+        if previous.is_some() && spread > LIKELIHOOD_TOLERANCE {
+            widening = (widening / 2.0).max(NARROWEST);
+        }
         if (good && settled) || passes.len() >= MAX_PASSES {
             let mut outcome = result::finish(result::Finish {
                 model,
@@ -370,14 +476,16 @@ pub fn calibrate(
             complete(&mut outcome, model, ride, &parameters, values)?;
             return Ok(outcome);
         }
-        previous = Some((mean.clone(), sd.clone()));
-        let widened: Vec<f64> = sd[..parameters.len()]
-            .iter()
-            .map(|s| s * WIDENING)
-            .collect();
-        let next = recentred(&model.scenario, &parameters, values, &widened);
+        let widened = recentred_sds(sd, &priors, values, &surrogate, widening);
+        let mut next = recentred(&model.scenario, &parameters, values, &widened);
+        // over a few posterior SDs the response is close to linear in the
+        // parameters: the tensor basis's cross terms would cost without
+        // adding accuracy (the surrogate check decides either way)
+        next.pce.basis = crate::config::BasisKind::Total;
         current = expansion(&next, rail, progress)?;
-        start = mean;
+        covariance = Some(sampler_covariance(&chains, parameters.len()));
+        start = mean.clone();
         scale = sd.iter().map(|s| s * 3.0).collect();
+        previous = Some(moments);
     }
 }

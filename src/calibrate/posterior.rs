@@ -7,7 +7,6 @@
 
 use crate::stochastic::StochasticResult;
 use crate::stochastic::basis::{Basis, Family, RandomVariable};
-use nalgebra::{DMatrix, DVector};
 
 /// The expansion of the acceleration as a function of the physical
 /// parameters: every sampled term's coefficient trace.
@@ -17,27 +16,46 @@ pub struct TraceSurrogate {
     /// The expansion's variables (its centre and scale of each parameter).
     pub variables: Vec<RandomVariable>,
     kept: Vec<usize>,
-    /// steps × K: row n holds the kept coefficients of step n, so a run of
-    /// steps is a block of rows and a trace one product with ψ.
-    coefficients: DMatrix<f64>,
+    /// steps × K column-major: column k is term k's coefficient trace, so
+    /// a trace over a run of steps is one strided product with ψ.
+    coefficients: Vec<f64>,
+    steps: usize,
     pub dt: f64,
 }
 
 impl TraceSurrogate {
     pub fn of(result: &StochasticResult, dt: f64) -> Self {
         let (kept, traces) = result.pce.sampled();
-        let steps = result.pce.steps();
+        let (terms, steps) = (kept.len(), result.pce.steps());
+        // the expansion holds them step by step (row-major)
+        let mut coefficients = vec![0.0; terms * steps];
+        for (n, row) in traces.chunks_exact(terms.max(1)).enumerate() {
+            for (k, &c) in row.iter().enumerate() {
+                coefficients[k * steps + n] = c;
+            }
+        }
         Self {
             basis: result.basis.clone(),
             variables: result.variables.clone(),
             kept: kept.to_vec(),
-            coefficients: DMatrix::from_row_slice(steps, kept.len(), traces),
+            coefficients,
+            steps,
             dt,
         }
     }
 
     pub fn steps(&self) -> usize {
-        self.coefficients.nrows()
+        self.steps
+    }
+
+    /// `Σ_k c_{n,k} v_k` for each step n in `first..=last`.
+    fn rows_times(&self, v: &[f64], (first, last): (usize, usize)) -> Vec<f64> {
+        let mut out = vec![0.0; last + 1 - first];
+        if !v.is_empty() {
+            let block = &self.coefficients[first..];
+            crate::integrate::vector::gemv_strided(&mut out, block, self.steps, v);
+        }
+        out
     }
 
     /// The expansion's standard variables at physical values `theta`.
@@ -50,7 +68,7 @@ impl TraceSurrogate {
     }
 
     /// ψ of the kept terms at ξ, and (with `gradient`) ∂ψ/∂ξ_i for each i.
-    fn psi(&self, xi: &[f64], gradient: bool) -> (DVector<f64>, Vec<DVector<f64>>) {
+    fn psi(&self, xi: &[f64], gradient: bool) -> (Vec<f64>, Vec<Vec<f64>>) {
         let order = self.basis.order;
         let tables: Vec<Vec<f64>> = self
             .basis
@@ -69,47 +87,47 @@ impl TraceSurrogate {
                 })
                 .product()
         };
-        let psi = DVector::from_iterator(
-            self.kept.len(),
-            self.kept
-                .iter()
-                .map(|&k| value(&self.basis.indices[k], None)),
-        );
+        let psi = self
+            .kept
+            .iter()
+            .map(|&k| value(&self.basis.indices[k], None))
+            .collect();
         let mut grads = Vec::new();
         if gradient {
             for (i, (f, &x)) in self.basis.families.iter().zip(xi).enumerate() {
                 let d = f.orthonormal_derivative(order, x);
-                grads.push(DVector::from_iterator(
-                    self.kept.len(),
+                grads.push(
                     self.kept
                         .iter()
-                        .map(|&k| value(&self.basis.indices[k], Some((i, &d)))),
-                ));
+                        .map(|&k| value(&self.basis.indices[k], Some((i, &d))))
+                        .collect(),
+                );
             }
         }
         (psi, grads)
     }
 
     /// The acceleration at physical values `theta` over steps `first..=last`.
-    pub fn trace(&self, theta: &[f64], (first, last): (usize, usize)) -> Vec<f64> {
+    pub fn trace(&self, theta: &[f64], steps: (usize, usize)) -> Vec<f64> {
         let (psi, _) = self.psi(&self.xi(theta), false);
-        let block = self.coefficients.rows(first, last - first + 1);
-        (block * psi).iter().copied().collect()
+        self.rows_times(&psi, steps)
     }
 
     /// The trace and its derivative along each physical parameter.
     fn trace_and_gradient(
         &self,
         theta: &[f64],
-        (first, last): (usize, usize),
+        steps: (usize, usize),
     ) -> (Vec<f64>, Vec<Vec<f64>>) {
         let (psi, grads) = self.psi(&self.xi(theta), true);
-        let block = self.coefficients.rows(first, last - first + 1);
-        let trace = (block * psi).iter().copied().collect();
+        let trace = self.rows_times(&psi, steps);
         let d = grads
             .iter()
             .zip(&self.variables)
-            .map(|(g, v)| (block * g).iter().map(|x| x / v.scale).collect())
+            .map(|(g, v)| {
+                let g: Vec<f64> = g.iter().map(|x| x / v.scale).collect();
+                self.rows_times(&g, steps)
+            })
             .collect();
         (trace, d)
     }
@@ -126,6 +144,9 @@ pub fn log_prior(v: &RandomVariable, value: f64) -> f64 {
         _ => f64::NEG_INFINITY,
     }
 }
+
+/// The surrogate's trust region in its expansion's SDs.
+pub const TRUST: f64 = 8.0;
 
 /// The measured samples a calibration fits: times on the meter's clock and
 /// the lateral acceleration (m/s²).
@@ -191,7 +212,9 @@ impl<'a> LogPosterior<'a> {
         let n_max = trace.len() - 2;
         self.data.t.iter().map(move |&t| {
             let u = (t - tau) / dt - first as f64;
-            let n = (u.floor().max(0.0) as usize).min(n_max);
+            // `as` truncates, which is the floor for u ≥ 0 (and NaN → 0),
+            // without the baseline target's call to libm's floor.
+            let n = if u > 0.0 { u as usize } else { 0 }.min(n_max);
             let f = (u - n as f64).clamp(0.0, 1.0);
             let value = (1.0 - f) * trace[n] + f * trace[n + 1];
             let slope = (trace[n + 1] - trace[n]) / dt;
@@ -210,10 +233,22 @@ impl<'a> LogPosterior<'a> {
             .collect()
     }
 
-    /// Whether x lies in the prior's support.
+    /// The log prior, −∞ outside its support or outside the surrogate's
+    /// trust region: [`TRUST`] of its expansion's SDs around its centre,
+    /// beyond which the polynomial is an extrapolation, not the model (a
+    /// posterior pressed against that edge is re-centred by the next pass).
     fn log_prior(&self, x: &[f64]) -> f64 {
         let (theta, tau) = x.split_at(self.priors.len());
         if !(self.lag_range[0]..=self.lag_range[1]).contains(&tau[0]) {
+            return f64::NEG_INFINITY;
+        }
+        let trusted = self
+            .surrogate
+            .variables
+            .iter()
+            .zip(theta)
+            .all(|(v, &p)| (p - v.mean).abs() <= TRUST * v.sd);
+        if !trusted {
             return f64::NEG_INFINITY;
         }
         self.priors
@@ -231,14 +266,81 @@ impl<'a> LogPosterior<'a> {
         }
     }
 
+    /// The log likelihood (up to the constant of log p) of an
+    /// acceleration trace whose first value is run step `first`, at lag
+    /// `tau`: a deterministic run's (`first` 0) or the surrogate's.
+    pub fn log_likelihood_of_trace(&self, trace: &[f64], first: usize, tau: f64) -> f64 {
+        let scale = 1.0 / self.surrogate.dt;
+        let shift = tau * scale + first as f64;
+        let s = crate::integrate::vector::interpolated_squares(
+            trace,
+            &self.data.t,
+            &self.data.y,
+            scale,
+            shift,
+        );
+        self.log_likelihood_of(s)
+    }
+
+    /// The surrogate's log likelihood at `x` (its log density less the
+    /// prior).
+    pub fn surrogate_log_likelihood(&self, x: &[f64]) -> f64 {
+        let (theta, tau) = x.split_at(self.priors.len());
+        let steps = self.steps();
+        let trace = self.surrogate.trace(theta, steps);
+        self.log_likelihood_of_trace(&trace, steps.0, tau[0])
+    }
+
     /// log p(x | data) up to a constant.
     pub fn log_density(&self, x: &[f64]) -> f64 {
         let prior = self.log_prior(x);
         if !prior.is_finite() || x.iter().any(|v| !v.is_finite()) {
             return f64::NEG_INFINITY;
         }
-        let s: f64 = self.residuals(x).iter().map(|r| r * r).sum();
-        prior + self.log_likelihood_of(s)
+        prior + self.surrogate_log_likelihood(x)
+    }
+
+    /// The Gauss–Newton approximation of −∇² log p at x (the residuals'
+    /// Jacobian squared over the noise variance, plus the prior's
+    /// curvature): the covariance of a Laplace approximation when
+    /// inverted, which a sampler's proposal can start from.
+    pub fn gauss_newton(&self, x: &[f64]) -> nalgebra::DMatrix<f64> {
+        let d = self.priors.len();
+        let (theta, tau) = x.split_at(d);
+        let steps = self.steps();
+        let (trace, dtrace) = self.surrogate.trace_and_gradient(theta, steps);
+        let mut jtj = nalgebra::DMatrix::<f64>::zeros(d + 1, d + 1);
+        let mut s = 0.0;
+        let mut row = vec![0.0; d + 1];
+        for ((m, dm_dtau, n, f), &y) in self.at_data(&trace, steps.0, tau[0]).zip(&self.data.y) {
+            s += (y - m) * (y - m);
+            for (r, g) in row.iter_mut().zip(&dtrace) {
+                *r = (1.0 - f) * g[n] + f * g[n + 1];
+            }
+            row[d] = dm_dtau;
+            for i in 0..=d {
+                for j in 0..=d {
+                    jtj[(i, j)] += row[i] * row[j];
+                }
+            }
+        }
+        let nobs = self.data.y.len() as f64;
+        // −∂²/∂m² of −S/(2σ²), or of −N/2·ln S at its stationary S
+        let weight = match self.noise {
+            Some(sigma) => 1.0 / (sigma * sigma),
+            None => nobs / s.max(f64::MIN_POSITIVE),
+        };
+        let mut h = jtj * weight;
+        for (i, v) in self.priors.iter().enumerate() {
+            // a flat or exponential prior has no curvature; its spread
+            // stands in so that an unidentified direction stays bounded
+            let spread = match v.family {
+                Family::Hermite => v.scale,
+                Family::Legendre | Family::Laguerre => v.sd,
+            };
+            h[(i, i)] += 1.0 / (spread * spread);
+        }
+        h
     }
 
     /// The log density and its exact gradient along x.

@@ -74,6 +74,9 @@ pub struct Pass {
     pub surrogate_rms_mg: f64,
     pub surrogate_relative_rms: f64,
     pub noise_mg: f64,
+    /// Spread of the model's less the surrogate's log likelihood over
+    /// posterior draws (nats).
+    pub log_weight_spread: f64,
 }
 
 /// The report's `calibration`.
@@ -124,6 +127,22 @@ pub(super) fn moments(chains: &Chains) -> (Vec<f64>, Vec<f64>) {
         .map(|j| (chains.all().map(|x| (x[j] - mean[j]).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
         .collect();
     (mean, sd)
+}
+
+/// The draws' covariance matrix over every coordinate.
+pub(super) fn covariance(chains: &Chains) -> nalgebra::DMatrix<f64> {
+    let (mean, _) = moments(chains);
+    let d = mean.len();
+    let n = chains.all().count() as f64;
+    let mut cov = nalgebra::DMatrix::zeros(d, d);
+    for x in chains.all() {
+        for i in 0..d {
+            for j in 0..d {
+                cov[(i, j)] += (x[i] - mean[i]) * (x[j] - mean[j]);
+            }
+        }
+    }
+    cov / (n - 1.0).max(1.0)
 }
 
 fn quantiles(mut v: Vec<f64>) -> Quantiles {
@@ -372,7 +391,11 @@ fn warnings(
     if !f.converged {
         out.push(format!(
             "the refinement stopped after {} passes without the surrogate's error at the posterior \
-             mean below a fifth of the noise and the posterior settled",
+             mean below a fifth of the noise, its log likelihood within 1 nat of the model's across \
+             the posterior and the posterior settled (a parameter the ride does not inform, or a \
+             ridge of parameters it cannot tell apart, e.g. m, J and every stiffness and damping \
+             scaled together, needs more of the expansion than its prior range allows: fix one of \
+             them, e.g. random.m.cv=0)",
             f.passes.len()
         ));
     }
@@ -451,8 +474,9 @@ impl Calibration {
             100.0 * p.exceedance.ci95[1]
         ));
         out.push(format!(
-            "surrogate at the posterior mean: {:.2e} relative RMS against a deterministic run ({} passes); residuals' lag-1 autocorrelation {:.2}",
+            "surrogate at the posterior mean: {:.2e} relative RMS against a deterministic run, its log likelihood within {:.2e} nats of the model's over 10 posterior draws ({} passes); residuals' lag-1 autocorrelation {:.2}",
             self.surrogate_check.relative_rms,
+            self.passes.last().map_or(f64::NAN, |p| p.log_weight_spread),
             self.passes.len(),
             self.lag1_autocorrelation
         ));

@@ -1,8 +1,8 @@
 //! The sampler behind `calibrate`, independent of elevators: adaptive
 //! Metropolis (Haario, Saksman and Tamminen 2001) with a global scale
 //! adapted towards 23.4 % acceptance (Andrieu and Thoms 2008, alg. 4)
-//! during warm-up and frozen after it, run as independent chains from a
-//! mode found by Nelder–Mead. Chains are seeded one stream each and run in
+//! during warm-up and frozen after it, run as independent chains started
+//! at draws of the starting proposal around a mode Nelder–Mead finds. Chains are seeded one stream each and run in
 //! parallel, so the draws do not depend on the thread count. It needs the
 //! log density only: random-walk moves are robust to the kinks a flat lag
 //! prior and interpolation put in a surrogate posterior.
@@ -20,6 +20,10 @@ pub struct Schedule {
     pub warmup: usize,
     pub draws: usize,
     pub seed: u64,
+    /// How many draws the starting proposal covariance is worth in the
+    /// warm-up's running estimate (0: forgotten at once; a covariance from
+    /// a pass before is worth its warm-up).
+    pub prior_weight: usize,
 }
 
 /// Every chain's kept draws and its acceptance after warm-up.
@@ -122,7 +126,7 @@ pub fn maximise(
 fn chain(
     f: &(dyn Fn(&[f64]) -> f64 + Sync),
     start: &[f64],
-    scale: &[f64],
+    proposal: &DMatrix<f64>,
     s: &Schedule,
     index: usize,
 ) -> (Vec<Vec<f64>>, f64) {
@@ -131,12 +135,14 @@ fn chain(
     rng.set_stream(index as u64 + 1);
     let mut x = DVector::from_column_slice(start);
     let mut fx = f(start);
-    let mut chol = DMatrix::from_diagonal(&DVector::from_column_slice(scale));
-    let mut log_lambda = (2.38f64 / (d as f64).sqrt()).ln();
-    let (mut mean, mut cov) = (
-        x.clone(),
-        DMatrix::from_diagonal(&DVector::from_iterator(d, scale.iter().map(|v| v * v))),
+    // the jitter keeps the factorisation of a degenerate estimate possible
+    let jitter = DMatrix::from_diagonal(&proposal.diagonal().map(|v| 1e-12 * v));
+    let mut chol = (proposal + &jitter).cholesky().map_or_else(
+        || DMatrix::from_diagonal(&proposal.diagonal().map(f64::sqrt)),
+        |c| c.l(),
     );
+    let mut log_lambda = (2.38f64 / (d as f64).sqrt()).ln();
+    let (mut mean, mut cov) = (x.clone(), proposal.clone());
     let mut kept = Vec::with_capacity(s.draws);
     let mut accepted = 0usize;
     for it in 0..s.warmup + s.draws {
@@ -153,18 +159,16 @@ fn chain(
             let gamma = 1.0 / (it as f64 + 1.0).powf(0.6);
             log_lambda += gamma * (if accept { 1.0 } else { 0.0 } - 0.234);
             // the running mean and covariance of the chain
-            let w = 1.0 / (it as f64 + 2.0);
+            // the starting covariance counts as `prior_weight` draws
+            let w = 1.0 / (it as f64 + 2.0 + s.prior_weight as f64);
             let delta = &x - &mean;
             mean += w * &delta;
             cov = (1.0 - w) * &cov + w * (&delta * delta.transpose());
-            if it >= s.warmup / 10 && it % 50 == 0 {
-                let jitter = DMatrix::from_diagonal(&DVector::from_iterator(
-                    d,
-                    scale.iter().map(|v| 1e-12 * v * v),
-                ));
-                if let Some(c) = (cov.clone() + jitter).cholesky() {
-                    chol = c.l();
-                }
+            if it >= s.warmup / 10
+                && it % 50 == 0
+                && let Some(c) = (&cov + &jitter).cholesky()
+            {
+                chol = c.l();
             }
         } else {
             accepted += accept as usize;
@@ -174,32 +178,46 @@ fn chain(
     (kept, accepted as f64 / s.draws.max(1) as f64)
 }
 
-/// Independent chains from `start` (each jittered by a tenth of `scale`).
+/// The proposal covariance of independent steps `scale`.
+pub fn diagonal(scale: &[f64]) -> DMatrix<f64> {
+    DMatrix::from_diagonal(&DVector::from_iterator(
+        scale.len(),
+        scale.iter().map(|v| v * v),
+    ))
+}
+
+/// Independent chains from draws of `proposal` around `start`, the
+/// proposal starting from covariance `proposal` (a posterior covariance
+/// saves most of the adaptation).
 pub fn sample(
     f: &(dyn Fn(&[f64]) -> f64 + Sync),
     start: &[f64],
-    scale: &[f64],
+    proposal: &DMatrix<f64>,
     s: &Schedule,
 ) -> Chains {
+    // each chain starts at a draw of the proposal around `start`: from a
+    // posterior's covariance that is a draw of its Laplace approximation,
+    // so the chains start apart and R̂ can tell whether they met
+    let spread = proposal.clone().cholesky().map(|c| c.l());
     let runs: Vec<(Vec<Vec<f64>>, f64)> = (0..s.chains)
         .into_par_iter()
         .map(|c| {
             let mut rng = ChaCha8Rng::seed_from_u64(s.seed ^ 0x5eed);
             rng.set_stream(c as u64 + 1);
-            let jittered: Vec<f64> = start
-                .iter()
-                .zip(scale)
-                .map(|(x, sc)| {
-                    let z: f64 = StandardNormal.sample(&mut rng);
-                    x + 0.1 * sc * z
-                })
-                .collect();
+            let z = DVector::from_fn(start.len(), |_, _| StandardNormal.sample(&mut rng));
+            let jittered: Vec<f64> = match &spread {
+                Some(l) => (DVector::from_column_slice(start) + l * z)
+                    .iter()
+                    .copied()
+                    .collect(),
+                None => start.to_vec(),
+            };
             let begin = if f(&jittered).is_finite() {
                 jittered
             } else {
                 start.to_vec()
             };
-            chain(f, &begin, scale, s, c)
+            chain(f, &begin, proposal, s, c)
         })
         .collect();
     let acceptance = runs.iter().map(|r| r.1).sum::<f64>() / runs.len().max(1) as f64;
@@ -227,18 +245,22 @@ mod tests {
             warmup: 2000,
             draws: 4000,
             seed: 9,
+            prior_weight: 0,
         };
         let mode = maximise(&f, &[0.0, 0.0], &[1.0, 1.0], 2000);
         assert!(
             (mode[0] - 1.0).abs() < 1e-4 && (mode[1] + 2.0).abs() < 1e-5,
             "{mode:?}"
         );
-        let chains = sample(&f, &mode, &[1.0, 1.0], &s);
+        let chains = sample(&f, &mode, &diagonal(&[1.0, 1.0]), &s);
         let one = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()
             .unwrap();
-        assert_eq!(one.install(|| sample(&f, &mode, &[1.0, 1.0], &s)), chains);
+        assert_eq!(
+            one.install(|| sample(&f, &mode, &diagonal(&[1.0, 1.0]), &s)),
+            chains
+        );
         let n = 16000.0;
         for j in 0..2 {
             let v: Vec<f64> = chains.all().map(|x| x[j]).collect();

@@ -217,9 +217,19 @@ fn two_variables_match_the_exact_posterior_on_a_grid() {
             q[1]
         );
     }
-    // the first pass's surrogate was off; the refinement made it right
+    // the first pass's surrogate was off; the refinement made it right:
+    // the model's less the surrogate's log likelihood spread by more than
+    // a nat over the first pass's posterior, and by less over the last's
     assert!(c.passes.len() >= 2, "{:?}", c.passes);
     assert!(c.surrogate_check.relative_rms < 1e-3);
+    let tolerance = elevib::calibrate::LIKELIHOOD_TOLERANCE;
+    assert!(
+        c.passes[0].log_weight_spread > tolerance,
+        "{:?}",
+        c.passes[0]
+    );
+    let last = c.passes.last().unwrap();
+    assert!(last.log_weight_spread <= tolerance, "{last:?}");
 }
 
 /// Seeded synthetic rides per family, true values drawn from the prior:
