@@ -602,6 +602,9 @@ fn calibration() {
     }
 }
 
+/// Compiled per SIMD level like the library's kernels: on the baseline
+/// target `mul_add` is a call to a software routine, not an instruction.
+#[multiversion::multiversion(targets = "simd")]
 fn fma_chains(rounds: usize, x: f64) -> f64 {
     let mut acc = [[0.0f64; 8]; 12];
     let (a, b) = ([x; 8], [1.0 - 1e-12; 8]);

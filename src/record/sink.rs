@@ -34,7 +34,7 @@ pub fn write_options(encoding: Encoding, library: &str, profile: &str) -> mcap::
         // planes are a quarter of the JSON's bytes; on the default run level
         // 3 gives 1.189 MB against 1.202 at level 1 (above the archive's
         // 1.2 MB) and 1.180 at 9, which takes 25-40 ms more a run
-        // (docs/performance.md, "Run file size: packed channels").
+        // (docs/performance.md, "Choices these figures rest on").
         .compression_level(match encoding {
             Encoding::Json => 1,
             Encoding::Packed => 3,

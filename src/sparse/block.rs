@@ -112,7 +112,7 @@ pub struct BlockCsr {
 
 /// Operators with fewer rows than this are applied on one thread. Measured
 /// on the benchmark machine (two vCPUs that behave as one core's two
-/// hyperthreads, docs/performance.md), one thread is faster up to at least
+/// hyperthreads, docs/performance.md, "Choices these figures rest on"), one thread is faster up to at least
 /// 4 096 rows: R = 6 tensor order 3 took 9.2 s on two and 6.1 s on one,
 /// R = 5 order 4 7.5 s and 6.8 s; splitting pays only once a product streams
 /// far more than the caches hold.

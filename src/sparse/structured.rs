@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 
 /// Above this many DOF the effective stiffness is solved by PCG; below it one
 /// product with its dense inverse is faster (measured crossover ≈ 150 DOF on
-/// the benchmark machine, docs/performance.md).
+/// the benchmark machine, docs/performance.md, "Choices these figures rest on").
 pub const DENSE_MAX_DOFS: usize = 160;
 
 /// From this many basis terms up, tensor-basis operators solved by PCG are
