@@ -367,14 +367,15 @@ fn assess(
 fn recentred_sds(
     sd: &[f64],
     priors: &[RandomVariable],
-    values: &[f64],
+    (values, centre): (&[f64], &[f64]),
     surrogate: &TraceSurrogate,
     widening: f64,
 ) -> Vec<f64> {
     sd.iter()
         .zip(priors)
         .zip(values.iter().zip(&surrogate.variables))
-        .map(|((s, p), (m, v))| {
+        .zip(centre)
+        .map(|(((s, p), (m, v)), c)| {
             let moved = (m - v.mean).abs();
             let edge = moved > 0.5 * posterior::TRUST * v.sd;
             let wide = if edge {
@@ -382,7 +383,34 @@ fn recentred_sds(
             } else {
                 s * widening
             };
+            // the posterior mean stays inside the next expansion
+            let wide = wide.max(1.5 * (c - m).abs());
             wide.min(p.sd).min(0.2 * m.abs())
+        })
+        .collect()
+}
+
+/// Where the next expansion is centred: the posterior mean, or, where a
+/// parameter's mean has moved the same way over the last two passes by
+/// shrinking steps (a surrogate centred behind its posterior pulls it back
+/// towards its centre, so a ridge is climbed pass by pass), the limit of
+/// those steps by Aitken's Δ², at most two more steps ahead.
+fn extrapolated_centre(values: &[f64], history: &[Vec<f64>]) -> Vec<f64> {
+    let [.., before, last] = history else {
+        return values.to_vec();
+    };
+    values
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| {
+            let (step, earlier) = (x - last[i], last[i] - before[i]);
+            let shrinking = step * earlier > 0.0 && step.abs() < earlier.abs();
+            if shrinking {
+                let ahead = step * step / (earlier - step);
+                x + ahead.clamp(-2.0 * step.abs(), 2.0 * step.abs())
+            } else {
+                x
+            }
         })
         .collect()
 }
@@ -437,6 +465,8 @@ pub fn calibrate(
     let (mut start, mut scale) = starting_point(&priors, lag, model.scenario.solver.dt);
     let mut passes: Vec<Pass> = Vec::new();
     let mut previous: Option<Moments> = None;
+    // the posterior means of the passes before, for the extrapolated centre
+    let mut history: Vec<Vec<f64>> = Vec::new();
     let mut covariance: Option<nalgebra::DMatrix<f64>> = None;
     let mut widening = WIDENING;
     loop {
@@ -476,8 +506,10 @@ pub fn calibrate(
             complete(&mut outcome, model, ride, &parameters, values)?;
             return Ok(outcome);
         }
-        let widened = recentred_sds(sd, &priors, values, &surrogate, widening);
-        let mut next = recentred(&model.scenario, &parameters, values, &widened);
+        let centre = extrapolated_centre(values, &history);
+        let widened = recentred_sds(sd, &priors, (values, &centre), &surrogate, widening);
+        let mut next = recentred(&model.scenario, &parameters, &centre, &widened);
+        history.push(values.to_vec());
         // over a few posterior SDs the response is close to linear in the
         // parameters: the tensor basis's cross terms would cost without
         // adding accuracy (the surrogate check decides either way)

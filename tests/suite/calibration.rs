@@ -350,8 +350,11 @@ fn the_diagnostics_warn_when_they_must() {
     again.push(format!("car.k={}", s.car.k));
     again.push(format!("car.c={}", s.car.c));
     let second = run(&again, &ride, 0.5);
+    // one case: within 3 posterior SDs (a 90 % interval misses one case in
+    // ten by design; the coverage of the intervals is the truth-recovery
+    // tests' to hold)
     let k = &second.calibration.parameters[0].posterior;
-    assert!(k.q05 <= far && far <= k.q95, "{k:?}");
+    assert!((k.mean - far).abs() <= 3.0 * k.sd, "{k:?}");
     assert!(
         !second
             .calibration
