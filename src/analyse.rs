@@ -61,7 +61,6 @@ pub struct Input {
 }
 
 /// Read an input file: a run or an imported survey.
-/// Length: one pass over the file's channels, each failure its own message naming the channel and the fix.
 pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, AnalyseError> {
     let recording = reader::read(bytes).map_err(|cause| AnalyseError::NotMcap {
         file: file.to_string(),
@@ -80,6 +79,29 @@ pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, Analyse
             recording.messages.len()
         )
     });
+    check_rail_channel(&recording, file, rail_topic)?;
+    let (rail, rail_source) = rail_profile(&recording, file, rail_topic)?;
+    let scenario = recorded_scenario(&recording, file)?;
+    let recorded = recording
+        .topic_messages(crate::record::RESPONSE_ACCELERATION.topic)
+        .filter_map(|m| serde_json::from_slice(&m.data).ok())
+        .collect();
+    Ok(Input {
+        rail_source,
+        recording,
+        rail,
+        scenario,
+        recorded,
+        warning,
+    })
+}
+
+/// The rail topic is there and carries the rail-profile schema.
+fn check_rail_channel(
+    recording: &Recording,
+    file: &str,
+    rail_topic: &str,
+) -> Result<(), AnalyseError> {
     let channel = recording.channels.values().find(|c| c.topic == rail_topic);
     let Some(channel) = channel else {
         let topics = recording.topics();
@@ -105,6 +127,16 @@ pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, Analyse
             expected: RAIL_PROFILE.schema_name,
         });
     }
+    Ok(())
+}
+
+/// The rail profile of the topic's first message, with its pulse and noise
+/// parts when recorded.
+fn rail_profile(
+    recording: &Recording,
+    file: &str,
+    rail_topic: &str,
+) -> Result<(RailProfile, crate::record::RailSource), AnalyseError> {
     let bad = |index: usize, message: String| AnalyseError::BadRailMessage {
         file: file.to_string(),
         topic: rail_topic.to_string(),
@@ -125,7 +157,12 @@ pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, Analyse
     if !profile.noise_mm.is_empty() && profile.noise_mm.len() == rail.position_m.len() {
         rail.noise_mm = Some(profile.noise_mm);
     }
-    let scenario = match recording.topic_messages(RUN_CONFIG.topic).next() {
+    Ok((rail, profile.source))
+}
+
+/// The recorded run's scenario, if the file is a run.
+fn recorded_scenario(recording: &Recording, file: &str) -> Result<Option<Scenario>, AnalyseError> {
+    Ok(match recording.topic_messages(RUN_CONFIG.topic).next() {
         None => None,
         Some(m) => {
             // Only the scenario text is needed: read it alone, so run files
@@ -141,18 +178,6 @@ pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, Analyse
                 .ok_or_else(|| bad("no `scenario_json` text field".to_string()))?;
             Some(Scenario::from_json(text, file).map_err(|e| bad(e.to_string()))?)
         }
-    };
-    let recorded = recording
-        .topic_messages(crate::record::RESPONSE_ACCELERATION.topic)
-        .filter_map(|m| serde_json::from_slice(&m.data).ok())
-        .collect();
-    Ok(Input {
-        rail_source: profile.source,
-        recording,
-        rail,
-        scenario,
-        recorded,
-        warning,
     })
 }
 

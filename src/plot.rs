@@ -45,10 +45,8 @@ pub fn joint_passages(model: &Model) -> [Vec<f64>; 2] {
 /// The car's height as a second scale along the top of a time plot: at
 /// round heights, the time the centroid passes them (any speed profile).
 fn height_scale(model: &Model) -> Vec<(f64, f64)> {
-    let s = &model.scenario;
-    let motion = crate::model::motion::Motion::from_config(&s.motion);
     let t = &model.excitation.t;
-    let height: Vec<f64> = t.iter().map(|&x| motion.at(x).position).collect();
+    let height: Vec<f64> = t.iter().map(|&x| model.motion.at(x).position).collect();
     let (lo, hi) = (height[0], *height.last().unwrap_or(&height[0]));
     let span = (hi - lo).max(1e-9);
     // about six labels: steps of 1, 2 or 5 × 10^k m
@@ -86,8 +84,8 @@ fn run_label(model: &Model) -> String {
 }
 
 /// Mean ± SD of the observation acceleration against time, the P5–P95
-/// band, and the moments the shoes pass a joint.
-/// Length: one figure built through plotters' chained builders (axes, band, curves, markers, legend).
+/// band, the Monte Carlo check when present, and the moments the shoes
+/// pass a joint.
 pub fn band(model: &Model, report: &Report) -> Result<String, PlotError> {
     let what = "the mean ± SD plot";
     let r = &report.response;
@@ -107,6 +105,12 @@ pub fn band(model: &Model, report: &Report) -> Result<String, PlotError> {
     let title = format!("Car-floor acceleration ({})", run_label(model));
     let [upper_joints, lower_joints] = joint_passages(model);
     let axes = ("time (s)", "acceleration (m/s²)");
+    let series = |v: &[f64]| {
+        r.t.iter()
+            .copied()
+            .zip(v.iter().copied())
+            .collect::<Vec<_>>()
+    };
     chart(
         what,
         SIZE,
@@ -117,46 +121,8 @@ pub fn band(model: &Model, report: &Report) -> Result<String, PlotError> {
         SeriesLabelPosition::UpperRight,
         |chart| {
             joint_lines(chart, what, &upper_joints, &lower_joints, (y0, y1))?;
-            // the car's height along the bottom: where it is when
-            use plotters::style::text_anchor::{HPos, Pos, VPos};
-            let style = ("sans-serif", 13)
-                .into_font()
-                .color(&BLACK.mix(0.7))
-                .pos(Pos::new(HPos::Center, VPos::Bottom));
-            let label_y = y0 + 0.015 * (y1 - y0);
-            let marks: Vec<(f64, f64)> = height_scale(model)
-                .into_iter()
-                .filter(|(t, _)| *t > 0.04 * t_end && *t < 0.96 * t_end)
-                .collect();
-            chart
-                .draw_series(marks.iter().enumerate().map(|(i, &(t, h))| {
-                    let label = if i == 0 {
-                        format!("car at {} m", crate::text::num(h))
-                    } else {
-                        format!("{} m", crate::text::num(h))
-                    };
-                    Text::new(label, (t, label_y), style.clone())
-                }))
-                .map_err(err(what))?;
-            let band: Vec<(f64, f64)> =
-                r.t.iter()
-                    .zip(&upper)
-                    .map(|(&t, &u)| (t, u))
-                    .chain(r.t.iter().zip(&lower).rev().map(|(&t, &l)| (t, l)))
-                    .collect();
-            chart
-                .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2).filled())))
-                .map_err(err(what))?
-                .label("mean ± SD (PCE)")
-                .legend(|(x, y)| {
-                    Rectangle::new([(x, y - 5), (x + 20, y + 5)], BLUE.mix(0.2).filled())
-                });
-            let series = |v: &[f64]| {
-                r.t.iter()
-                    .copied()
-                    .zip(v.iter().copied())
-                    .collect::<Vec<_>>()
-            };
+            height_labels(chart, what, model, y0 + 0.015 * (y1 - y0), t_end)?;
+            sd_band(chart, what, &r.t, &upper, &lower)?;
             let green = RGBColor(0, 140, 60);
             for (i, edge) in [&r.p5, &r.p95].into_iter().enumerate() {
                 let drawn = chart
@@ -179,37 +145,100 @@ pub fn band(model: &Model, report: &Report) -> Result<String, PlotError> {
                 .label("mean (PCE)")
                 .legend(line_key(BLUE.to_rgba()));
             if let Some(mc) = &report.montecarlo {
-                // dashed, so the expansion's mean under it stays visible
-                chart
-                    .draw_series(DashedLineSeries::new(
-                        series(&mc.mean),
-                        5,
-                        5,
-                        RED.mix(0.9).stroke_width(1),
-                    ))
-                    .map_err(err(what))?
-                    .label(format!("mean (Monte Carlo, {} samples)", mc.samples))
-                    .legend(line_key(RED.mix(0.8)));
-                for sign in [1.0, -1.0] {
-                    let edge: Vec<f64> = mc
-                        .mean
-                        .iter()
-                        .zip(&mc.sd)
-                        .map(|(m, s)| m + sign * s)
-                        .collect();
-                    let drawn = chart
-                        .draw_series(LineSeries::new(series(&edge), RED.mix(0.5)))
-                        .map_err(err(what))?;
-                    if sign > 0.0 {
-                        drawn
-                            .label("mean ± SD (Monte Carlo)")
-                            .legend(line_key(RED.mix(0.5)));
-                    }
-                }
+                montecarlo_lines(chart, what, mc, &series)?;
             }
             Ok(())
         },
     )
+}
+
+/// The car's height along the bottom of a time plot: where it is when.
+fn height_labels(
+    chart: &mut Chart<'_, '_>,
+    what: &'static str,
+    model: &Model,
+    label_y: f64,
+    t_end: f64,
+) -> Result<(), PlotError> {
+    use plotters::style::text_anchor::{HPos, Pos, VPos};
+    let style = ("sans-serif", 13)
+        .into_font()
+        .color(&BLACK.mix(0.7))
+        .pos(Pos::new(HPos::Center, VPos::Bottom));
+    let marks: Vec<(f64, f64)> = height_scale(model)
+        .into_iter()
+        .filter(|(t, _)| *t > 0.04 * t_end && *t < 0.96 * t_end)
+        .collect();
+    chart
+        .draw_series(marks.iter().enumerate().map(|(i, &(t, h))| {
+            let label = if i == 0 {
+                format!("car at {} m", crate::text::num(h))
+            } else {
+                format!("{} m", crate::text::num(h))
+            };
+            Text::new(label, (t, label_y), style.clone())
+        }))
+        .map_err(err(what))?;
+    Ok(())
+}
+
+/// The shaded mean ± SD band of the expansion.
+fn sd_band(
+    chart: &mut Chart<'_, '_>,
+    what: &'static str,
+    t: &[f64],
+    upper: &[f64],
+    lower: &[f64],
+) -> Result<(), PlotError> {
+    let band: Vec<(f64, f64)> = t
+        .iter()
+        .zip(upper)
+        .map(|(&t, &u)| (t, u))
+        .chain(t.iter().zip(lower).rev().map(|(&t, &l)| (t, l)))
+        .collect();
+    chart
+        .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2).filled())))
+        .map_err(err(what))?
+        .label("mean ± SD (PCE)")
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], BLUE.mix(0.2).filled()));
+    Ok(())
+}
+
+/// Monte Carlo's mean (dashed, so the expansion's mean under it stays
+/// visible) and its mean ± SD.
+fn montecarlo_lines(
+    chart: &mut Chart<'_, '_>,
+    what: &'static str,
+    mc: &crate::report::MonteCarloSection,
+    series: &dyn Fn(&[f64]) -> Vec<(f64, f64)>,
+) -> Result<(), PlotError> {
+    chart
+        .draw_series(DashedLineSeries::new(
+            series(&mc.mean),
+            5,
+            5,
+            RED.mix(0.9).stroke_width(1),
+        ))
+        .map_err(err(what))?
+        .label(format!("mean (Monte Carlo, {} samples)", mc.samples))
+        .legend(line_key(RED.mix(0.8)));
+    for sign in [1.0, -1.0] {
+        let edge: Vec<f64> = mc
+            .mean
+            .iter()
+            .zip(&mc.sd)
+            .map(|(m, s)| m + sign * s)
+            .collect();
+        let drawn = chart
+            .draw_series(LineSeries::new(series(&edge), RED.mix(0.5)))
+            .map_err(err(what))?;
+        if sign > 0.0 {
+            drawn
+                .label("mean ± SD (Monte Carlo)")
+                .legend(line_key(RED.mix(0.5)));
+        }
+    }
+    Ok(())
 }
 
 /// Vertical lines where the upper (solid) and lower (dashed) shoe passes

@@ -8,7 +8,6 @@ use crate::stochastic::ride::RideQuality;
 use crate::stochastic::sensitivity::Sensitivity;
 use crate::stochastic::{Agreement, StochasticResult, Verdict};
 use serde::Serialize;
-use std::fmt::Write as _;
 
 /// Everything a run reports.
 #[derive(Debug, Clone, Serialize)]
@@ -53,17 +52,6 @@ pub struct Report {
 /// Steps per period of the car's fastest mode below which a run warns:
 /// Wilson-θ's period error is ≈ 1 % at 20 steps a period.
 pub const MIN_STEPS_PER_PERIOD: f64 = 20.0;
-
-/// A time for a message: at most three decimals, no trailing zeros.
-fn short(x: f64) -> String {
-    let s = format!("{x:.3}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s.is_empty() || s == "-" {
-        "0".into()
-    } else {
-        s.to_string()
-    }
-}
 
 /// `x` rounded down to two significant figures, as text (0.04653 → "0.046").
 fn two_figures_down(x: f64) -> String {
@@ -252,24 +240,14 @@ fn rms(v: &[f64]) -> f64 {
 }
 
 impl Report {
-    /// Length: the report's fields gathered from the result in the order of the schema.
+    /// The report's fields gathered from the result in the order of the schema.
     pub fn new(
         model: &Model,
         deterministic: &Response,
         result: &StochasticResult,
         verdict: Verdict,
     ) -> Self {
-        let t = model.excitation.t.clone();
-        let instants = instant_indices(t.len() - 1)
-            .into_iter()
-            .map(|i| InstantRow {
-                t: t[i],
-                at_mean_parameters: deterministic.accel[i],
-                mean: result.mean[i],
-                sd: result.sd[i],
-                cv: coefficient_of_variation(result.sd[i], result.mean[i]),
-            })
-            .collect();
+        let t = &model.excitation.t;
         let s = &model.scenario;
         Report {
             elevib_version: crate::VERSION.to_string(),
@@ -291,30 +269,9 @@ impl Report {
                 position_m: model.rail.position_m.clone(),
                 deviation_mm: model.rail.deviation_mm.clone(),
             },
-            peaks: Peaks {
-                max_abs_mean: max_abs(&result.mean),
-                max_sd: max_abs(&result.sd),
-                rms_mean: rms(&result.mean),
-                max_abs_at_mean_parameters: max_abs(&deterministic.accel),
-                rms_at_mean_parameters: rms(&deterministic.accel),
-            },
-            response: ResponseSection {
-                t,
-                mean: result.mean.clone(),
-                sd: result.sd.clone(),
-                sd_param: result.sd_param.clone(),
-                sd_exc: result.sd_exc.clone(),
-                at_mean_parameters: deterministic.accel.clone(),
-                mean_xdd: result.mean_xdd.clone(),
-                mean_thetadd: result.mean_thetadd.clone(),
-                mean_x: result.pce.x.mean.clone(),
-                sd_x: result.pce.x.sd.clone(),
-                mean_theta: result.pce.theta.mean.clone(),
-                sd_theta: result.pce.theta.sd.clone(),
-                p5: verdict.p5,
-                p95: verdict.p95,
-            },
-            instants,
+            peaks: Peaks::of(deterministic, result),
+            response: ResponseSection::of(t, deterministic, result, verdict.p5, verdict.p95),
+            instants: instant_rows(t, deterministic, result),
             montecarlo: result.montecarlo.as_ref().map(|mc| MonteCarloSection {
                 samples: mc.samples,
                 seed: s.montecarlo.seed,
@@ -338,225 +295,57 @@ impl Report {
             calibration: None,
         }
     }
+}
 
-    /// The ride lines of the summary: figures in m/s² and mg, the
-    /// exceedance and the variable behind the scatter.
-    /// Length: the ride figures laid out line by line as printed.
-    fn ride_block(&self, out: &mut String) {
-        use crate::config::{MILLI_G, RideWeighting};
-        use crate::stochastic::ride::{RideDistribution, RideSource};
-        let r = &self.ride;
-        let mg = |v: f64| v / MILLI_G;
-        let both = |v: f64| format!("{v:.4} m/s² ({:.2} mg)", mg(v));
-        let weighted = r.weighting == RideWeighting::Wd;
-        let label = if weighted {
-            "Wd-weighted"
-        } else {
-            "unweighted"
-        };
-        let _ = writeln!(
-            out,
-            "ride ({label}, window [{}, {}] s, limit {} mg on the max pk-pk):",
-            short(r.window[0]),
-            short(r.window[1]),
-            crate::text::num(r.limit_mg)
-        );
-        let at = &r.at_mean_parameters;
-        let (max, a95) = if weighted {
-            (at.max_pkpk, at.a95_pkpk)
-        } else {
-            (at.max_pkpk_unweighted, at.a95_pkpk_unweighted)
-        };
-        let _ = writeln!(
-            out,
-            "  at the mean parameters: max pk-pk {}, A95 pk-pk {}",
-            both(max),
-            both(a95)
-        );
-        let spread_line = |d: &RideDistribution| {
-            let (max, a95) = if weighted {
-                (&d.max_pkpk, &d.a95_pkpk)
-            } else {
-                (&d.max_pkpk_unweighted, &d.a95_pkpk_unweighted)
-            };
-            let f = |s: &crate::signal::Spread| {
-                format!(
-                    "{:.4} [{:.4}, {:.4}] m/s² = {:.2} [{:.2}, {:.2}] mg",
-                    s.p50,
-                    s.p5,
-                    s.p95,
-                    mg(s.p50),
-                    mg(s.p5),
-                    mg(s.p95)
-                )
-            };
-            let (one, many) = match d.source {
-                RideSource::Surrogate => ("sample of the expansion", "samples of the expansion"),
-                RideSource::JointSampling => (
-                    "joint sample of parameters and rail noise",
-                    "joint samples of parameters and rail noise",
-                ),
-                RideSource::Montecarlo => ("Monte Carlo sample", "Monte Carlo samples"),
-            };
-            format!(
-                "  over {}: max pk-pk P50 [P5, P95] {}; A95 {}",
-                crate::text::plural(d.samples, one, many),
-                f(max),
-                f(a95)
-            )
-        };
-        let exceed_line = |e: &crate::stochastic::ride::Exceedance| {
-            format!(
-                "    P(max pk-pk > {} mg) = {:.2} % [{:.2}, {:.2}] % (95 % Wilson interval)",
-                crate::text::num(r.limit_mg),
-                100.0 * e.probability,
-                100.0 * e.ci95[0],
-                100.0 * e.ci95[1]
-            )
-        };
-        let _ = writeln!(out, "{}", spread_line(&r.distribution));
-        if let Some(s) = &r.distribution.sampling {
-            let _ = writeln!(out, "    {}", s.describe(r.distribution.samples));
-        }
-        let _ = writeln!(out, "{}", exceed_line(&r.exceedance));
-        if let Some(mc) = &r.montecarlo {
-            let _ = writeln!(out, "{}", spread_line(&mc.distribution));
-            let _ = writeln!(out, "{}", exceed_line(&mc.exceedance));
-        }
-        let sens = &self.sensitivity;
-        if !sens.variables.is_empty() {
-            let d = &sens.dominant;
-            let figure = &sens.ride.max_pkpk;
-            let at = sens.variables.iter().position(|v| *v == d.name);
-            let _ = writeln!(
-                out,
-                "  scatter driven by {}: {:.1} % of the acceleration variance in the window{}",
-                d.name,
-                100.0 * d.share,
-                match at {
-                    Some(i) => format!("; its max pk-pk {}", figure.describe(i)),
-                    None => String::new(),
-                }
-            );
-        }
-        for w in &r.warnings {
-            let _ = writeln!(out, "  warning: {w}");
+/// The response at the ten instants of the summary table.
+fn instant_rows(t: &[f64], deterministic: &Response, result: &StochasticResult) -> Vec<InstantRow> {
+    instant_indices(t.len() - 1)
+        .into_iter()
+        .map(|i| InstantRow {
+            t: t[i],
+            at_mean_parameters: deterministic.accel[i],
+            mean: result.mean[i],
+            sd: result.sd[i],
+            cv: coefficient_of_variation(result.sd[i], result.mean[i]),
+        })
+        .collect()
+}
+
+impl Peaks {
+    fn of(deterministic: &Response, result: &StochasticResult) -> Self {
+        Peaks {
+            max_abs_mean: max_abs(&result.mean),
+            max_sd: max_abs(&result.sd),
+            rms_mean: rms(&result.mean),
+            max_abs_at_mean_parameters: max_abs(&deterministic.accel),
+            rms_at_mean_parameters: rms(&deterministic.accel),
         }
     }
+}
 
-    /// The human-readable summary (Table-1 style).
-    /// Length: the printed summary laid out line by line.
-    pub fn summary_table(&self) -> String {
-        let mut out = String::new();
-        let s = &self.scenario;
-        let vars: Vec<String> = self
-            .random_variables
-            .iter()
-            .map(|v| format!("{} {} (sd {:.4})", v.name, v.distribution, v.sd))
-            .collect();
-        let _ = writeln!(
-            out,
-            "elevib {} — {} mode, {} shoe, {}: {}",
-            self.elevib_version,
-            value_name(&s.stats.mode),
-            value_name(&s.shoe.model),
-            crate::text::plural(vars.len(), "random variable", "random variables"),
-            if vars.is_empty() {
-                "none".to_string()
-            } else {
-                vars.join(", ")
-            }
-        );
-        let _ = writeln!(
-            out,
-            "basis {} order {} ({}), natural frequencies {:.4} / {:.4} Hz, k_lin {:.0} N/m over {:.4} mm",
-            self.basis.kind,
-            self.basis.order,
-            crate::text::plural(self.basis.terms, "term", "terms"),
-            self.natural_frequencies_hz[0],
-            self.natural_frequencies_hz[1],
-            self.shoe.k_lin,
-            self.shoe.z_fit_mm
-        );
-        let _ = writeln!(out);
-        let _ = writeln!(
-            out,
-            "  time (s)   a at mean (m/s²)   mean (m/s²)    SD (m/s²)        CV"
-        );
-        for r in &self.instants {
-            let _ = writeln!(
-                out,
-                "  {:>8.3}   {:>16.5}   {:>11.5}   {:>10.5}   {:>7.4}",
-                r.t, r.at_mean_parameters, r.mean, r.sd, r.cv
-            );
+impl ResponseSection {
+    fn of(
+        t: &[f64],
+        deterministic: &Response,
+        result: &StochasticResult,
+        p5: Vec<f64>,
+        p95: Vec<f64>,
+    ) -> Self {
+        ResponseSection {
+            t: t.to_vec(),
+            mean: result.mean.clone(),
+            sd: result.sd.clone(),
+            sd_param: result.sd_param.clone(),
+            sd_exc: result.sd_exc.clone(),
+            at_mean_parameters: deterministic.accel.clone(),
+            mean_xdd: result.mean_xdd.clone(),
+            mean_thetadd: result.mean_thetadd.clone(),
+            mean_x: result.pce.x.mean.clone(),
+            sd_x: result.pce.x.sd.clone(),
+            mean_theta: result.pce.theta.mean.clone(),
+            sd_theta: result.pce.theta.sd.clone(),
+            p5,
+            p95,
         }
-        let p = &self.peaks;
-        let _ = writeln!(out);
-        let _ = writeln!(
-            out,
-            "peak |a| at mean parameters {:.5} m/s² ({:.1} mg), RMS {:.5} m/s² ({:.1} mg); peak |mean| {:.5} m/s², peak SD {:.5} m/s² ({:.2} mg)",
-            p.max_abs_at_mean_parameters,
-            p.max_abs_at_mean_parameters / crate::config::MILLI_G,
-            p.rms_at_mean_parameters,
-            p.rms_at_mean_parameters / crate::config::MILLI_G,
-            p.max_abs_mean,
-            p.max_sd,
-            p.max_sd / crate::config::MILLI_G
-        );
-        let e = &self.expansion;
-        let tried: Vec<String> = e
-            .orders_tried
-            .iter()
-            .map(|o| format!("{} → {:.3} %", o.order, 100.0 * o.change))
-            .collect();
-        let _ = writeln!(
-            out,
-            "expansion: {} order {}{}, truncation estimate {:.3} % of the peak SD (at t = {:.2} s, {}){}",
-            value_name(&e.method),
-            e.order,
-            if e.order_requested == crate::config::PceOrder::Auto {
-                " (auto)"
-            } else {
-                ""
-            },
-            100.0 * e.truncation_estimate,
-            e.truncation_estimate_t,
-            match e.estimator {
-                "one_more_order" => "against one more order",
-                _ => "the highest-degree terms' share",
-            },
-            if tried.len() > 1 {
-                format!("; orders tried {}", tried.join(", "))
-            } else {
-                String::new()
-            }
-        );
-        if let Some(w) = &e.warning {
-            let _ = writeln!(out, "warning: {w}");
-        }
-        for w in &self.warnings {
-            let _ = writeln!(out, "warning: {w}");
-        }
-        if let Some(c) = self.noise_chaos_capture {
-            let _ = writeln!(
-                out,
-                "noise chaos keeps {:.3} % of the shoe-force variance",
-                100.0 * c
-            );
-        }
-        self.ride_block(&mut out);
-        if let Some(mc) = &self.montecarlo {
-            let a = &mc.agreement;
-            let _ = writeln!(
-                out,
-                "Monte Carlo ({} samples): max |Δmean| {:.3e} m/s² ({:.3} % of max |mean_MC|), max |ΔSD| {:.3e} m/s² ({:.3} % of max SD_MC)",
-                mc.samples,
-                a.max_mean_deviation,
-                100.0 * a.mean_relative,
-                a.max_sd_deviation,
-                100.0 * a.sd_relative
-            );
-        }
-        out
     }
 }

@@ -75,7 +75,6 @@ pub enum SurveyError {
 }
 
 /// Parse survey CSV text; `file` names it in messages.
-/// Length: one pass over the CSV lines, each check its own message naming the line and the fix.
 pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfile, SurveyError> {
     let file_err = |message: String| SurveyError::File {
         file: file.to_string(),
@@ -94,21 +93,7 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
         .headers()
         .map_err(|e| file_err(format!("cannot read the header row: {e}")))?
         .clone();
-    let find = |name: &str| {
-        headers.iter().position(|h| h == name).ok_or_else(|| {
-            file_err(format!(
-                "no column `{}`; the header has {} (read with `{}` between columns; choose the \
-                 columns with --position-column / --deviation-column)",
-                clip(name),
-                clip(&format!("{:?}", headers.iter().collect::<Vec<_>>())),
-                delimiter_name
-            ))
-        })
-    };
-    let (pi, di) = (
-        find(&format.position_column)?,
-        find(&format.deviation_column)?,
-    );
+    let (pi, di) = column_indices(&headers, format, delimiter_name, file)?;
     let mut position_m = Vec::new();
     let mut deviation_mm = Vec::new();
     for row in reader.records() {
@@ -134,42 +119,7 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
         };
         let y = cell(pi, &format.position_column)?;
         let d = cell(di, &format.deviation_column)? * format.units.to_mm();
-        if let Some(&prev) = position_m.last() {
-            if y == prev {
-                return Err(SurveyError::Cell {
-                    file: file.to_string(),
-                    line,
-                    column: format.position_column.clone(),
-                    message: format!("duplicate position {} m", num(y)),
-                });
-            }
-            if y < prev {
-                return Err(SurveyError::Cell {
-                    file: file.to_string(),
-                    line,
-                    column: format.position_column.clone(),
-                    message: format!(
-                        "position {} m is below the previous {} m; sort the survey by position",
-                        num(y),
-                        num(prev)
-                    ),
-                });
-            }
-        }
-        if d.abs() > PLAUSIBLE_DEVIATION_MM && !format.accept_large_deviations {
-            return Err(SurveyError::Cell {
-                file: file.to_string(),
-                line,
-                column: format.deviation_column.clone(),
-                message: format!(
-                    "deviation {} mm is beyond any real rail (> {} mm); most likely the column \
-                     is in µm read as mm: pass --units um, or --accept-large-deviations to take \
-                     it as it is",
-                    num(d),
-                    num(PLAUSIBLE_DEVIATION_MM)
-                ),
-            });
-        }
+        check_point(position_m.last().copied(), y, d, line, format, file)?;
         position_m.push(y);
         deviation_mm.push(d);
     }
@@ -180,6 +130,83 @@ pub fn parse(text: &str, file: &str, format: &SurveyFormat) -> Result<RailProfil
         )));
     }
     RailProfile::survey(position_m, deviation_mm).map_err(|e| file_err(e.to_string()))
+}
+
+/// The positions of the survey's two columns in the header row.
+fn column_indices(
+    headers: &csv::StringRecord,
+    format: &SurveyFormat,
+    delimiter_name: &str,
+    file: &str,
+) -> Result<(usize, usize), SurveyError> {
+    let file_err = |message: String| SurveyError::File {
+        file: file.to_string(),
+        message,
+    };
+    let find = |name: &str| {
+        headers.iter().position(|h| h == name).ok_or_else(|| {
+            file_err(format!(
+                "no column `{}`; the header has {} (read with `{}` between columns; choose the \
+                 columns with --position-column / --deviation-column)",
+                clip(name),
+                clip(&format!("{:?}", headers.iter().collect::<Vec<_>>())),
+                delimiter_name
+            ))
+        })
+    };
+    Ok((
+        find(&format.position_column)?,
+        find(&format.deviation_column)?,
+    ))
+}
+
+/// One point against the previous position (rising, no duplicates) and a
+/// plausible deviation.
+fn check_point(
+    prev: Option<f64>,
+    y: f64,
+    d: f64,
+    line: u64,
+    format: &SurveyFormat,
+    file: &str,
+) -> Result<(), SurveyError> {
+    if let Some(prev) = prev {
+        if y == prev {
+            return Err(SurveyError::Cell {
+                file: file.to_string(),
+                line,
+                column: format.position_column.clone(),
+                message: format!("duplicate position {} m", num(y)),
+            });
+        }
+        if y < prev {
+            return Err(SurveyError::Cell {
+                file: file.to_string(),
+                line,
+                column: format.position_column.clone(),
+                message: format!(
+                    "position {} m is below the previous {} m; sort the survey by position",
+                    num(y),
+                    num(prev)
+                ),
+            });
+        }
+    }
+    if d.abs() > PLAUSIBLE_DEVIATION_MM && !format.accept_large_deviations {
+        return Err(SurveyError::Cell {
+            file: file.to_string(),
+            line,
+            column: format.deviation_column.clone(),
+            message: format!(
+                "deviation {} mm is beyond any real rail (> {} mm); most likely the column \
+                 is in µm read as mm: pass --units um, or --accept-large-deviations to take \
+                 it as it is",
+                num(d),
+                num(PLAUSIBLE_DEVIATION_MM)
+            ),
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -12,13 +12,27 @@ use crate::config::{
 use crate::text::{num, plural};
 
 impl Scenario {
-    /// Check every value against its physical and numerical range.
-    /// Length: one pass in the order a user meets the fields; each check
-    /// is a few lines and names its path, so splitting it would only scatter them.
+    /// Check every value against its physical and numerical range, section
+    /// by section in the order a user meets them; the first failure is the
+    /// one reported.
     pub fn validate(&self) -> Result<Validated, ConfigError> {
         // every plain range of the path table; what depends on other paths follows
         self.check_table_ranges()?;
+        self.validate_random()?;
+        self.validate_rail()?;
+        self.validate_motion()?;
+        self.validate_solver()?;
+        self.validate_pce()?;
+        self.validate_expansion_size()?;
+        self.validate_sampling()?;
+        self.validate_ride()?;
+        self.validate_measured()?;
+        crate::footprint::check(self)?;
+        Ok(Validated::vouched(self.clone()))
+    }
 
+    /// Each CV below the largest its distribution keeps positive.
+    fn validate_random(&self) -> Result<(), ConfigError> {
         for (name, param) in Parameter::ALL.map(|p| (p.name(), self.random.of(p))) {
             let path = format!("random.{name}.cv");
             non_negative(&path, param.cv)?;
@@ -34,7 +48,11 @@ impl Scenario {
                 ));
             }
         }
+        Ok(())
+    }
 
+    /// The joint pulse fits in one rail length.
+    fn validate_rail(&self) -> Result<(), ConfigError> {
         let rail = &self.rail;
         positive("rail.pulse.width", rail.pulse.width)?;
         if rail.pulse.width > rail.length {
@@ -47,7 +65,11 @@ impl Scenario {
                 ),
             ));
         }
+        Ok(())
+    }
 
+    /// A trapezoid run long enough for its two ramps.
+    fn validate_motion(&self) -> Result<(), ConfigError> {
         let motion = &self.motion;
         if motion.profile == MotionProfileKind::Trapezoid {
             let ramp = crate::kinematics::ramp_time(motion.speed, motion.acceleration, motion.jerk);
@@ -67,7 +89,12 @@ impl Scenario {
                 ));
             }
         }
+        Ok(())
+    }
 
+    /// A stable scheme and a step that divides the run into few enough whole steps.
+    fn validate_solver(&self) -> Result<(), ConfigError> {
+        let motion = &self.motion;
         let solver = &self.solver;
         positive("solver.dt", solver.dt)?;
         if solver.method == SolverMethod::Wilson {
@@ -122,7 +149,11 @@ impl Scenario {
                 ),
             ));
         }
+        Ok(())
+    }
 
+    /// The expansion's orders and tolerance, and a shoe law process mode can take.
+    fn validate_pce(&self) -> Result<(), ConfigError> {
         if self.pce.max_order > MAX_ORDER || self.pce.max_order < 1 {
             return Err(range(
                 "pce.max_order",
@@ -154,6 +185,12 @@ impl Scenario {
                     .into(),
             });
         }
+        Ok(())
+    }
+
+    /// A definite operator and a basis (or collocation grid) small enough to solve.
+    fn validate_expansion_size(&self) -> Result<(), ConfigError> {
+        let order = self.pce.first_order();
         crate::stochastic::checks::definite_at(self, order)?;
         let terms = crate::stochastic::sizes::basis_size(
             self.random_variable_count(),
@@ -198,6 +235,11 @@ impl Scenario {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// The excitation chaos degree and the Monte Carlo sample count.
+    fn validate_sampling(&self) -> Result<(), ConfigError> {
         if !(1..=8).contains(&self.stats.noise_chaos_degree) {
             return Err(range(
                 "stats.noise_chaos_degree",
@@ -212,7 +254,11 @@ impl Scenario {
                 "at most 10 000 000",
             ));
         }
-        self.validate_ride()?;
+        Ok(())
+    }
+
+    /// The alignment's search window.
+    fn validate_measured(&self) -> Result<(), ConfigError> {
         let lag = self.measured.max_lag;
         if !(lag > 0.0 && lag <= 600.0) {
             return Err(range(
@@ -221,8 +267,7 @@ impl Scenario {
                 "must be above 0 and at most 600 (s, e.g. 5)",
             ));
         }
-        crate::footprint::check(self)?;
-        Ok(Validated::vouched(self.clone()))
+        Ok(())
     }
 
     fn validate_ride(&self) -> Result<(), ConfigError> {

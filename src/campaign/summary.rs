@@ -35,99 +35,127 @@ fn find<'a>(m: &'a Manifest, name: &str) -> Option<&'a KeyFigures> {
 }
 
 /// The paper's findings (Figs. 11–14, Table 1) checked against the runs the studies name.
-/// Length: one arm per study kind of the paper, each a few lines of its own figures.
 pub fn findings(m: &Manifest) -> Vec<Finding> {
-    let mut out = Vec::new();
-    for s in &m.studies {
-        let runs: Vec<Option<&KeyFigures>> = s.runs.iter().map(|n| find(m, n)).collect();
-        let missing = || Finding {
-            study: s.title.clone(),
-            paper: String::new(),
-            ours: format!("runs {:?} not all in the manifest", s.runs),
-            agrees: false,
-            caveat: String::new(),
-        };
-        let f = match (s.kind, runs.as_slice()) {
-            (StudyKind::PceVsMc, [Some(a), ..]) => match (a.pce_mc_mean_relative, a.pce_mc_sd_relative) {
-                (Some(dm), Some(ds)) => Finding {
-                    study: s.title.clone(),
-                    paper: "the expansion's mean fits Monte Carlo well (Fig. 11)".into(),
-                    ours: format!(
-                        "max |Δmean| = {:.3} % of max |mean_MC|, max |ΔSD| = {:.2} % of max SD_MC ({} samples)",
-                        100.0 * dm,
-                        100.0 * ds,
-                        a.montecarlo_samples
-                    ),
-                    agrees: dm < 0.005 && ds < 0.02,
-                    caveat: String::new(),
-                },
-                _ => missing(),
-            },
-            (StudyKind::ShoeLaw, [Some(nl), Some(lin), ..]) => Finding {
-                study: s.title.clone(),
-                paper: "the nonlinear shoe gives larger peaks at the joints than the linear one (Fig. 12)".into(),
-                ours: format!(
-                    "peak |mean| {:.4} m/s² nonlinear vs {:.4} m/s² linear (ratio {:.2})",
-                    nl.peak_abs_mean,
-                    lin.peak_abs_mean,
-                    nl.peak_abs_mean / lin.peak_abs_mean
-                ),
-                agrees: nl.peak_abs_mean > lin.peak_abs_mean,
-                caveat: String::new(),
-            },
-            (StudyKind::Cv, [Some(big), Some(small), ..]) => {
-                let sd_ratio = big.mean_sd_at_instants / small.mean_sd_at_instants;
-                // the CV over the instants both runs keep (a mean near zero
-                // at one instant would dominate an average of ratios)
-                let both = |i: usize| {
-                    cv_counts(&big.instants[i], big.peak_abs_mean)
-                        && small.instants.get(i).is_some_and(|r| cv_counts(r, small.peak_abs_mean))
-                };
-                let kept = (0..big.instants.len()).filter(|&i| both(i)).count();
-                let cv_ratio = mean_cv(&big.instants, both) / mean_cv(&small.instants, both);
-                let mean_change = big
-                    .instants
-                    .iter()
-                    .zip(&small.instants)
-                    .map(|(a, b)| (a.mean - b.mean).abs())
-                    .fold(0.0, f64::max)
-                    / big.peak_abs_mean.max(f64::MIN_POSITIVE);
-                Finding {
-                    study: s.title.clone(),
-                    paper: "a 10× larger CV leaves the mean nearly unchanged but raises the SD 8.1× and the CV 3× (Fig. 13, Table 1)".into(),
-                    ours: format!(
-                        "SD ratio {sd_ratio:.2}×, CV ratio {cv_ratio:.2}× (over the {kept} of {} instants where |mean| ≥ {} % of its peak in both runs), largest change of the mean at the ten instants {:.1} % of the peak",
-                        big.instants.len(),
-                        100.0 * CV_MEAN_FLOOR,
-                        100.0 * mean_change
-                    ),
-                    agrees: sd_ratio > 3.0 && cv_ratio > 1.5 && mean_change < 0.2,
-                    caveat: if (sd_ratio / 8.1 - 1.0).abs() > 0.25 || (cv_ratio / 3.0 - 1.0).abs() > 0.25 {
-                        "qualitative only: the ratios depend on the paper's unpublished rail profile".to_string()
-                    } else {
-                        String::new()
-                    },
+    m.studies
+        .iter()
+        .map(|s| {
+            let runs: Vec<Option<&KeyFigures>> = s.runs.iter().map(|n| find(m, n)).collect();
+            let title = &s.title;
+            match (s.kind, runs.as_slice()) {
+                (StudyKind::PceVsMc, [Some(a), ..]) => pce_vs_mc(title, a, &s.runs),
+                (StudyKind::ShoeLaw, [Some(nl), Some(lin), ..]) => shoe_law(title, nl, lin),
+                (StudyKind::Cv, [Some(big), Some(small), ..]) => cv_scaling(title, big, small),
+                (StudyKind::Irregularity, [Some(one), Some(half), ..]) => {
+                    irregularity(title, one, half)
                 }
+                _ => missing(title, &s.runs),
             }
-            (StudyKind::Irregularity, [Some(one), Some(half), ..]) => Finding {
-                study: s.title.clone(),
-                paper: "halving the irregularity makes the amplitude much smaller (Fig. 14)".into(),
-                ours: format!(
-                    "peak |mean| {:.4} → {:.4} m/s² (ratio {:.3}); peak SD {:.4} → {:.4} m/s²",
-                    one.peak_abs_mean,
-                    half.peak_abs_mean,
-                    half.peak_abs_mean / one.peak_abs_mean,
-                    one.peak_sd,
-                    half.peak_sd
-                ),
-                agrees: half.peak_abs_mean < 0.6 * one.peak_abs_mean,
-                caveat: String::new(),
-            },
-            _ => missing(),
-        };
-        out.push(f);
+        })
+        .collect()
+}
+
+/// A study whose runs are not all there (or lack the figures it compares).
+fn missing(title: &str, runs: &[String]) -> Finding {
+    Finding {
+        study: title.to_string(),
+        paper: String::new(),
+        ours: format!("runs {runs:?} not all in the manifest"),
+        agrees: false,
+        caveat: String::new(),
     }
-    out
+}
+
+/// Fig. 11: the expansion against Monte Carlo.
+fn pce_vs_mc(title: &str, a: &KeyFigures, runs: &[String]) -> Finding {
+    match (a.pce_mc_mean_relative, a.pce_mc_sd_relative) {
+        (Some(dm), Some(ds)) => Finding {
+            study: title.to_string(),
+            paper: "the expansion's mean fits Monte Carlo well (Fig. 11)".into(),
+            ours: format!(
+                "max |Δmean| = {:.3} % of max |mean_MC|, max |ΔSD| = {:.2} % of max SD_MC ({} samples)",
+                100.0 * dm,
+                100.0 * ds,
+                a.montecarlo_samples
+            ),
+            agrees: dm < 0.005 && ds < 0.02,
+            caveat: String::new(),
+        },
+        _ => missing(title, runs),
+    }
+}
+
+/// Fig. 12: the nonlinear shoe against the linear one.
+fn shoe_law(title: &str, nl: &KeyFigures, lin: &KeyFigures) -> Finding {
+    Finding {
+        study: title.to_string(),
+        paper: "the nonlinear shoe gives larger peaks at the joints than the linear one (Fig. 12)"
+            .into(),
+        ours: format!(
+            "peak |mean| {:.4} m/s² nonlinear vs {:.4} m/s² linear (ratio {:.2})",
+            nl.peak_abs_mean,
+            lin.peak_abs_mean,
+            nl.peak_abs_mean / lin.peak_abs_mean
+        ),
+        agrees: nl.peak_abs_mean > lin.peak_abs_mean,
+        caveat: String::new(),
+    }
+}
+
+/// Fig. 13 and Table 1: a ten times larger CV.
+fn cv_scaling(title: &str, big: &KeyFigures, small: &KeyFigures) -> Finding {
+    let sd_ratio = big.mean_sd_at_instants / small.mean_sd_at_instants;
+    // the CV over the instants both runs keep (a mean near zero
+    // at one instant would dominate an average of ratios)
+    let both = |i: usize| {
+        cv_counts(&big.instants[i], big.peak_abs_mean)
+            && small
+                .instants
+                .get(i)
+                .is_some_and(|r| cv_counts(r, small.peak_abs_mean))
+    };
+    let kept = (0..big.instants.len()).filter(|&i| both(i)).count();
+    let cv_ratio = mean_cv(&big.instants, both) / mean_cv(&small.instants, both);
+    let mean_change = big
+        .instants
+        .iter()
+        .zip(&small.instants)
+        .map(|(a, b)| (a.mean - b.mean).abs())
+        .fold(0.0, f64::max)
+        / big.peak_abs_mean.max(f64::MIN_POSITIVE);
+    Finding {
+        study: title.to_string(),
+        paper: "a 10× larger CV leaves the mean nearly unchanged but raises the SD 8.1× and the CV 3× (Fig. 13, Table 1)".into(),
+        ours: format!(
+            "SD ratio {sd_ratio:.2}×, CV ratio {cv_ratio:.2}× (over the {kept} of {} instants where |mean| ≥ {} % of its peak in both runs), largest change of the mean at the ten instants {:.1} % of the peak",
+            big.instants.len(),
+            100.0 * CV_MEAN_FLOOR,
+            100.0 * mean_change
+        ),
+        agrees: sd_ratio > 3.0 && cv_ratio > 1.5 && mean_change < 0.2,
+        caveat: if (sd_ratio / 8.1 - 1.0).abs() > 0.25 || (cv_ratio / 3.0 - 1.0).abs() > 0.25 {
+            "qualitative only: the ratios depend on the paper's unpublished rail profile".to_string()
+        } else {
+            String::new()
+        },
+    }
+}
+
+/// Fig. 14: half the irregularity.
+fn irregularity(title: &str, one: &KeyFigures, half: &KeyFigures) -> Finding {
+    Finding {
+        study: title.to_string(),
+        paper: "halving the irregularity makes the amplitude much smaller (Fig. 14)".into(),
+        ours: format!(
+            "peak |mean| {:.4} → {:.4} m/s² (ratio {:.3}); peak SD {:.4} → {:.4} m/s²",
+            one.peak_abs_mean,
+            half.peak_abs_mean,
+            half.peak_abs_mean / one.peak_abs_mean,
+            one.peak_sd,
+            half.peak_sd
+        ),
+        agrees: half.peak_abs_mean < 0.6 * one.peak_abs_mean,
+        caveat: String::new(),
+    }
 }
 
 /// For every numeric path a campaign sweeps over at least three values,
@@ -217,7 +245,6 @@ fn sweeps(
 }
 
 /// `summary.md`: the runs in a table, the studies' findings, the plots.
-/// Length: the summary's sections in the order a reader meets them.
 pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Campaign `{}`\n", m.campaign);
@@ -234,64 +261,79 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &m.runs {
-        let k = &r.key_figures;
-        let over: Vec<String> = r
-            .overrides
-            .iter()
-            .map(|(p, v)| format!("`{p}={}`", v.as_str().map_or(v.to_string(), str::to_string)))
-            .collect();
-        let mc = match (k.pce_mc_mean_relative, k.pce_mc_sd_relative) {
-            (Some(a), Some(b)) => format!("{:.3} %, {:.2} %", 100.0 * a, 100.0 * b),
-            _ => "—".into(),
-        };
-        let mg = |v: f64| v / crate::config::MILLI_G;
-        let (at, spread, exceed, drives) = match &k.ride {
-            Some(ride) => (
-                format!("{:.2}", mg(ride.max_pkpk_at_mean)),
-                format!(
-                    "{:.2} [{:.2}, {:.2}]",
-                    mg(ride.max_pkpk_p50),
-                    mg(ride.max_pkpk_p5),
-                    mg(ride.max_pkpk_p95)
-                ),
-                format!(
-                    "{:.2} % [{:.2}, {:.2}] (> {} mg)",
-                    100.0 * ride.p_exceed,
-                    100.0 * ride.p_exceed_ci95[0],
-                    100.0 * ride.p_exceed_ci95[1],
-                    crate::text::num(ride.limit_mg)
-                ),
-                format!("{} ({:.0} %)", ride.dominant, 100.0 * ride.dominant_share),
-            ),
-            None => ("—".into(), "—".into(), "—".into(), "—".into()),
-        };
-        let _ = writeln!(
-            s,
-            "| {} | {} | {:.4} | {:.4} | {:.4} | {:.3} ({}/{}) | {} | {} | {} | {} | {} | {} | `{}` |",
-            r.name,
-            if over.is_empty() {
-                "—".into()
-            } else {
-                over.join(" ")
-            },
-            k.peak_abs_mean,
-            k.peak_sd,
-            k.mean_sd_at_instants,
-            k.mean_cv_at_instants,
-            k.instants.len() - k.cv_left_out_t.len(),
-            k.instants.len(),
-            at,
-            spread,
-            exceed,
-            drives,
-            mc,
-            r.file,
-            &r.sha256[..12.min(r.sha256.len())]
-        );
+        run_row(&mut s, r);
     }
     for f in &m.failures {
         let _ = writeln!(s, "\nFAILED `{}`: {}", f.name, f.error);
     }
+    findings_table(&mut s, m);
+    for st in m.studies.iter().filter(|s| s.kind == StudyKind::Cv) {
+        cv_table(&mut s, m, st);
+    }
+    plots_section(&mut s, m, plots);
+    s
+}
+
+/// One run's row of the summary table.
+fn run_row(s: &mut String, r: &super::manifest::ManifestRun) {
+    let k = &r.key_figures;
+    let over: Vec<String> = r
+        .overrides
+        .iter()
+        .map(|(p, v)| format!("`{p}={}`", v.as_str().map_or(v.to_string(), str::to_string)))
+        .collect();
+    let mc = match (k.pce_mc_mean_relative, k.pce_mc_sd_relative) {
+        (Some(a), Some(b)) => format!("{:.3} %, {:.2} %", 100.0 * a, 100.0 * b),
+        _ => "—".into(),
+    };
+    let mg = |v: f64| v / crate::config::MILLI_G;
+    let (at, spread, exceed, drives) = match &k.ride {
+        Some(ride) => (
+            format!("{:.2}", mg(ride.max_pkpk_at_mean)),
+            format!(
+                "{:.2} [{:.2}, {:.2}]",
+                mg(ride.max_pkpk_p50),
+                mg(ride.max_pkpk_p5),
+                mg(ride.max_pkpk_p95)
+            ),
+            format!(
+                "{:.2} % [{:.2}, {:.2}] (> {} mg)",
+                100.0 * ride.p_exceed,
+                100.0 * ride.p_exceed_ci95[0],
+                100.0 * ride.p_exceed_ci95[1],
+                crate::text::num(ride.limit_mg)
+            ),
+            format!("{} ({:.0} %)", ride.dominant, 100.0 * ride.dominant_share),
+        ),
+        None => ("—".into(), "—".into(), "—".into(), "—".into()),
+    };
+    let _ = writeln!(
+        s,
+        "| {} | {} | {:.4} | {:.4} | {:.4} | {:.3} ({}/{}) | {} | {} | {} | {} | {} | {} | `{}` |",
+        r.name,
+        if over.is_empty() {
+            "—".into()
+        } else {
+            over.join(" ")
+        },
+        k.peak_abs_mean,
+        k.peak_sd,
+        k.mean_sd_at_instants,
+        k.mean_cv_at_instants,
+        k.instants.len() - k.cv_left_out_t.len(),
+        k.instants.len(),
+        at,
+        spread,
+        exceed,
+        drives,
+        mc,
+        r.file,
+        &r.sha256[..12.min(r.sha256.len())]
+    );
+}
+
+/// The paper's findings beside the campaign's.
+fn findings_table(s: &mut String, m: &Manifest) {
     let found = findings(m);
     if !found.is_empty() {
         let _ = writeln!(s, "\n## The paper's findings and ours\n");
@@ -314,52 +356,57 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
             );
         }
     }
-    // Table 1 analogue for the CV studies
-    for st in m.studies.iter().filter(|s| s.kind == StudyKind::Cv) {
+}
+
+/// Table 1 analogue for a CV study: mean, SD and CV at the ten instants.
+fn cv_table(s: &mut String, m: &Manifest, st: &super::plan::Study) {
+    let _ = writeln!(
+        s,
+        "\n### {} — mean, SD and CV at the ten instants\n",
+        st.title
+    );
+    let runs: Vec<(&String, &KeyFigures)> = st
+        .runs
+        .iter()
+        .filter_map(|n| find(m, n).map(|k| (n, k)))
+        .collect();
+    if let Some((_, first)) = runs.first() {
+        let header: Vec<String> = first
+            .instants
+            .iter()
+            .map(|r| format!("{:.3}", r.t))
+            .collect();
+        let _ = writeln!(s, "| run | row | {} |", header.join(" | "));
+        let _ = writeln!(s, "|---|---|{}", "---|".repeat(header.len()));
+        for (name, k) in &runs {
+            for (row, get) in [("mean", 0), ("SD", 1), ("CV", 2)] {
+                let cells: Vec<String> = k
+                    .instants
+                    .iter()
+                    .map(|r| {
+                        let cell = format!("{:.4}", [r.mean, r.sd, r.cv][get]);
+                        if get == 2 && !cv_counts(r, k.peak_abs_mean) {
+                            format!("({cell})")
+                        } else {
+                            cell
+                        }
+                    })
+                    .collect();
+                let _ = writeln!(s, "| {name} | {row} | {} |", cells.join(" | "));
+            }
+        }
         let _ = writeln!(
             s,
-            "\n### {} — mean, SD and CV at the ten instants\n",
-            st.title
+            "\nA CV in parentheses is left out of the averages: there |mean| < {} % of the \
+             run's peak |mean|, so SD/|mean| is unbounded and measures the mean's zero, not \
+             the scatter.",
+            100.0 * CV_MEAN_FLOOR
         );
-        let runs: Vec<(&String, &KeyFigures)> = st
-            .runs
-            .iter()
-            .filter_map(|n| find(m, n).map(|k| (n, k)))
-            .collect();
-        if let Some((_, first)) = runs.first() {
-            let header: Vec<String> = first
-                .instants
-                .iter()
-                .map(|r| format!("{:.3}", r.t))
-                .collect();
-            let _ = writeln!(s, "| run | row | {} |", header.join(" | "));
-            let _ = writeln!(s, "|---|---|{}", "---|".repeat(header.len()));
-            for (name, k) in &runs {
-                for (row, get) in [("mean", 0), ("SD", 1), ("CV", 2)] {
-                    let cells: Vec<String> = k
-                        .instants
-                        .iter()
-                        .map(|r| {
-                            let cell = format!("{:.4}", [r.mean, r.sd, r.cv][get]);
-                            if get == 2 && !cv_counts(r, k.peak_abs_mean) {
-                                format!("({cell})")
-                            } else {
-                                cell
-                            }
-                        })
-                        .collect();
-                    let _ = writeln!(s, "| {name} | {row} | {} |", cells.join(" | "));
-                }
-            }
-            let _ = writeln!(
-                s,
-                "\nA CV in parentheses is left out of the averages: there |mean| < {} % of the \
-                 run's peak |mean|, so SD/|mean| is unbounded and measures the mean's zero, not \
-                 the scatter.",
-                100.0 * CV_MEAN_FLOOR
-            );
-        }
     }
+}
+
+/// The plots' section, and why histories are not overlaid in large campaigns.
+fn plots_section(s: &mut String, m: &Manifest, plots: &[&str]) {
     if !plots.is_empty() || m.runs.len() > MAX_OVERLAID_RUNS {
         let _ = writeln!(s, "\n## Plots\n");
     }
@@ -378,7 +425,6 @@ pub fn summary_markdown(m: &Manifest, plots: &[&str]) -> String {
             let _ = writeln!(s, "![{p}]({p})\n");
         }
     }
-    s
 }
 
 fn read_acceleration(path: &Path) -> Result<Vec<AccelerationMsg>, CampaignError> {

@@ -148,7 +148,7 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
             None => "the run failed".into(),
         },
     )?;
-    print!("{}", report.summary_table());
+    print!("{}", super::summary::summary_table(&report));
     let lines = report.measured_lines();
     if !lines.is_empty() {
         println!();

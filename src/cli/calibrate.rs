@@ -105,7 +105,7 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
             Ok(plots)
         },
     )?;
-    print!("{}", report.summary_table());
+    print!("{}", super::summary::summary_table(&report));
     println!();
     println!("measured ride ({}):", args.ride.display());
     for line in report.measured_lines() {

@@ -10,6 +10,7 @@ mod import_ride;
 mod inspect;
 mod rate;
 mod simulate;
+mod summary;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};

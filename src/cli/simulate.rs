@@ -68,7 +68,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         extra_metadata: Default::default(),
     };
     let report = run_and_record(&model, &args.output, mcap, record, None)?;
-    print!("{}", report.summary_table());
+    print!("{}", super::summary::summary_table(&report));
     if let Some(path) = mcap {
         println!("recorded to {}", path.display());
     }

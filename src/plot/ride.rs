@@ -8,7 +8,6 @@ use plotters::prelude::*;
 
 /// Histogram of the rated max peak-to-peak (mg) with the limit and
 /// P(exceed), and the Monte Carlo histogram beside it when it ran.
-/// Length: one figure built through plotters' chained builders (bars, limit line, labels, legend).
 pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
     use crate::config::{MILLI_G, RideWeighting};
     let what = "the ride histogram";
@@ -27,20 +26,8 @@ pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
             .chain(std::iter::once(ride.limit_mg))
             .chain(measured.map(|m| m.0)),
     );
-    let density = |h: &crate::stochastic::ride::Histogram| -> Vec<(f64, f64, f64)> {
-        let total: usize = h.counts.iter().sum();
-        h.counts
-            .iter()
-            .enumerate()
-            .map(|(k, &c)| {
-                let (a, b) = (mg(h.edges[k]), mg(h.edges[k + 1]));
-                let width = (b - a).max(f64::MIN_POSITIVE);
-                (a, b, c as f64 / total.max(1) as f64 / width)
-            })
-            .collect()
-    };
-    let bars = density(h);
-    let mc_bars = mc.map(density);
+    let bars = density_mg(h);
+    let mc_bars = mc.map(density_mg);
     let top = bars
         .iter()
         .chain(mc_bars.iter().flatten())
@@ -60,6 +47,38 @@ pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
         100.0 * e.ci95[0],
         100.0 * e.ci95[1]
     );
+    let at = mg(crate::stochastic::ride::RideQuality::rated(
+        ride.weighting,
+        &ride.at_mean_parameters,
+    ));
+    let mut markers = vec![
+        Marker {
+            x: ride.limit_mg,
+            color: BLACK,
+            width: 2,
+            dashed: false,
+            label: format!("limit {} mg", crate::text::num(ride.limit_mg)),
+        },
+        Marker {
+            x: at,
+            color: RGBColor(0, 140, 60),
+            width: 2,
+            dashed: true,
+            label: format!("at the mean parameters, {at:.2} mg"),
+        },
+    ];
+    if let Some((value, rank)) = measured {
+        markers.push(Marker {
+            x: value,
+            color: RGBColor(200, 0, 160),
+            width: 3,
+            dashed: false,
+            label: format!(
+                "measured, {value:.2} mg, {}",
+                crate::measured::comparison::percentile_words(rank)
+            ),
+        });
+    }
     chart(
         what,
         SIZE,
@@ -92,46 +111,58 @@ pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
                     .label(format!("{} Monte Carlo samples", m.distribution.samples))
                     .legend(line_key(RED.to_rgba()));
             }
-            let limit = ride.limit_mg;
-            chart
-                .draw_series(LineSeries::new(
-                    [(limit, 0.0), (limit, top)],
-                    BLACK.stroke_width(2),
-                ))
-                .map_err(err(what))?
-                .label(format!("limit {} mg", crate::text::num(limit)))
-                .legend(line_key(BLACK.to_rgba()));
-            let at = mg(crate::stochastic::ride::RideQuality::rated(
-                ride.weighting,
-                &ride.at_mean_parameters,
-            ));
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [(at, 0.0), (at, top)],
-                    6,
-                    4,
-                    RGBColor(0, 140, 60).stroke_width(2),
-                ))
-                .map_err(err(what))?
-                .label(format!("at the mean parameters, {at:.2} mg"))
-                .legend(line_key(RGBColor(0, 140, 60).to_rgba()));
-            if let Some((value, rank)) = measured {
-                let magenta = RGBColor(200, 0, 160);
-                chart
-                    .draw_series(LineSeries::new(
-                        [(value, 0.0), (value, top)],
-                        magenta.stroke_width(3),
-                    ))
-                    .map_err(err(what))?
-                    .label(format!(
-                        "measured, {value:.2} mg, {}",
-                        crate::measured::comparison::percentile_words(rank)
-                    ))
-                    .legend(line_key(magenta.to_rgba()));
+            for marker in &markers {
+                marker.draw(chart, what, top)?;
             }
             Ok(())
         },
     )
+}
+
+/// A histogram as (left, right, density) bars in mg.
+fn density_mg(h: &crate::stochastic::ride::Histogram) -> Vec<(f64, f64, f64)> {
+    let mg = |v: f64| v / crate::config::MILLI_G;
+    let total: usize = h.counts.iter().sum();
+    h.counts
+        .iter()
+        .enumerate()
+        .map(|(k, &c)| {
+            let (a, b) = (mg(h.edges[k]), mg(h.edges[k + 1]));
+            let width = (b - a).max(f64::MIN_POSITIVE);
+            (a, b, c as f64 / total.max(1) as f64 / width)
+        })
+        .collect()
+}
+
+/// A vertical line across a histogram at one value, with its legend entry.
+struct Marker {
+    x: f64,
+    color: RGBColor,
+    width: u32,
+    dashed: bool,
+    label: String,
+}
+
+impl Marker {
+    fn draw(
+        &self,
+        chart: &mut super::frame::Chart<'_, '_>,
+        what: &'static str,
+        top: f64,
+    ) -> Result<(), PlotError> {
+        let ends = [(self.x, 0.0), (self.x, top)];
+        let style = self.color.stroke_width(self.width);
+        let drawn = if self.dashed {
+            chart.draw_series(DashedLineSeries::new(ends, 6, 4, style))
+        } else {
+            chart.draw_series(LineSeries::new(ends, style))
+        };
+        drawn
+            .map_err(err(what))?
+            .label(self.label.clone())
+            .legend(line_key(self.color.to_rgba()));
+        Ok(())
+    }
 }
 
 /// First-order Sobol indices over time, stacked, with the interactions
