@@ -266,7 +266,7 @@ fn process_mode() {
     println!("| case | min (ms) | median (ms) |\n|---|---|---|");
     let s = scenario(&["stats.mode=process".into()]);
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
-    let noise = process::NoiseGrid::of(&model);
+    let noise = elevib::stochastic::noise::NoiseGrid::of(&model);
     let (a, b) = time(10, || process::chaos_loads(&model, &noise, 3));
     println!(
         "| noise chaos of the shoe force (degree 3) | {} | {} |",

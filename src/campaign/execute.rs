@@ -183,7 +183,17 @@ struct LiveManifest<'a> {
     last_write: Option<Instant>,
 }
 
-impl LiveManifest<'_> {
+impl<'a> LiveManifest<'a> {
+    /// A manifest at `path` with `runs` slots, none yet filled.
+    fn new(path: &'a Path, head: Manifest, runs: usize) -> Self {
+        LiveManifest {
+            path,
+            head,
+            slots: vec![None; runs],
+            last_write: None,
+        }
+    }
+
     fn manifest(&self) -> Manifest {
         let mut m = self.head.clone();
         for slot in self.slots.iter().flatten() {
@@ -252,17 +262,9 @@ fn claim(dir: &Path, shard: Option<Shard>, notice: Notices) -> Result<FolderLock
     Ok(lock)
 }
 
-/// Run the campaign file at `path` into the folder `dir`: every run of
-/// the shard not already done, then the manifest and (unsharded) the
-/// summary. Progress counts runs; failed runs are in the outcome's manifest.
-/// Length: the campaign's whole life in order (plan, lock, resume, run in parallel, manifest, summary); its parts are the functions above.
-pub fn run(
-    path: &Path,
-    dir: &Path,
-    options: &CampaignOptions,
-    progress: Progress,
-    notice: Notices,
-) -> Result<CampaignOutcome, CampaignError> {
+/// The campaign file at `path` read, parsed and expanded into its runs,
+/// with the campaign's name.
+fn load_plan(path: &Path) -> Result<(CampaignFile, Vec<PlannedRun>, String), CampaignError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| CampaignError::Io {
         action: "read",
@@ -272,9 +274,58 @@ pub fn run(
     let file = CampaignFile::parse(&text, &name)?;
     let runs = file.expand(&load_base(&file, path)?, &name)?;
     let campaign = campaign_name(&file, path);
+    Ok((file, runs, campaign))
+}
+
+/// One run: its entry from the previous manifest when its file still
+/// matches (resumed), or run now; a failure is told and listed.
+fn run_or_resume(
+    run: &PlannedRun,
+    order: usize,
+    previous: Option<&Manifest>,
+    archive: Archive<'_>,
+    notice: Notices,
+) -> (Result<ManifestRun, ManifestFailure>, bool) {
+    let outcome = match resumable(previous, run, archive.dir) {
+        Some(done) => Ok((done, true)),
+        None => execute_guarded(run, archive).map(|r| (r, false)),
+    };
+    match outcome {
+        Ok((r, resumed)) => (Ok(ManifestRun { order, ..r }), resumed),
+        Err(error) => {
+            notice(Notice::RunFailed {
+                name: &run.name,
+                error: &error,
+            });
+            let name = run.name.clone();
+            (Err(ManifestFailure { name, error }), false)
+        }
+    }
+}
+
+/// The pool the runs share: `jobs` threads, or one per core.
+fn thread_pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, CampaignError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.unwrap_or(0))
+        .build()
+        .map_err(|e| CampaignError::Threads(e.to_string()))
+}
+
+/// Run the campaign file at `path` into the folder `dir`: every run of
+/// the shard not already done, then the manifest and (unsharded) the
+/// summary. Progress counts runs; failed runs are in the outcome's manifest.
+pub fn run(
+    path: &Path,
+    dir: &Path,
+    options: &CampaignOptions,
+    progress: Progress,
+    notice: Notices,
+) -> Result<CampaignOutcome, CampaignError> {
+    let (file, runs, campaign) = load_plan(path)?;
     let shard = options.shard;
     let lock = claim(dir, shard, notice)?;
     let manifest_path = dir.join(Manifest::file_name(shard));
+    // a manifest that cannot be read resumes nothing: its runs run again
     let previous: Option<Manifest> = std::fs::read(&manifest_path)
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok());
@@ -284,23 +335,16 @@ pub fn run(
         .enumerate()
         .filter(|(k, _)| shard.is_none_or(|s| s.selects(*k)))
         .collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.jobs.unwrap_or(0))
-        .build()
-        .map_err(|e| CampaignError::Threads(e.to_string()))?;
-    let live = std::sync::Mutex::new(LiveManifest {
-        path: &manifest_path,
-        head: Manifest {
-            campaign: campaign.clone(),
-            elevib_version: crate::VERSION.to_string(),
-            shard,
-            runs: Vec::new(),
-            failures: Vec::new(),
-            studies: file.studies.clone(),
-        },
-        slots: vec![None; selected.len()],
-        last_write: None,
-    });
+    let pool = thread_pool(options.jobs)?;
+    let head = Manifest {
+        campaign: campaign.clone(),
+        elevib_version: crate::VERSION.to_string(),
+        shard,
+        runs: Vec::new(),
+        failures: Vec::new(),
+        studies: file.studies.clone(),
+    };
+    let live = std::sync::Mutex::new(LiveManifest::new(&manifest_path, head, selected.len()));
     let total = selected.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
     let archive = Archive {
@@ -321,22 +365,9 @@ pub fn run(
             .par_iter()
             .enumerate()
             .map(|(index, &(order, run))| {
-                let outcome = match resumable(previous.as_ref(), run, dir) {
-                    Some(done) => Ok((done, true)),
-                    None => execute_guarded(run, archive).map(|r| (r, false)),
-                };
+                let (entry, resumed) =
+                    run_or_resume(run, order, previous.as_ref(), archive, notice);
                 report(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
-                let (entry, resumed) = match outcome {
-                    Ok((r, resumed)) => (Ok(ManifestRun { order, ..r }), resumed),
-                    Err(error) => {
-                        notice(Notice::RunFailed {
-                            name: &run.name,
-                            error: &error,
-                        });
-                        let name = run.name.clone();
-                        (Err(ManifestFailure { name, error }), false)
-                    }
-                };
                 let mut live = live.lock().unwrap_or_else(|p| p.into_inner());
                 live.record(index, entry)?;
                 Ok(resumed)
@@ -346,10 +377,9 @@ pub fn run(
     let mut live = live.into_inner().unwrap_or_else(|p| p.into_inner());
     live.write()?;
     let manifest = live.manifest();
-    let mut skipped = 0;
-    for resumed in outcomes {
-        skipped += usize::from(resumed?);
-    }
+    let skipped = outcomes
+        .into_iter()
+        .try_fold(0, |n, resumed| resumed.map(|r| n + usize::from(r)))?;
     if shard.is_none() {
         write_summary(&manifest, dir)?;
     }

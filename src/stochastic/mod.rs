@@ -10,6 +10,7 @@ pub mod figure_sobol;
 pub mod galerkin;
 pub mod histogram;
 pub mod montecarlo;
+pub mod noise;
 pub mod poly;
 pub mod process;
 pub mod recorded;
@@ -26,7 +27,8 @@ use crate::progress::{Progress, Stage};
 use basis::{Basis, RandomVariable, random_variables};
 use expansion::{Expansion, ExpansionInfo};
 use montecarlo::{McResult, MonteCarloError};
-use process::{ChaosLoads, NoiseGrid};
+use noise::NoiseGrid;
+use process::ChaosLoads;
 use solve::PceResponse;
 
 #[derive(Debug, thiserror::Error)]
@@ -70,24 +72,10 @@ pub struct StochasticResult {
 
 /// Run the stochastic analysis of a model, reporting the expansion's steps
 /// and the Monte Carlo samples to `progress`.
-/// Length: the analysis pipeline in order (expansion, excitation variance, Monte Carlo, checks); each stage is its own module.
 pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, StochasticError> {
     let s = &model.scenario;
     let vars = random_variables(s);
-    let (chaos, noise): (Option<ChaosLoads>, Option<NoiseGrid>) = match s.stats.mode {
-        StatsMode::Realization => (None, None),
-        StatsMode::Process => {
-            let noise = NoiseGrid::of(model);
-            (
-                Some(process::chaos_loads(
-                    model,
-                    &noise,
-                    s.stats.noise_chaos_degree,
-                )),
-                Some(noise),
-            )
-        }
-    };
+    let (chaos, noise) = process_chaos(model);
     let (fx, mt) = match &chaos {
         Some(c) => (&c.mean_force_x, &c.mean_moment),
         None => (&model.excitation.force_x, &model.excitation.moment),
@@ -111,34 +99,13 @@ pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, St
         .zip(&sd_exc)
         .map(|(p, e)| (p * p + e * e).sqrt())
         .collect();
-    let (montecarlo, montecarlo_ride) = if s.montecarlo.samples > 0 {
-        let ctx = ride::RideContext::of(s);
-        let draw = montecarlo::Draw {
-            purpose: crate::random::Purpose::MonteCarloParameters,
-            seed: s.montecarlo.seed,
-            means: s.parameter_means(),
-        };
-        let noise = noise
-            .as_ref()
-            .map(|g| (g, crate::random::Purpose::SampleRailNoise, s.rail.seed));
-        let (mc, figures) = montecarlo::run_observed(
-            0..s.montecarlo.samples,
-            mean.len(),
-            &draw,
-            &vars,
-            |batch| sample_groups(model, noise, batch, &ctx.filter.sections),
-            |_, groups| ctx.figures_groups(groups),
-            &|done| {
-                progress(Stage {
-                    label: "Monte Carlo",
-                    done: done as u64,
-                    total: s.montecarlo.samples as u64,
-                })
-            },
-        )?;
-        (Some(mc), Some(figures))
-    } else {
-        (None, None)
+    let (montecarlo, montecarlo_ride) = match s.montecarlo.samples {
+        0 => (None, None),
+        _ => {
+            let (mc, figures) =
+                montecarlo_beside(model, &vars, noise.as_ref(), mean.len(), progress)?;
+            (Some(mc), Some(figures))
+        }
     };
     Ok(StochasticResult {
         variables: vars,
@@ -161,6 +128,60 @@ pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, St
             }
         }),
     })
+}
+
+/// Process mode's chaos of the shoe loads over the rail noise, and the
+/// noise grid it is built on; realization mode has neither.
+fn process_chaos(model: &Model) -> (Option<ChaosLoads>, Option<NoiseGrid>) {
+    match model.scenario.stats.mode {
+        StatsMode::Realization => (None, None),
+        StatsMode::Process => {
+            let noise = NoiseGrid::of(model);
+            (
+                Some(process::chaos_loads(
+                    model,
+                    &noise,
+                    model.scenario.stats.noise_chaos_degree,
+                )),
+                Some(noise),
+            )
+        }
+    }
+}
+
+/// The Monte Carlo check beside the expansion: the response's mean and SD
+/// and every sample's ride figures.
+fn montecarlo_beside(
+    model: &Model,
+    vars: &[RandomVariable],
+    noise: Option<&NoiseGrid>,
+    steps: usize,
+    progress: Progress,
+) -> Result<(McResult, Vec<Option<ride::RideFigures>>), StochasticError> {
+    let s = &model.scenario;
+    let ctx = ride::RideContext::of(s);
+    let draw = montecarlo::Draw {
+        purpose: crate::random::Purpose::MonteCarloParameters,
+        seed: s.montecarlo.seed,
+        means: s.parameter_means(),
+    };
+    let noise = noise.map(|g| (g, crate::random::Purpose::SampleRailNoise, s.rail.seed));
+    montecarlo::run_observed(
+        0..s.montecarlo.samples,
+        steps,
+        &draw,
+        &vars,
+        |batch| sample_groups(model, noise, batch, &ctx.filter.sections),
+        |_, groups| ctx.figures_groups(groups),
+        &|done| {
+            progress(Stage {
+                label: "Monte Carlo",
+                done: done as u64,
+                total: s.montecarlo.samples as u64,
+            })
+        },
+    )
+    .map_err(Into::into)
 }
 
 /// Largest deviations of the expansion from Monte Carlo, relative to the
@@ -228,7 +249,7 @@ pub fn sample_loads(
             let positions = grid.positions(model);
             let load = |i: usize| {
                 let field = grid.sample_from(&mut crate::random::stream(purpose, seed, i as u64));
-                let (fx, mt) = process::noisy_load_at(model, &positions, &field);
+                let (fx, mt) = noise::noisy_load_at(model, &positions, &field);
                 [fx, mt]
             };
             Some(samples.iter().map(|&(i, _)| load(i)).collect())
@@ -384,9 +405,9 @@ pub struct Verdict {
 
 /// Judge a run: `at_mean` is the acceleration at the mean parameters.
 /// `progress` hears of the ride samples (process mode: the joint samples,
-/// each an integration).
-/// Carlo samples.
-/// Length: the ride verdict's stages in order (surrogate, band, sampling, sensitivity, Monte Carlo beside), each in its own module.
+/// each an integration). The ride figures' distribution is drawn per
+/// statistics mode; the band, the sensitivities and the Monte Carlo
+/// figures beside it follow.
 pub fn judge(
     model: &Model,
     at_mean: &[f64],
@@ -398,26 +419,16 @@ pub fn judge(
     let ctx = RideContext::of(s);
     let (at_mean_parameters, short_window) = ctx.at_mean(at_mean)?;
     let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
-    let (points, figures, sampled, p5, p95, distribution_samples) = match s.stats.mode {
-        StatsMode::Realization => {
-            let (points, figures, sampling) = surrogate_samples(s, &ctx, &surrogate, progress);
-            let band_points = points.len().min(ride::BAND_SAMPLES);
-            let (p5, p95) = surrogate.band(&points[..band_points]);
-            let mut summary = ctx.summarise(RideSource::Surrogate, &figures);
-            summary.distribution.sampling = Some(sampling);
-            let samples = figures.clone();
-            (points, figures, summary, p5, p95, samples)
-        }
-        StatsMode::Process => {
-            let (joint, sampling, p5, p95) = joint_samples(model, result, &ctx, progress)?;
-            let mut summary = ctx.summarise(RideSource::JointSampling, &joint);
-            summary.distribution.sampling = Some(sampling);
-            // the figures' indices are the surrogate's (the joint samples
-            // hold the rail noise, which it does not), at as many draws
-            let points = surrogate.ride_points(s.ride.seed, 0..joint.len());
-            let figures = surrogate.figures(&points);
-            (points, figures, summary, p5, p95, joint)
-        }
+    let Distribution {
+        points,
+        figures,
+        sampled,
+        p5,
+        p95,
+        samples: distribution_samples,
+    } = match s.stats.mode {
+        StatsMode::Realization => realization_distribution(s, &ctx, &surrogate, progress),
+        StatsMode::Process => process_distribution(model, result, &ctx, &surrogate, progress)?,
     };
     let band_samples = points.len().min(ride::BAND_SAMPLES);
     let montecarlo = result
@@ -427,26 +438,7 @@ pub fn judge(
     let families: Vec<_> = result.variables.iter().map(|v| v.family).collect();
     let figure_sensitivity =
         sensitivity::RideSensitivity::of(&families, &points, &figures, ctx.weighting);
-    let mut warnings: Vec<String> = short_window.into_iter().collect();
-    let nyquist = 0.5 / s.solver.dt;
-    if 100.0 > nyquist / 3.0 {
-        warnings.push(format!(
-            "Wd's 100 Hz band limit lies above a third of the Nyquist frequency ({} Hz at \
-             solver.dt = {} s): the weighting is distorted above about {} Hz; lower solver.dt",
-            crate::text::num(nyquist),
-            crate::text::num(s.solver.dt),
-            crate::text::num((nyquist / 3.0).floor())
-        ));
-    }
-    if surrogate.info.variance_share < recorded::SAMPLED_VARIANCE_SHARE {
-        warnings.push(format!(
-            "the surrogate samples {} of the expansion's {} terms, which hold {:.2} % of the \
-             variance in the window",
-            surrogate.info.terms,
-            result.basis.len(),
-            100.0 * surrogate.info.variance_share
-        ));
-    }
+    let warnings = ride_warnings(s, short_window, &surrogate, result.basis.len());
     let sensitivity = sensitivity::Sensitivity::of(
         result
             .variables
@@ -476,4 +468,98 @@ pub fn judge(
         sensitivity,
         distribution_samples,
     })
+}
+
+/// The ride figures' distribution and what is drawn from the same samples.
+struct Distribution {
+    /// The surrogate's sample points (the sensitivities' inputs).
+    points: Vec<Vec<f64>>,
+    /// The surrogate's figures at those points.
+    figures: Vec<Option<ride::RideFigures>>,
+    sampled: ride::SampledRide,
+    p5: Vec<f64>,
+    p95: Vec<f64>,
+    /// The figures the distribution is made of, in sample order.
+    samples: Vec<Option<ride::RideFigures>>,
+}
+
+/// Realization mode: the distribution, its band and its indices all from
+/// the surrogate's samples.
+fn realization_distribution(
+    s: &crate::config::Scenario,
+    ctx: &ride::RideContext,
+    surrogate: &ride::Surrogate,
+    progress: Progress,
+) -> Distribution {
+    let (points, figures, sampling) = surrogate_samples(s, ctx, surrogate, progress);
+    let band_points = points.len().min(ride::BAND_SAMPLES);
+    let (p5, p95) = surrogate.band(&points[..band_points]);
+    let mut sampled = ctx.summarise(ride::RideSource::Surrogate, &figures);
+    sampled.distribution.sampling = Some(sampling);
+    let samples = figures.clone();
+    Distribution {
+        points,
+        figures,
+        sampled,
+        p5,
+        p95,
+        samples,
+    }
+}
+
+/// Process mode: the distribution and band from joint samples of the
+/// parameters and the rail noise (each an integration); the figures'
+/// indices from the surrogate (which does not hold the rail noise) at as
+/// many draws.
+fn process_distribution(
+    model: &Model,
+    result: &StochasticResult,
+    ctx: &ride::RideContext,
+    surrogate: &ride::Surrogate,
+    progress: Progress,
+) -> Result<Distribution, StochasticError> {
+    let (joint, sampling, p5, p95) = joint_samples(model, result, ctx, progress)?;
+    let mut sampled = ctx.summarise(ride::RideSource::JointSampling, &joint);
+    sampled.distribution.sampling = Some(sampling);
+    let points = surrogate.ride_points(model.scenario.ride.seed, 0..joint.len());
+    let figures = surrogate.figures(&points);
+    Ok(Distribution {
+        points,
+        figures,
+        sampled,
+        p5,
+        p95,
+        samples: joint,
+    })
+}
+
+/// What the ride verdict warns of: a short window, a weighting distorted
+/// near Nyquist, a surrogate that samples too little of the variance.
+fn ride_warnings(
+    s: &crate::config::Scenario,
+    short_window: Option<String>,
+    surrogate: &ride::Surrogate,
+    basis_terms: usize,
+) -> Vec<String> {
+    let mut warnings: Vec<String> = short_window.into_iter().collect();
+    let nyquist = 0.5 / s.solver.dt;
+    if 100.0 > nyquist / 3.0 {
+        warnings.push(format!(
+            "Wd's 100 Hz band limit lies above a third of the Nyquist frequency ({} Hz at \
+             solver.dt = {} s): the weighting is distorted above about {} Hz; lower solver.dt",
+            crate::text::num(nyquist),
+            crate::text::num(s.solver.dt),
+            crate::text::num((nyquist / 3.0).floor())
+        ));
+    }
+    if surrogate.info.variance_share < recorded::SAMPLED_VARIANCE_SHARE {
+        warnings.push(format!(
+            "the surrogate samples {} of the expansion's {} terms, which hold {:.2} % of the \
+             variance in the window",
+            surrogate.info.terms,
+            basis_terms,
+            100.0 * surrogate.info.variance_share
+        ));
+    }
+    warnings
 }

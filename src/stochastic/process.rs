@@ -22,169 +22,15 @@
 //! the random parameters.
 
 use super::basis::RandomVariable;
+use super::noise::NoiseGrid;
 use crate::model::car::CarParameters;
-use crate::model::rail::{grid_indices, noise_rng};
 use crate::model::{Model, ModelError};
 use crate::quadrature::Rule;
-use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
 /// Gauss–Hermite nodes used for the 1-D chaos coefficients of the shoe force.
 const FORCE_QUADRATURE_NODES: usize = 96;
-
-/// The rail-noise field of a process-mode run.
-#[derive(Debug, Clone, PartialEq)]
-pub struct NoiseGrid {
-    pub grid: f64,
-    /// Noise SD at a grid point (mm).
-    pub sd_mm: f64,
-    /// Index of the first grid point (its height is `first·grid`).
-    pub first: i64,
-    pub count: usize,
-}
-
-impl NoiseGrid {
-    pub fn of(model: &Model) -> Self {
-        let s = &model.scenario;
-        let (lo, hi) = model.stations.reach(&model.motion, s.motion.duration);
-        let range = grid_indices(s.rail.grid, lo, hi);
-        Self {
-            grid: s.rail.grid,
-            sd_mm: s.rail.scale * s.rail.noise_sd_mm,
-            first: *range.start(),
-            count: (range.end() - range.start() + 1) as usize,
-        }
-    }
-
-    /// Interval (index into the field) and weight λ of height y. The grid
-    /// covers every height a shoe reaches (with a step of margin), so the
-    /// clamp only guards against rounding at its ends. (Always inlined: the
-    /// load kernel below needs it compiled with its SIMD level.)
-    #[inline(always)]
-    pub fn locate(&self, y: f64) -> (usize, f64) {
-        let u = y / self.grid;
-        let j = u.floor();
-        // the clamp as an unsigned minimum, which the compiler can carry
-        // into the bounds of `field[idx + 1]`
-        let idx = ((j as i64 - self.first).max(0) as usize).min(self.count - 2);
-        (idx, u - j)
-    }
-
-    /// One realization of the field (mm): stream `realization` of the rail seed.
-    pub fn sample(&self, seed: u64, realization: u64) -> Vec<f64> {
-        self.sample_from(&mut noise_rng(seed, realization))
-    }
-
-    /// One realization of the field (mm) drawn from `rng`.
-    pub fn sample_from(&self, mut rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
-        (0..self.count)
-            .map(|_| {
-                let z: f64 = StandardNormal.sample(&mut rng);
-                self.sd_mm * z
-            })
-            .collect()
-    }
-
-    /// Interpolated field value at y (mm).
-    #[inline(always)]
-    pub fn at(&self, field: &[f64], y: f64) -> f64 {
-        let (j, l) = self.locate(y);
-        interpolate(field, j, l)
-    }
-
-    /// The shoes' positions on the grid at every step of `model`'s run.
-    pub fn positions(&self, model: &Model) -> GridPositions {
-        let e = &model.excitation;
-        let [(iu, wu), (il, wl)] =
-            [&e.y_upper, &e.y_lower].map(|y| y.iter().map(|&y| self.locate(y)).unzip());
-        GridPositions {
-            interval: [iu, il],
-            weight: [wu, wl],
-            count: self.count,
-        }
-    }
-}
-
-/// The field between grid points `j` and `j + 1`, at weight `l` of the
-/// second.
-#[inline(always)]
-fn interpolate(field: &[f64], j: usize, l: f64) -> f64 {
-    (1.0 - l) * field[j] + l * field[j + 1]
-}
-
-/// Where each shoe is on the noise grid at each step of a run: the
-/// interval and weight of [`NoiseGrid::locate`]. The same for every noise
-/// realization, so a batch of loads locates the shoes once.
-#[derive(Debug, Clone)]
-pub struct GridPositions {
-    /// Upper and lower shoe: interval index into the field, per step.
-    interval: [Vec<usize>; 2],
-    /// Upper and lower shoe: weight λ of the interval's upper point.
-    weight: [Vec<f64>; 2],
-    count: usize,
-}
-
-/// Generalized load of the deterministic profile plus one noise realization.
-pub fn noisy_load(model: &Model, noise: &NoiseGrid, field: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    noisy_load_at(model, &noise.positions(model), field)
-}
-
-/// [`noisy_load`] with the shoes already located on the grid.
-pub fn noisy_load_at(
-    model: &Model,
-    positions: &GridPositions,
-    field: &[f64],
-) -> (Vec<f64>, Vec<f64>) {
-    let e = &model.excitation;
-    let steps = e.t.len();
-    let mut fx = vec![0.0; steps];
-    let mut mt = vec![0.0; steps];
-    noisy_load_into(
-        model,
-        positions,
-        field,
-        [&e.d_upper_mm, &e.d_lower_mm],
-        &mut fx,
-        &mut mt,
-    );
-    (fx, mt)
-}
-
-// Compiled per SIMD level: process mode builds 10⁴ such loads, and every
-// step's square roots and divisions are independent of the others'. Vector
-// division and square root are exact to the same bits as the scalar ones.
-#[multiversion::multiversion(targets = "simd")]
-fn noisy_load_into(
-    model: &Model,
-    positions: &GridPositions,
-    field: &[f64],
-    [d_upper_mm, d_lower_mm]: [&[f64]; 2],
-    fx: &mut [f64],
-    mt: &mut [f64],
-) {
-    // every index below in range, checked once: the loop has no branch in it
-    let count = positions.count;
-    assert!(count >= 2 && field.len() >= count);
-    let steps = fx.len();
-    let (mt, d_upper_mm, d_lower_mm) =
-        (&mut mt[..steps], &d_upper_mm[..steps], &d_lower_mm[..steps]);
-    let [iu, il] = positions.interval.each_ref().map(|v| &v[..steps]);
-    let [wu, wl] = positions.weight.each_ref().map(|v| &v[..steps]);
-    let field = &field[..count];
-    // the index's unsigned minimum (a no-op: `locate` clamped it) carries
-    // its bound to `field[j + 1]`
-    let at = |j: usize, l: f64| interpolate(field, j.min(count - 2), l);
-    for n in 0..steps {
-        let du = d_upper_mm[n] + at(iu[n], wu[n]);
-        let dl = d_lower_mm[n] + at(il[n], wl[n]);
-        let [a, b] = model
-            .stations
-            .generalized(model.law.force(du * 1e-3), model.law.force(dl * 1e-3));
-        fx[n] = a;
-        mt[n] = b;
-    }
-}
 
 /// The chaos of the generalized load: its mean and, per step, the load of
 /// every feature active then.
@@ -206,7 +52,9 @@ pub struct ChaosLoads {
 /// (interval start, a, b) with a, b ≥ 1.
 type FeatureKey = (usize, u8, u8, bool);
 
-/// Length: the chaos of both stations' forces in one pass over the steps, kept whole so it reads as docs/model.md §7 derives it.
+/// The chaos of both stations' forces in one pass over the steps
+/// (docs/model.md §7): per station the 1-D chaos of F(d + σ_δ Z), split
+/// over the two grid points the shoe sits between.
 pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoads {
     let rule = crate::stochastic::basis::Family::Hermite.gauss(FORCE_QUADRATURE_NODES);
     let psi: Vec<Vec<f64>> = rule
@@ -239,19 +87,7 @@ pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoad
             let spread = ((1.0 - lam).powi(2) + lam * lam).sqrt();
             let sigma = noise.sd_mm * spread;
             let force = |dev_mm: f64| model.law.force(dev_mm * 1e-3);
-            // 1-D chaos coefficients g_r of F(d + σ_δ Z).
-            let mut g = vec![0.0; degree + 1];
-            let mut second = 0.0;
-            for (q, (&x, &w)) in rule.nodes.iter().zip(&rule.weights).enumerate() {
-                let f = force(d + sigma * x);
-                second += w * f * f;
-                for (r, gr) in g.iter_mut().enumerate() {
-                    *gr += w * f * psi[q][r];
-                }
-            }
-            if sigma == 0.0 {
-                g.iter_mut().skip(1).for_each(|v| *v = 0.0);
-            }
+            let (g, second) = force_chaos(force, d, sigma, &rule, &psi);
             mean[0] += dir[0] * g[0];
             mean[1] += dir[1] * g[0];
             let var_exact = (second - g[0] * g[0]).max(0.0);
@@ -275,20 +111,8 @@ pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoad
                         (0, b) => (j + 1, b as u8, 0, false),
                         (a, b) => (j, a as u8, b as u8, true),
                     };
-                    let next = keys.len();
-                    let f = *keys.entry(key).or_insert(next);
-                    if f == last.len() {
-                        last.push(n);
-                    }
-                    last[f] = n;
-                    let load = [dir[0] * c, dir[1] * c];
-                    match active.iter_mut().find(|(g, _)| *g == f) {
-                        Some((_, l)) => {
-                            l[0] += load[0];
-                            l[1] += load[1];
-                        }
-                        None => active.push((f, load)),
-                    }
+                    let f = feature_at(&mut keys, &mut last, key, n);
+                    add_load(&mut active, f, [dir[0] * c, dir[1] * c]);
                 }
             }
         }
@@ -300,8 +124,62 @@ pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoad
     out
 }
 
-/// Var_noise(a(t) | car) for one car, by feature tracking (see module docs).
-/// Length: the feature integration and the folded covariance in one loop over steps, as docs/model.md §7 derives them.
+/// The 1-D chaos coefficients g_r of F(d + σ Z) by Gauss–Hermite
+/// quadrature (`psi[q]` the orthonormal polynomials at node q), and its
+/// second moment E[F²]; without spread only the mean remains.
+fn force_chaos(
+    force: impl Fn(f64) -> f64,
+    d: f64,
+    sigma: f64,
+    rule: &Rule,
+    psi: &[Vec<f64>],
+) -> (Vec<f64>, f64) {
+    let mut g = vec![0.0; psi.first().map_or(1, Vec::len)];
+    let mut second = 0.0;
+    for (q, (&x, &w)) in rule.nodes.iter().zip(&rule.weights).enumerate() {
+        let f = force(d + sigma * x);
+        second += w * f * f;
+        for (r, gr) in g.iter_mut().enumerate() {
+            *gr += w * f * psi[q][r];
+        }
+    }
+    if sigma == 0.0 {
+        g.iter_mut().skip(1).for_each(|v| *v = 0.0);
+    }
+    (g, second)
+}
+
+/// The feature of `key`, numbered in order of first use, its last step
+/// with load moved to `n`.
+fn feature_at(
+    keys: &mut HashMap<FeatureKey, usize>,
+    last: &mut Vec<usize>,
+    key: FeatureKey,
+    n: usize,
+) -> usize {
+    let next = keys.len();
+    let f = *keys.entry(key).or_insert(next);
+    if f == last.len() {
+        last.push(n);
+    }
+    last[f] = n;
+    f
+}
+
+/// Feature f's load at this step, added to what the other station gave it.
+fn add_load(active: &mut Vec<(usize, [f64; 2])>, f: usize, load: [f64; 2]) {
+    match active.iter_mut().find(|(g, _)| *g == f) {
+        Some((_, l)) => {
+            l[0] += load[0];
+            l[1] += load[1];
+        }
+        None => active.push((f, load)),
+    }
+}
+
+/// Var_noise(a(t) | car) for one car, by feature tracking (see module docs,
+/// docs/model.md §7): each live feature's state integrated, retired
+/// features folded into the covariance P, which the step map carries on.
 pub fn conditional_variance(
     car: &CarParameters,
     loads: &ChaosLoads,
@@ -339,60 +217,87 @@ pub fn conditional_variance(
             }
         }
         for (f, z) in live.iter_mut() {
-            let (qa, qb) = (load_now[*f], load_next[*f]);
-            let mut next = [0.0; 6];
-            for i in 0..6 {
-                let mut s =
-                    l0m[i][0] * qa[0] + l0m[i][1] * qa[1] + l1m[i][0] * qb[0] + l1m[i][1] * qb[1];
-                for k in 0..6 {
-                    s += tm[i][k] * z[k];
-                }
-                next[i] = s;
-            }
-            *z = next;
+            *z = step_state(&tm, &l0m, &l1m, z, load_now[*f], load_next[*f]);
         }
-        // P ← T P Tᵀ
-        let mut tp = [[0.0; 6]; 6];
-        for i in 0..6 {
-            for j in 0..6 {
-                tp[i][j] = (0..6).map(|k| tm[i][k] * p[k][j]).sum();
-            }
-        }
-        for i in 0..6 {
-            for j in 0..6 {
-                p[i][j] = (0..6).map(|k| tp[i][k] * tm[j][k]).sum();
-            }
-        }
+        p = congruence(&tm, &p);
         for &(f, _) in &loads.steps[n] {
             load_now[f] = [0.0; 2];
         }
         std::mem::swap(&mut load_now, &mut load_next);
         // Retire features with no load to come: their last load (at step
         // `last`) still enters the step last → last + 1 through L0.
-        let mut k = 0;
-        while k < live.len() {
-            let (f, z) = live[k];
-            if loads.last[f] <= n {
-                for i in 0..6 {
-                    for j in 0..6 {
-                        p[i][j] += z[i] * z[j];
-                    }
-                }
-                slot[f] = usize::MAX;
-                live.swap_remove(k);
-                if k < live.len() {
-                    slot[live[k].0] = k;
-                }
-            } else {
-                k += 1;
-            }
-        }
+        retire(&mut live, &mut slot, &mut p, |f| loads.last[f] <= n);
         let retired: f64 = (0..6)
             .map(|i| (0..6).map(|j| c[i] * p[i][j] * c[j]).sum::<f64>())
             .sum();
         var.push(retired + live.iter().map(|(_, z)| dot(z).powi(2)).sum::<f64>());
     }
     Ok(var)
+}
+
+/// One step of a feature's state: z ← T z + L0 q_n + L1 q_{n+1}.
+fn step_state(
+    tm: &[[f64; 6]; 6],
+    l0m: &[[f64; 2]; 6],
+    l1m: &[[f64; 2]; 6],
+    z: &[f64; 6],
+    qa: [f64; 2],
+    qb: [f64; 2],
+) -> [f64; 6] {
+    let mut next = [0.0; 6];
+    for i in 0..6 {
+        let mut s = l0m[i][0] * qa[0] + l0m[i][1] * qa[1] + l1m[i][0] * qb[0] + l1m[i][1] * qb[1];
+        for k in 0..6 {
+            s += tm[i][k] * z[k];
+        }
+        next[i] = s;
+    }
+    next
+}
+
+/// T P Tᵀ.
+fn congruence(tm: &[[f64; 6]; 6], p: &[[f64; 6]; 6]) -> [[f64; 6]; 6] {
+    let mut tp = [[0.0; 6]; 6];
+    for i in 0..6 {
+        for j in 0..6 {
+            tp[i][j] = (0..6).map(|k| tm[i][k] * p[k][j]).sum();
+        }
+    }
+    let mut out = [[0.0; 6]; 6];
+    for i in 0..6 {
+        for j in 0..6 {
+            out[i][j] = (0..6).map(|k| tp[i][k] * tm[j][k]).sum();
+        }
+    }
+    out
+}
+
+/// Fold the live features that are `done` into P (z zᵀ each) and drop
+/// them, keeping `slot` (feature → place in `live`) right.
+fn retire(
+    live: &mut Vec<(usize, [f64; 6])>,
+    slot: &mut [usize],
+    p: &mut [[f64; 6]; 6],
+    done: impl Fn(usize) -> bool,
+) {
+    let mut k = 0;
+    while k < live.len() {
+        let (f, z) = live[k];
+        if done(f) {
+            for i in 0..6 {
+                for j in 0..6 {
+                    p[i][j] += z[i] * z[j];
+                }
+            }
+            slot[f] = usize::MAX;
+            live.swap_remove(k);
+            if k < live.len() {
+                slot[live[k].0] = k;
+            }
+        } else {
+            k += 1;
+        }
+    }
 }
 
 /// Tensor Gauss rule over the random variables, `points` per variable.
@@ -459,6 +364,7 @@ mod tests {
     use super::*;
     use crate::config::Scenario;
     use crate::model::observation_accel;
+    use crate::stochastic::noise::noisy_load;
 
     fn model(overrides: &[&str]) -> Model {
         let s = Scenario::default().with_overrides(overrides).unwrap();

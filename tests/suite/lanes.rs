@@ -26,7 +26,7 @@ use elevib::model::{Model, observation_accel};
 use elevib::random::Purpose;
 use elevib::stochastic::basis::random_variables;
 use elevib::stochastic::montecarlo::sample_parameters;
-use elevib::stochastic::process::NoiseGrid;
+use elevib::stochastic::noise::NoiseGrid;
 use elevib::stochastic::ride::{RideContext, RideFigures, Scratch};
 use elevib::stochastic::{sample_groups, sample_loads};
 
