@@ -449,7 +449,7 @@ fn packed_blocks_never_panic_or_expand_without_bound() {
     runner(cases(1500))
         .run(&strategy, |(which, mutations)| {
             let bytes = mutated(&seeds[which], &mutations, &starts);
-            match elevib::record::packed::unpack(&bytes) {
+            match elevib::record::packed::decode::unpack(&bytes) {
                 Ok(messages) => {
                     let out: usize = messages.iter().map(|m| m.data.len()).sum();
                     prop_assert!(

@@ -90,7 +90,7 @@ pub fn run(args: ImportArgs) -> Result<()> {
     elevib::output::create_atomically(
         &args.output,
         elevib::output::Replace::from_force(args.force),
-        |w| elevib::record::writer::write_survey(w, &profile, metadata).map(drop),
+        |w| elevib::record::survey::write_survey(w, &profile, metadata).map(drop),
     )
     .with_context(|| format!("cannot write {}", args.output.display()))?;
     println!(

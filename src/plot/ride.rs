@@ -47,38 +47,7 @@ pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
         100.0 * e.ci95[0],
         100.0 * e.ci95[1]
     );
-    let at = mg(crate::stochastic::ride::RideQuality::rated(
-        ride.weighting,
-        &ride.at_mean_parameters,
-    ));
-    let mut markers = vec![
-        Marker {
-            x: ride.limit_mg,
-            color: BLACK,
-            width: 2,
-            dashed: false,
-            label: format!("limit {} mg", crate::text::num(ride.limit_mg)),
-        },
-        Marker {
-            x: at,
-            color: RGBColor(0, 140, 60),
-            width: 2,
-            dashed: true,
-            label: format!("at the mean parameters, {at:.2} mg"),
-        },
-    ];
-    if let Some((value, rank)) = measured {
-        markers.push(Marker {
-            x: value,
-            color: RGBColor(200, 0, 160),
-            width: 3,
-            dashed: false,
-            label: format!(
-                "measured, {value:.2} mg, {}",
-                crate::measured::comparison::percentile_words(rank)
-            ),
-        });
-    }
+    let markers = markers(report);
     chart(
         what,
         SIZE,
@@ -117,6 +86,50 @@ pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
             Ok(())
         },
     )
+}
+
+/// The histogram's vertical lines: the limit, the figure at the mean
+/// parameters and, when there is one, the measured ride.
+fn markers(report: &Report) -> Vec<Marker> {
+    let ride = &report.ride;
+    let mg = |v: f64| v / crate::config::MILLI_G;
+    let measured = report
+        .measured
+        .as_ref()
+        .map(|m| (mg(m.rated(ride.weighting).max_pkpk), m.rank.max_pkpk));
+    let at = mg(crate::stochastic::ride::RideQuality::rated(
+        ride.weighting,
+        &ride.at_mean_parameters,
+    ));
+    let mut markers = vec![
+        Marker {
+            x: ride.limit_mg,
+            color: BLACK,
+            width: 2,
+            dashed: false,
+            label: format!("limit {} mg", crate::text::num(ride.limit_mg)),
+        },
+        Marker {
+            x: at,
+            color: RGBColor(0, 140, 60),
+            width: 2,
+            dashed: true,
+            label: format!("at the mean parameters, {at:.2} mg"),
+        },
+    ];
+    if let Some((value, rank)) = measured {
+        markers.push(Marker {
+            x: value,
+            color: RGBColor(200, 0, 160),
+            width: 3,
+            dashed: false,
+            label: format!(
+                "measured, {value:.2} mg, {}",
+                crate::measured::comparison::percentile_words(rank)
+            ),
+        });
+    }
+    markers
 }
 
 /// A histogram as (left, right, density) bars in mg.

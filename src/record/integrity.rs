@@ -8,8 +8,17 @@ use std::collections::BTreeMap;
 /// Integrity checks beyond the records themselves: the summary against
 /// what the data section holds, message order, and each message against
 /// its schema. Adds to `rec.problems`.
-/// Length: one integrity check after another, each naming what it compared.
 pub fn check_consistency(rec: &mut Recording, check_schemas: bool) {
+    check_statistics(rec);
+    check_chunk_index(rec);
+    check_message_order(rec);
+    if check_schemas {
+        validate_messages(rec);
+    }
+}
+
+/// The statistics record against the messages and their times.
+fn check_statistics(rec: &mut Recording) {
     // the statistics count records: a packed block is one
     let counts = super::unpacking::stored_counts(rec);
     let stored: u64 = counts.values().sum();
@@ -59,6 +68,10 @@ pub fn check_consistency(rec: &mut Recording, check_schemas: bool) {
             );
         }
     }
+}
+
+/// The chunk index against the chunks the data section has.
+fn check_chunk_index(rec: &mut Recording) {
     if rec.truncated.is_none() && !rec.chunk_indexes.is_empty() {
         let indexed: Vec<u64> = rec
             .chunk_indexes
@@ -76,7 +89,11 @@ pub fn check_consistency(rec: &mut Recording, check_schemas: bool) {
             );
         }
     }
-    // Message order: elevib writes in time order; other writers may not.
+}
+
+/// Each channel's log times rising.
+fn check_message_order(rec: &mut Recording) {
+    // elevib writes in time order; other writers may not
     let mut last: BTreeMap<u16, u64> = BTreeMap::new();
     let severity = if rec.library.starts_with("elevib") {
         Severity::Error
@@ -94,9 +111,6 @@ pub fn check_consistency(rec: &mut Recording, check_schemas: bool) {
     }
     if out_of_order > 0 {
         rec.problem(severity, None, format!("{out_of_order} message(s) have a log time earlier than the one before on their channel"));
-    }
-    if check_schemas {
-        validate_messages(rec);
     }
 }
 

@@ -2,6 +2,8 @@
 //! before anything is sized by them: `mcap::parse_record` allocates strings
 //! and byte arrays by their declared lengths.
 
+use mcap::records::op as opcode;
+
 /// A cursor over a record body that checks every length field against
 /// what remains before anything is sized by it.
 struct Fields<'a> {
@@ -55,23 +57,23 @@ impl Fields<'_> {
 pub(super) fn check_lengths(op: u8, body: &[u8]) -> Result<(), String> {
     let mut f = Fields { body, pos: 0 };
     match op {
-        0x01 => {
+        opcode::HEADER => {
             f.prefixed("the profile")?;
             f.prefixed("the library")?;
         }
-        0x03 => {
+        opcode::SCHEMA => {
             f.uint(2, "the schema id")?;
             f.prefixed("the schema name")?;
             f.prefixed("the schema encoding")?;
             f.prefixed("the schema data")?;
         }
-        0x04 => {
+        opcode::CHANNEL => {
             f.uint(4, "the channel ids")?;
             f.prefixed("the topic")?;
             f.prefixed("the message encoding")?;
             f.string_map("the channel metadata")?;
         }
-        0x06 => {
+        opcode::CHUNK => {
             f.uint(8, "the chunk start time")?;
             f.uint(8, "the chunk end time")?;
             f.uint(8, "the uncompressed size")?;
@@ -80,14 +82,14 @@ pub(super) fn check_lengths(op: u8, body: &[u8]) -> Result<(), String> {
             let n = f.uint(8, "the compressed size")?;
             f.skip(n, "the compressed data")?;
         }
-        0x08 => {
+        opcode::CHUNK_INDEX => {
             f.skip(32, "the chunk index")?;
             let n = f.uint(4, "the message index offsets")?;
             f.skip(n, "the message index offsets")?;
             f.uint(8, "the message index length")?;
             f.prefixed("the compression")?;
         }
-        0x09 => {
+        opcode::ATTACHMENT => {
             f.skip(16, "the attachment times")?;
             f.prefixed("the attachment name")?;
             f.prefixed("the media type")?;
@@ -95,16 +97,16 @@ pub(super) fn check_lengths(op: u8, body: &[u8]) -> Result<(), String> {
             f.skip(n, "the attachment data")?;
             f.uint(4, "the attachment CRC")?;
         }
-        0x0A => {
+        opcode::ATTACHMENT_INDEX => {
             f.skip(40, "the attachment index")?;
             f.prefixed("the attachment name")?;
             f.prefixed("the media type")?;
         }
-        0x0C => {
+        opcode::METADATA => {
             f.prefixed("the metadata name")?;
             f.string_map("the metadata")?;
         }
-        0x0D => {
+        opcode::METADATA_INDEX => {
             f.skip(16, "the metadata index")?;
             f.prefixed("the metadata name")?;
         }

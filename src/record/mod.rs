@@ -16,6 +16,7 @@ pub mod packed;
 pub mod reader;
 pub mod recording;
 pub mod sink;
+pub mod survey;
 pub mod unpacking;
 pub mod verdict;
 pub mod writer;

@@ -11,6 +11,7 @@
 
 pub use super::recording::*;
 use mcap::records::Record;
+use mcap::records::op as opcode;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -24,21 +25,21 @@ pub enum ReadError {
 
 fn op_name(op: u8) -> &'static str {
     match op {
-        0x01 => "header",
-        0x02 => "footer",
-        0x03 => "schema",
-        0x04 => "channel",
-        0x05 => "message",
-        0x06 => "chunk",
-        0x07 => "message index",
-        0x08 => "chunk index",
-        0x09 => "attachment",
-        0x0A => "attachment index",
-        0x0B => "statistics",
-        0x0C => "metadata",
-        0x0D => "metadata index",
-        0x0E => "summary offset",
-        0x0F => "data end",
+        opcode::HEADER => "header",
+        opcode::FOOTER => "footer",
+        opcode::SCHEMA => "schema",
+        opcode::CHANNEL => "channel",
+        opcode::MESSAGE => "message",
+        opcode::CHUNK => "chunk",
+        opcode::MESSAGE_INDEX => "message index",
+        opcode::CHUNK_INDEX => "chunk index",
+        opcode::ATTACHMENT => "attachment",
+        opcode::ATTACHMENT_INDEX => "attachment index",
+        opcode::STATISTICS => "statistics",
+        opcode::METADATA => "metadata",
+        opcode::METADATA_INDEX => "metadata index",
+        opcode::SUMMARY_OFFSET => "summary offset",
+        opcode::DATA_END => "data end",
         _ => "unknown",
     }
 }
@@ -133,7 +134,6 @@ fn parse_checked(op: u8, body: &[u8]) -> Result<Record<'_>, String> {
 /// chunk's problem and the rest of the file is still read. On top, elevib
 /// keeps where every problem is, what a truncation cut, and the checks of
 /// [`super::integrity::check_consistency`].
-/// Length: one arm per way the crate's reader can stop, each said in the file's terms.
 pub fn read(buf: &[u8]) -> Result<Recording, ReadError> {
     if buf.len() < MAGIC.len() || &buf[..8] != MAGIC {
         return Err(ReadError::NotMcap { len: buf.len() });
@@ -159,69 +159,89 @@ pub fn read(buf: &[u8]) -> Result<Recording, ReadError> {
         let outcome = walk(&buf[start..], options, |op, at, body| {
             let offset = start + at;
             match op {
-                0x0F => in_data = false,
-                0x02 => footer_at = Some(offset),
-                0x06 if in_data => read_chunk(buf, offset, body, &mut rec),
+                opcode::DATA_END => in_data = false,
+                opcode::FOOTER => footer_at = Some(offset),
+                opcode::CHUNK if in_data => read_chunk(buf, offset, body, &mut rec),
                 _ => read_record(op, body, offset as u64, in_data, &mut rec),
             }
         });
         let Err(stop) = outcome else { break };
         let at = start + stop.at;
-        match stop.error {
-            mcap::McapError::BadDataCrc { saved, calculated } => {
-                rec.problem(
-                    Severity::Error,
-                    Some(at as u64),
-                    format!("data section CRC failed (expected {saved:08X}, got {calculated:08X})"),
-                );
-                // read on from the data end, without that check
-                start = at;
-                check_data_crc = false;
-            }
-            mcap::McapError::BadSummaryCrc { saved, calculated } => {
-                rec.problem(
-                    Severity::Error,
-                    Some(at as u64),
-                    format!(
-                        "summary section CRC failed (expected {saved:08X}, got {calculated:08X})"
-                    ),
-                );
-                if buf.len() != at + 9 + 20 + 8 || &buf[at + 29..] != MAGIC {
-                    rec.truncated = Some(closing_magic_missing(at));
-                }
-                break;
-            }
-            _ if footer_at.is_some() => {
-                rec.truncated = Some(closing_magic_missing(footer_at.unwrap_or(at)));
-                break;
-            }
-            mcap::McapError::UnexpectedEof if at == buf.len() => {
-                rec.truncated = Some(format!(
-                    "truncated: the file ends at byte {} without a footer",
-                    buf.len()
-                ));
-                break;
-            }
-            mcap::McapError::UnexpectedEof | mcap::McapError::RecordTooLarge { .. } => {
-                rec.truncated = Some(format!(
-                    "truncated at byte {at} of {}: {}",
-                    buf.len(),
-                    cut_short(buf, at)
-                ));
-                break;
-            }
-            other => {
-                rec.truncated = Some(format!(
-                    "truncated at byte {at} of {}: {}",
-                    buf.len(),
-                    reason(&other)
-                ));
-                break;
-            }
+        if stopped(&mut rec, buf, at, stop.error, footer_at) == Walk::Stop {
+            break;
         }
+        // a data CRC failure: read on from the data end, without that check
+        start = at;
+        check_data_crc = false;
     }
     super::unpacking::expand(&mut rec);
     Ok(rec)
+}
+
+/// Whether the walk goes on after the crate's reader stopped.
+#[derive(Debug, PartialEq)]
+enum Walk {
+    On,
+    Stop,
+}
+
+/// One way the crate's reader can stop, said in the file's terms: a data
+/// CRC failure is read past, the rest end the walk (a truncation).
+fn stopped(
+    rec: &mut Recording,
+    buf: &[u8],
+    at: usize,
+    error: mcap::McapError,
+    footer_at: Option<usize>,
+) -> Walk {
+    match error {
+        mcap::McapError::BadDataCrc { saved, calculated } => {
+            rec.problem(
+                Severity::Error,
+                Some(at as u64),
+                format!("data section CRC failed (expected {saved:08X}, got {calculated:08X})"),
+            );
+            Walk::On
+        }
+        mcap::McapError::BadSummaryCrc { saved, calculated } => {
+            rec.problem(
+                Severity::Error,
+                Some(at as u64),
+                format!("summary section CRC failed (expected {saved:08X}, got {calculated:08X})"),
+            );
+            if buf.len() != at + 9 + 20 + 8 || &buf[at + 29..] != MAGIC {
+                rec.truncated = Some(closing_magic_missing(at));
+            }
+            Walk::Stop
+        }
+        _ if footer_at.is_some() => {
+            rec.truncated = Some(closing_magic_missing(footer_at.unwrap_or(at)));
+            Walk::Stop
+        }
+        mcap::McapError::UnexpectedEof if at == buf.len() => {
+            rec.truncated = Some(format!(
+                "truncated: the file ends at byte {} without a footer",
+                buf.len()
+            ));
+            Walk::Stop
+        }
+        mcap::McapError::UnexpectedEof | mcap::McapError::RecordTooLarge { .. } => {
+            rec.truncated = Some(format!(
+                "truncated at byte {at} of {}: {}",
+                buf.len(),
+                cut_short(buf, at)
+            ));
+            Walk::Stop
+        }
+        other => {
+            rec.truncated = Some(format!(
+                "truncated at byte {at} of {}: {}",
+                buf.len(),
+                reason(&other)
+            ));
+            Walk::Stop
+        }
+    }
 }
 
 fn closing_magic_missing(footer: usize) -> String {
@@ -239,7 +259,7 @@ fn reason(e: &mcap::McapError) -> String {
 /// (a CRC failure skips them all, a break keeps what came before it).
 fn read_chunk(buf: &[u8], offset: usize, body: &[u8], rec: &mut Recording) {
     rec.chunk_offsets.push(offset as u64);
-    let header = match parse_checked(0x06, body) {
+    let header = match parse_checked(opcode::CHUNK, body) {
         Ok(Record::Chunk { header, .. }) => header,
         Ok(_) => return,
         Err(e) => {
@@ -304,7 +324,7 @@ fn read_chunk(buf: &[u8], offset: usize, body: &[u8], rec: &mut Recording) {
     }
 }
 
-/// Length: one arm per record type.
+/// One record into the recording, its problems named by its offset.
 fn read_record(op: u8, body: &[u8], offset: u64, in_data: bool, rec: &mut Recording) {
     let parsed = match parse_checked(op, body) {
         Ok(p) => p,
@@ -325,89 +345,118 @@ fn read_record(op: u8, body: &[u8], offset: u64, in_data: bool, rec: &mut Record
             rec.library = h.library;
             rec.profile = h.profile;
         }
-        Record::Schema { header, data } => {
-            let info = SchemaInfo {
-                name: header.name,
-                encoding: header.encoding,
-                data: data.into_owned(),
-            };
-            if let Some(old) = rec.schemas.get(&header.id)
-                && *old != info
-            {
-                rec.problem(
-                    Severity::Error,
-                    Some(offset),
-                    format!("schema {} is defined twice, differently", header.id),
-                );
-            }
-            rec.schemas.insert(header.id, info);
-        }
-        Record::Channel(c) => {
-            let info = ChannelInfo {
-                topic: c.topic,
-                schema_id: c.schema_id,
-                message_encoding: c.message_encoding,
-                metadata: c.metadata,
-            };
-            if let Some(old) = rec.channels.get(&c.id)
-                && *old != info
-            {
-                rec.problem(
-                    Severity::Error,
-                    Some(offset),
-                    format!("channel {} is defined twice, differently", c.id),
-                );
-            }
-            rec.channels.insert(c.id, info);
-        }
+        Record::Schema { header, data } => add_schema(rec, header, data.into_owned(), offset),
+        Record::Channel(c) => add_channel(rec, c, offset),
         Record::Message { header, data } if in_data => {
-            if !rec.channels.contains_key(&header.channel_id) {
-                rec.problem(
-                    Severity::Error,
-                    Some(offset),
-                    format!(
-                        "message {} refers to unknown channel {}",
-                        header.sequence, header.channel_id
-                    ),
-                );
-            }
-            rec.messages.push(MessageRecord {
-                channel_id: header.channel_id,
-                sequence: header.sequence,
-                log_time: header.log_time,
-                publish_time: header.publish_time,
-                data: data.into_owned(),
-            });
+            add_message(rec, header, data.into_owned(), offset)
         }
         Record::Attachment { header, data, crc } => {
-            if crc != 0 {
-                // CRC of every field before the CRC itself (records may
-                // carry trailing padding after it)
-                let fields =
-                    16 + 4 + header.name.len() + 4 + header.media_type.len() + 8 + data.len();
-                let got = crc32fast::hash(&body[..fields.min(body.len())]);
-                if got != crc {
-                    rec.problem(
-                        Severity::Error,
-                        Some(offset),
-                        format!(
-                            "attachment `{}`: CRC failed (expected {crc:08X}, got {got:08X})",
-                            header.name
-                        ),
-                    );
-                }
-            }
-            rec.attachments.push(AttachmentRecord {
-                name: header.name,
-                media_type: header.media_type,
-                log_time: header.log_time,
-                create_time: header.create_time,
-                data: data.into_owned(),
-            });
+            add_attachment(rec, header, data.into_owned(), crc, body, offset)
         }
         Record::Metadata(m) => rec.metadata.push((m.name, m.metadata)),
         Record::Statistics(s) => rec.statistics = Some(s),
         Record::ChunkIndex(c) => rec.chunk_indexes.push(c),
         _ => {}
     }
+}
+
+fn add_schema(
+    rec: &mut Recording,
+    header: mcap::records::SchemaHeader,
+    data: Vec<u8>,
+    offset: u64,
+) {
+    let info = SchemaInfo {
+        name: header.name,
+        encoding: header.encoding,
+        data,
+    };
+    if let Some(old) = rec.schemas.get(&header.id)
+        && *old != info
+    {
+        rec.problem(
+            Severity::Error,
+            Some(offset),
+            format!("schema {} is defined twice, differently", header.id),
+        );
+    }
+    rec.schemas.insert(header.id, info);
+}
+
+fn add_channel(rec: &mut Recording, c: mcap::records::Channel, offset: u64) {
+    let info = ChannelInfo {
+        topic: c.topic,
+        schema_id: c.schema_id,
+        message_encoding: c.message_encoding,
+        metadata: c.metadata,
+    };
+    if let Some(old) = rec.channels.get(&c.id)
+        && *old != info
+    {
+        rec.problem(
+            Severity::Error,
+            Some(offset),
+            format!("channel {} is defined twice, differently", c.id),
+        );
+    }
+    rec.channels.insert(c.id, info);
+}
+
+fn add_message(
+    rec: &mut Recording,
+    header: mcap::records::MessageHeader,
+    data: Vec<u8>,
+    offset: u64,
+) {
+    if !rec.channels.contains_key(&header.channel_id) {
+        rec.problem(
+            Severity::Error,
+            Some(offset),
+            format!(
+                "message {} refers to unknown channel {}",
+                header.sequence, header.channel_id
+            ),
+        );
+    }
+    rec.messages.push(MessageRecord {
+        channel_id: header.channel_id,
+        sequence: header.sequence,
+        log_time: header.log_time,
+        publish_time: header.publish_time,
+        data,
+    });
+}
+
+/// An attachment, its CRC checked when it has one.
+fn add_attachment(
+    rec: &mut Recording,
+    header: mcap::records::AttachmentHeader,
+    data: Vec<u8>,
+    crc: u32,
+    body: &[u8],
+    offset: u64,
+) {
+    if crc != 0 {
+        // CRC of every field before the CRC itself (records may
+        // carry trailing padding after it)
+        let fields = 16 + 4 + header.name.len() + 4 + header.media_type.len() + 8 + data.len();
+        let got = crc32fast::hash(&body[..fields.min(body.len())]);
+        if got != crc {
+            rec.problem(
+                Severity::Error,
+                Some(offset),
+                format!(
+                    "attachment `{}`: CRC failed (expected {crc:08X}, got {got:08X})",
+                    header.name
+                ),
+            );
+        }
+    }
+    rec.attachments.push(AttachmentRecord {
+        name: header.name,
+        media_type: header.media_type,
+        log_time: header.log_time,
+        create_time: header.create_time,
+        data,
+    });
 }

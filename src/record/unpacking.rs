@@ -2,7 +2,8 @@
 //! replaced by the JSON messages it holds, so every reader of a
 //! [`Recording`] sees a packed file exactly as the JSON file it came from.
 
-use super::packed::{PACKED_ENCODING, unpack};
+use super::packed::PACKED_ENCODING;
+use super::packed::decode::unpack;
 use super::recording::{MessageRecord, Recording, Severity};
 
 /// Unpack every packed block in place; a block that does not decode is an

@@ -12,7 +12,7 @@ use crate::model::Model;
 use crate::model::rail::joint_heights;
 use crate::report::Report;
 use crate::stochastic::StochasticResult;
-use mcap::records::{MessageHeader, Metadata};
+use mcap::records::Metadata;
 use rayon::prelude::*;
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -422,8 +422,9 @@ fn step_messages<E: StepEncoding>(
     Ok(out)
 }
 
-/// Write a complete run. `finish()` is called here and its error returned.
-/// Length: every channel of a run file written in order, one block each.
+/// Write a complete run: its configuration and rail, every recorded step,
+/// the closing summaries, the metadata and the scenario attachment.
+/// `finish()` is called here and its error returned.
 pub fn write_run<W: Write + Seek>(
     out: W,
     model: &Model,
@@ -431,88 +432,12 @@ pub fn write_run<W: Write + Seek>(
     report: &Report,
     opts: &RecordOptions,
 ) -> Result<W, RecordError> {
-    let library = format!("elevib {}", crate::VERSION);
-    let writer = sink::write_options(opts.encoding, &library, "").create(out)?;
-    let mut sink = Sink::new(writer);
-    let mut ids = BTreeMap::new();
-    let with_mc = result.montecarlo.is_some();
-    let mut register =
-        |sink: &mut Sink<W>, topic: Topic, packed: bool| -> Result<(), RecordError> {
-            let schema =
-                sink.writer
-                    .add_schema(topic.schema_name, "jsonschema", topic.schema.as_bytes())?;
-            let channel = NewChannel {
-                id: None,
-                schema_id: schema,
-                topic: topic.topic,
-                encoding: "json",
-                metadata: &BTreeMap::new(),
-            };
-            ids.insert(topic.topic, sink.add_channel(channel, packed)?);
-            Ok(())
-        };
-    for topic in TOPICS {
-        if topic == MONTECARLO_ACCELERATION && !with_mc {
-            continue;
-        }
-        let packed = opts.encoding == Encoding::Packed && PER_STEP.contains(&topic);
-        register(&mut sink, topic, packed)?;
-    }
-    if report.measured.is_some() {
-        // a measured trace stays JSON whatever the encoding
-        for topic in [MEASURED_ACCELERATION, COMPARISON_SUMMARY] {
-            register(&mut sink, topic, false)?;
-        }
-    }
-    if report.calibration.is_some() {
-        register(&mut sink, super::calibration::CALIBRATION_POSTERIOR, false)?;
-    }
-    let mut ch = Channels {
-        sink,
-        ids,
-        sequence: 0,
-    };
+    let mut ch = open_channels(out, result, report, opts)?;
     let config = run_config(model, result, opts);
     ch.write(&RUN_CONFIG, 0.0, &config)?;
     ch.write(&RAIL_PROFILE, 0.0, &rail_profile(model, opts.rail_source))?;
-    let e = &model.excitation;
-    let kept = result.pce.recorded.len();
-    // The excitation holds both laws' forces: the chosen one and the other.
-    let by_law = |chosen: f64, other: f64| match model.law.model {
-        crate::config::ShoeModel::Nonlinear => (chosen, other),
-        crate::config::ShoeModel::Linear => (other, chosen),
-    };
-    // Messages are encoded in parallel a batch of steps at a time (JSON
-    // encoding is most of a recording's cost) and written in order, so the
-    // bytes are those of a sequential write.
-    let steps = recorded_steps(e.t.len() - 1, opts.record_every);
-    let rows = match opts.encoding {
-        Encoding::Json => Rows(BTreeMap::new()),
-        Encoding::Packed => {
-            let first = step_messages(&Templates, model, result, report, steps[0], kept, &by_law)?;
-            // only the per-step channels are packed (a measured trace stays JSON)
-            Rows(
-                first
-                    .into_iter()
-                    .flatten()
-                    .filter(|(topic, _)| PER_STEP.iter().any(|p| p.topic == *topic))
-                    .collect(),
-            )
-        }
-    };
-    for batch in steps.chunks(ENCODE_BATCH) {
-        let encoded: Vec<Vec<Encoded>> = batch
-            .par_iter()
-            .map(|&n| step_messages(&rows, model, result, report, n, kept, &by_law))
-            .collect::<Result<_, RecordError>>()?;
-        for (topic, t, payload) in encoded.into_iter().flatten() {
-            match payload {
-                Payload::Json(data) => ch.write_encoded(topic, t, data)?,
-                Payload::Row(numbers) => ch.write_row(topic, t, numbers)?,
-            }
-        }
-    }
-    let t_end = *e.t.last().expect("at least one step");
+    write_steps(&mut ch, model, result, report, opts)?;
+    let t_end = *model.excitation.t.last().expect("at least one step");
     ch.write(&RESPONSE_SUMMARY, t_end, &summary(report))?;
     ch.write(&RIDE_QUALITY, t_end, &ride_quality(report))?;
     if let Some(m) = &report.measured {
@@ -550,46 +475,100 @@ pub fn write_run<W: Write + Seek>(
     Ok(ch.sink.finish()?)
 }
 
-/// Write an imported survey: `/rail/profile` (the simulated runs' schema)
-/// and a `survey` metadata record describing the source.
-pub fn write_survey<W: Write + Seek>(
+/// A writer with every channel of the run registered, in the order of
+/// `TOPICS` (the per-step ones packed when the encoding is).
+fn open_channels<W: Write + Seek>(
     out: W,
-    profile: &crate::model::rail::RailProfile,
-    metadata: BTreeMap<String, String>,
-) -> Result<W, RecordError> {
-    let options = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .profile("")
-        .library(format!("elevib {}", crate::VERSION));
-    let mut writer = options.create(out)?;
-    let schema = writer.add_schema(
-        RAIL_PROFILE.schema_name,
-        "jsonschema",
-        RAIL_PROFILE.schema.as_bytes(),
-    )?;
-    let id = writer.add_channel(schema, RAIL_PROFILE.topic, "json", &BTreeMap::new())?;
-    let msg = RailProfileMsg {
-        source: RailSource::Survey,
-        position_m: profile.position_m.clone(),
-        deviation_mm: profile.deviation_mm.clone(),
-        pulse_mm: Vec::new(),
-        noise_mm: Vec::new(),
-        joints_m: Vec::new(),
+    result: &StochasticResult,
+    report: &Report,
+    opts: &RecordOptions,
+) -> Result<Channels<W>, RecordError> {
+    let library = format!("elevib {}", crate::VERSION);
+    let writer = sink::write_options(opts.encoding, &library, "").create(out)?;
+    let mut sink = Sink::new(writer);
+    let mut ids = BTreeMap::new();
+    let with_mc = result.montecarlo.is_some();
+    let mut register =
+        |sink: &mut Sink<W>, topic: Topic, packed: bool| -> Result<(), RecordError> {
+            let schema =
+                sink.writer
+                    .add_schema(topic.schema_name, "jsonschema", topic.schema.as_bytes())?;
+            let channel = NewChannel {
+                id: None,
+                schema_id: schema,
+                topic: topic.topic,
+                encoding: "json",
+                metadata: &BTreeMap::new(),
+            };
+            ids.insert(topic.topic, sink.add_channel(channel, packed)?);
+            Ok(())
+        };
+    for topic in TOPICS {
+        if topic == MONTECARLO_ACCELERATION && !with_mc {
+            continue;
+        }
+        let packed = opts.encoding == Encoding::Packed && PER_STEP.contains(&topic);
+        register(&mut sink, topic, packed)?;
+    }
+    if report.measured.is_some() {
+        // a measured trace stays JSON whatever the encoding
+        for topic in [MEASURED_ACCELERATION, COMPARISON_SUMMARY] {
+            register(&mut sink, topic, false)?;
+        }
+    }
+    if report.calibration.is_some() {
+        register(&mut sink, super::calibration::CALIBRATION_POSTERIOR, false)?;
+    }
+    Ok(Channels {
+        sink,
+        ids,
+        sequence: 0,
+    })
+}
+
+/// Every recorded step's messages. They are encoded in parallel a batch of
+/// steps at a time (JSON encoding is most of a recording's cost) and
+/// written in order, so the bytes are those of a sequential write.
+fn write_steps<W: Write + Seek>(
+    ch: &mut Channels<W>,
+    model: &Model,
+    result: &StochasticResult,
+    report: &Report,
+    opts: &RecordOptions,
+) -> Result<(), RecordError> {
+    let e = &model.excitation;
+    let kept = result.pce.recorded.len();
+    // The excitation holds both laws' forces: the chosen one and the other.
+    let by_law = |chosen: f64, other: f64| match model.law.model {
+        crate::config::ShoeModel::Nonlinear => (chosen, other),
+        crate::config::ShoeModel::Linear => (other, chosen),
     };
-    let data = encode_json(RAIL_PROFILE.topic, 0.0, &msg)?;
-    writer.write_to_known_channel(
-        &MessageHeader {
-            channel_id: id,
-            sequence: 1,
-            log_time: 0,
-            publish_time: 0,
-        },
-        &data,
-    )?;
-    writer.write_metadata(&Metadata {
-        name: "survey".to_string(),
-        metadata,
-    })?;
-    writer.finish()?;
-    Ok(writer.into_inner())
+    let steps = recorded_steps(e.t.len() - 1, opts.record_every);
+    let rows = match opts.encoding {
+        Encoding::Json => Rows(BTreeMap::new()),
+        Encoding::Packed => {
+            let first = step_messages(&Templates, model, result, report, steps[0], kept, &by_law)?;
+            // only the per-step channels are packed (a measured trace stays JSON)
+            Rows(
+                first
+                    .into_iter()
+                    .flatten()
+                    .filter(|(topic, _)| PER_STEP.iter().any(|p| p.topic == *topic))
+                    .collect(),
+            )
+        }
+    };
+    for batch in steps.chunks(ENCODE_BATCH) {
+        let encoded: Vec<Vec<Encoded>> = batch
+            .par_iter()
+            .map(|&n| step_messages(&rows, model, result, report, n, kept, &by_law))
+            .collect::<Result<_, RecordError>>()?;
+        for (topic, t, payload) in encoded.into_iter().flatten() {
+            match payload {
+                Payload::Json(data) => ch.write_encoded(topic, t, data)?,
+                Payload::Row(numbers) => ch.write_row(topic, t, numbers)?,
+            }
+        }
+    }
+    Ok(())
 }

@@ -249,7 +249,8 @@ pub fn pack_rows(rows: &[&Row]) -> Option<Vec<u8>> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Unpacked, pack, unpack};
+    use super::super::decode::unpack;
+    use super::super::{Unpacked, pack};
     use super::*;
     use serde_json::json;
 

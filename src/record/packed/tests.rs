@@ -1,3 +1,4 @@
+use super::decode::unpack;
 use super::*;
 
 fn block(texts: &[String]) -> Vec<Message<'_>> {
