@@ -145,7 +145,7 @@ pub fn band(model: &Model, report: &Report) -> Result<String, PlotError> {
                 .label("mean (PCE)")
                 .legend(line_key(BLUE.to_rgba()));
             if let Some(mc) = &report.montecarlo {
-                montecarlo_lines(chart, what, mc, &series)?;
+                montecarlo_lines(chart, what, mc, &r.t)?;
             }
             Ok(())
         },
@@ -210,8 +210,9 @@ fn montecarlo_lines(
     chart: &mut Chart<'_, '_>,
     what: &'static str,
     mc: &crate::report::MonteCarloSection,
-    series: &dyn Fn(&[f64]) -> Vec<(f64, f64)>,
+    t: &[f64],
 ) -> Result<(), PlotError> {
+    let series = |v: &[f64]| t.iter().copied().zip(v.iter().copied()).collect::<Vec<_>>();
     chart
         .draw_series(DashedLineSeries::new(
             series(&mc.mean),

@@ -149,47 +149,62 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
         },
     )?;
     print!("{}", super::summary::summary_table(&report));
-    let lines = report.measured_lines();
-    if !lines.is_empty() {
-        println!();
-        println!(
-            "measured ride ({}):",
-            args.ride
-                .as_ref()
-                .map_or(String::new(), |p| p.display().to_string())
-        );
-        for line in lines {
-            println!("  {line}");
-        }
-    }
+    print_measured_lines(&report, args.ride.as_deref());
     if !input.recorded.is_empty() {
-        let c = compare(&input.recorded, &report);
-        let unchanged = recorded.as_ref() == Some(&scenario);
-        println!();
-        if c.identical {
-            println!(
-                "replay: identical to the recorded /response/acceleration at {} instants (max |Δ| = 0)",
-                c.compared
-            );
-        } else {
-            println!(
-                "replay: {} the recording at {} instants: max |Δmean| {:.3e}, max |ΔSD| {:.3e} m/s²",
-                if unchanged {
-                    "DIFFERS from"
-                } else {
-                    "re-run with overrides vs"
-                },
-                c.compared,
-                c.max_abs_diff_mean,
-                c.max_abs_diff_sd
-            );
-            print_side_by_side(&input.recorded, &report);
-        }
+        print_replay(
+            &input.recorded,
+            &report,
+            recorded.as_ref() == Some(&scenario),
+        );
     }
     if !args.no_record {
         println!("recorded to {}", mcap.display());
     }
     Ok(())
+}
+
+/// The measured ride's comparison lines, under its file name.
+fn print_measured_lines(report: &elevib::report::Report, ride: Option<&Path>) {
+    let lines = report.measured_lines();
+    if !lines.is_empty() {
+        println!();
+        println!(
+            "measured ride ({}):",
+            ride.map_or(String::new(), |p| p.display().to_string())
+        );
+        for line in lines {
+            println!("  {line}");
+        }
+    }
+}
+
+/// The re-run against the recorded response: identical, or how far off.
+fn print_replay(
+    recorded: &[elevib::record::AccelerationMsg],
+    report: &elevib::report::Report,
+    unchanged: bool,
+) {
+    let c = compare(recorded, report);
+    println!();
+    if c.identical {
+        println!(
+            "replay: identical to the recorded /response/acceleration at {} instants (max |Δ| = 0)",
+            c.compared
+        );
+    } else {
+        println!(
+            "replay: {} the recording at {} instants: max |Δmean| {:.3e}, max |ΔSD| {:.3e} m/s²",
+            if unchanged {
+                "DIFFERS from"
+            } else {
+                "re-run with overrides vs"
+            },
+            c.compared,
+            c.max_abs_diff_mean,
+            c.max_abs_diff_sd
+        );
+        print_side_by_side(recorded, report);
+    }
 }
 
 /// The measured ride of `--ride`, its name and sha256 noted in the run

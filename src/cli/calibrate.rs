@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use elevib::measured::comparison::Alignment;
 use elevib::model::Model;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:
@@ -56,13 +56,10 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
     }
     let model = Model::build(&scenario, Some(&input.rail))
         .with_context(|| format!("cannot run on the rail of {name}"))?;
-    let mcap = args.mcap.clone().unwrap_or_else(|| {
-        let stem = super::analyse::default_output(&args.input);
-        PathBuf::from(
-            stem.to_string_lossy()
-                .replace(".analysis.mcap", ".calibration.mcap"),
-        )
-    });
+    let mcap = args
+        .mcap
+        .clone()
+        .unwrap_or_else(|| default_output(&args.input));
     let mut record = super::analyse::record_options(
         "calibrate",
         (&args.input, &bytes),
@@ -106,8 +103,29 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
         },
     )?;
     print!("{}", super::summary::summary_table(&report));
+    print_calibration(&report, &args.ride);
+    if let (Some(path), Some(s)) = (&args.write_scenario, recentred) {
+        write_recentred(path, &s, args.output.force)?;
+    }
+    if !args.no_record {
+        println!("recorded to {}", mcap.display());
+    }
+    Ok(())
+}
+
+/// `<input>.calibration.mcap` beside the input.
+fn default_output(input: &Path) -> PathBuf {
+    let stem = super::analyse::default_output(input);
+    PathBuf::from(
+        stem.to_string_lossy()
+            .replace(".analysis.mcap", ".calibration.mcap"),
+    )
+}
+
+/// The measured ride's lines and the calibration's, prior beside posterior.
+fn print_calibration(report: &elevib::report::Report, ride: &Path) {
     println!();
-    println!("measured ride ({}):", args.ride.display());
+    println!("measured ride ({}):", ride.display());
     for line in report.measured_lines() {
         println!("  {line}");
     }
@@ -118,18 +136,15 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
             println!("  {line}");
         }
     }
-    if let (Some(path), Some(s)) = (&args.write_scenario, recentred) {
-        let text = serde_json::to_string_pretty(&s)?;
-        elevib::output::create_atomically(
-            path,
-            elevib::output::Replace::from_force(args.output.force),
-            |w| std::io::Write::write_all(w, text.as_bytes()),
-        )
-        .with_context(|| format!("cannot write {}", path.display()))?;
-        println!("re-centred scenario written to {}", path.display());
-    }
-    if !args.no_record {
-        println!("recorded to {}", mcap.display());
-    }
+}
+
+/// The scenario re-centred on the posterior, written atomically.
+fn write_recentred(path: &Path, s: &elevib::config::Scenario, force: bool) -> Result<()> {
+    let text = serde_json::to_string_pretty(s)?;
+    elevib::output::create_atomically(path, elevib::output::Replace::from_force(force), |w| {
+        std::io::Write::write_all(w, text.as_bytes())
+    })
+    .with_context(|| format!("cannot write {}", path.display()))?;
+    println!("re-centred scenario written to {}", path.display());
     Ok(())
 }

@@ -75,33 +75,7 @@ pub fn run(args: InspectArgs) -> Result<()> {
         }
     };
     elevib::record::integrity::check_consistency(&mut rec, true);
-    let channels = rec
-        .channels
-        .iter()
-        .map(|(&id, c)| {
-            let times: Vec<u64> = rec
-                .messages
-                .iter()
-                .filter(|m| m.channel_id == id)
-                .map(|m| m.log_time)
-                .collect();
-            let schema = rec.schemas.get(&c.schema_id);
-            ChannelRow {
-                id,
-                topic: c.topic.clone(),
-                schema: schema.map_or(String::new(), |s| s.name.clone()),
-                schema_encoding: schema.map_or(String::new(), |s| s.encoding.clone()),
-                message_encoding: c.message_encoding.clone(),
-                packed_blocks: rec
-                    .packed_records
-                    .get(&id)
-                    .map_or(0, |p| p.log_times.len() as u64),
-                messages: times.len() as u64,
-                first_log_time_ns: times.iter().min().copied(),
-                last_log_time_ns: times.iter().max().copied(),
-            }
-        })
-        .collect();
+    let channels = channel_rows(&rec);
     let scenario = rec
         .topic_messages(elevib::record::RUN_CONFIG.topic)
         .next()
@@ -144,6 +118,36 @@ pub fn run(args: InspectArgs) -> Result<()> {
         bail!("{name} is damaged: {first}");
     }
     Ok(())
+}
+
+/// Each channel with its schema, encoding and message times.
+fn channel_rows(rec: &elevib::record::reader::Recording) -> Vec<ChannelRow> {
+    rec.channels
+        .iter()
+        .map(|(&id, c)| {
+            let times: Vec<u64> = rec
+                .messages
+                .iter()
+                .filter(|m| m.channel_id == id)
+                .map(|m| m.log_time)
+                .collect();
+            let schema = rec.schemas.get(&c.schema_id);
+            ChannelRow {
+                id,
+                topic: c.topic.clone(),
+                schema: schema.map_or(String::new(), |s| s.name.clone()),
+                schema_encoding: schema.map_or(String::new(), |s| s.encoding.clone()),
+                message_encoding: c.message_encoding.clone(),
+                packed_blocks: rec
+                    .packed_records
+                    .get(&id)
+                    .map_or(0, |p| p.log_times.len() as u64),
+                messages: times.len() as u64,
+                first_log_time_ns: times.iter().min().copied(),
+                last_log_time_ns: times.iter().max().copied(),
+            }
+        })
+        .collect()
 }
 
 fn print_text(r: &Inspection) {

@@ -14,7 +14,7 @@
 
 use rayon::prelude::*;
 
-use crate::signal::nearest_rank;
+use crate::signal::{nearest_rank, percentiles_5_95};
 
 /// Values a bracket aims to hold: few enough to select among quickly, and
 /// enough that a step's drift rarely leaves the rank outside.
@@ -160,22 +160,6 @@ impl StepRanks {
         self.p95.aim(p95);
         [p5, p95]
     }
-}
-
-/// Nearest-rank P5 and P95 of `values` (reordered): a fresh selection,
-/// where a bracket missed, and the reference the brackets are held to.
-pub fn percentiles_5_95(values: &mut [f64]) -> [f64; 2] {
-    let n = values.len();
-    let hi = nearest_rank(n, 0.95);
-    let lo = nearest_rank(n, 0.05);
-    let (below, p95, _) = values.select_nth_unstable_by(hi, f64::total_cmp);
-    let p95 = *p95;
-    let p5 = if lo < hi {
-        *below.select_nth_unstable_by(lo, f64::total_cmp).1
-    } else {
-        p95
-    };
-    [p5, p95]
 }
 
 /// Per-step P5 and P95 of stored sample traces (process mode's band), in

@@ -170,7 +170,7 @@ fn montecarlo_beside(
         0..s.montecarlo.samples,
         steps,
         &draw,
-        &vars,
+        vars,
         |batch| sample_groups(model, noise, batch, &ctx.filter.sections),
         |_, groups| ctx.figures_groups(groups),
         &|done| {

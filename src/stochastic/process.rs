@@ -99,10 +99,10 @@ pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoad
             } else {
                 (1.0, 0.0)
             };
-            for r in 1..=degree {
+            for (r, &gr) in g.iter().enumerate().skip(1) {
                 for a in 0..=r {
                     let b = r - a;
-                    let c = g[r] * binom(r, a).sqrt() * r1.powi(a as i32) * r2.powi(b as i32);
+                    let c = gr * binom(r, a).sqrt() * r1.powi(a as i32) * r2.powi(b as i32);
                     if c == 0.0 {
                         continue;
                     }

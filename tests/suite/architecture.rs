@@ -1,6 +1,7 @@
 //! The shape of the sources, checked over their text: no two library
-//! modules reach each other, no file or function grows past its limit
-//! without saying why, and nothing cites a file outside the repository.
+//! modules reach each other, no file grows past 600 lines nor function past
+//! 80 (test code included, no exceptions), and nothing cites a file outside
+//! the repository.
 //!
 //! The module graph is file-level: an edge A → B when A's file names a path
 //! into B (`crate::b::…`, `super::b::…`, `self::b::…` or a child module
@@ -376,11 +377,12 @@ fn no_two_library_modules_reach_each_other() {
     assert!(edge("model", "config") && edge("stochastic::galerkin", "stochastic::basis"));
 }
 
-/// The reason a file or function is longer than its limit, on a doc line.
-const LENGTH_MARK: &str = "Length:";
+/// Longest source file and function, in lines.
+const MAX_FILE_LINES: usize = 600;
+const MAX_FUNCTION_LINES: usize = 80;
 
 #[test]
-fn files_and_functions_stay_short_or_say_why() {
+fn files_and_functions_stay_short() {
     let mut files = Vec::new();
     rust_files(&src(), &mut files);
     let mut long = Vec::new();
@@ -388,26 +390,11 @@ fn files_and_functions_stay_short_or_say_why() {
         let text = std::fs::read_to_string(f).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         let rel = f.strip_prefix(src()).unwrap().display().to_string();
-        let says_why = lines
-            .iter()
-            .take_while(|l| l.starts_with("//!"))
-            .any(|l| l.contains(LENGTH_MARK));
-        if lines.len() > 800 || (lines.len() > 600 && !says_why) {
+        if lines.len() > MAX_FILE_LINES {
             long.push(format!("{rel}: {} lines", lines.len()));
         }
-        if rel.starts_with("cli") || rel.ends_with("tests.rs") {
-            continue;
-        }
         for (start, len) in functions(&lines) {
-            let doc_says_why = lines[..start]
-                .iter()
-                .rev()
-                .take_while(|l| {
-                    let t = l.trim_start();
-                    t.starts_with("///") || t.starts_with("#[") || t.starts_with("//")
-                })
-                .any(|l| l.contains(LENGTH_MARK));
-            if len > 80 && !doc_says_why {
+            if len > MAX_FUNCTION_LINES {
                 long.push(format!(
                     "{rel}:{}: a {len}-line function: {}",
                     start + 1,
@@ -419,43 +406,74 @@ fn files_and_functions_stay_short_or_say_why() {
     assert!(long.is_empty(), "too long:\n  {}", long.join("\n  "));
 }
 
-/// (first line, length) of every function outside `#[cfg(test)]` code.
+/// Whether a line opens a function: `fn`, after any visibility and
+/// qualifiers (`pub(crate) const unsafe fn …`).
+fn opens_function(line: &str) -> bool {
+    let mut t = line.trim_start();
+    if let Some(rest) = t.strip_prefix("pub") {
+        t = match rest.strip_prefix('(') {
+            Some(inner) => inner.split_once(')').map_or("", |(_, r)| r),
+            None => rest,
+        }
+        .trim_start();
+    }
+    for qualifier in ["const ", "async ", "unsafe ", "extern \"C\" "] {
+        t = t.strip_prefix(qualifier).unwrap_or(t);
+    }
+    t.starts_with("fn ")
+}
+
+/// (first line, length) of every function in the file, test code and
+/// nested functions included.
 fn functions(lines: &[&str]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
-    let test_from = lines
-        .iter()
-        .position(|l| l.trim() == "#[cfg(test)]")
-        .unwrap_or(lines.len());
-    let mut i = 0;
-    while i < test_from {
-        let t = lines[i].trim_start();
-        let is_fn = [
-            "fn ",
-            "pub fn ",
-            "pub(crate) fn ",
-            "const fn ",
-            "pub const fn ",
-        ]
-        .iter()
-        .any(|p| t.starts_with(p));
-        if !is_fn {
-            i += 1;
+    for (i, line) in lines.iter().enumerate() {
+        if !opens_function(line) {
             continue;
         }
-        let indent = lines[i].len() - t.len();
+        let t = line.trim_start();
+        let indent = line.len() - t.len();
+        if line.trim_end().ends_with(';') {
+            out.push((i, 1));
+            continue;
+        }
         // the body ends at the first line that closes at the signature's indent
-        let end = (i..lines.len()).find(|&k| {
-            let l = lines[k];
-            l.trim_end().ends_with(';') && k == i
-                || (l.len() > indent
-                    && l[..indent].trim().is_empty()
-                    && l[indent..].starts_with('}'))
-        });
-        let end = end.unwrap_or(i);
+        let end = (i..lines.len())
+            .find(|&k| {
+                let l = lines[k];
+                l.len() > indent && l[..indent].trim().is_empty() && l[indent..].starts_with('}')
+            })
+            .unwrap_or(i);
         out.push((i, end - i + 1));
-        i = end + 1;
     }
     out
+}
+
+#[test]
+fn the_length_scan_sees_every_kind_of_function() {
+    let body = |head: &str| {
+        let mut v = vec![head.to_string()];
+        v.extend((0..90).map(|k| format!("        let x{k} = {k};")));
+        v.push("    }".to_string());
+        v
+    };
+    for head in [
+        "    fn f() {",
+        "    pub fn f() {",
+        "    pub(crate) fn f() {",
+        "    pub(super) const fn f() {",
+        "    unsafe fn f() {",
+    ] {
+        let text = body(head);
+        let lines: Vec<&str> = text.iter().map(String::as_str).collect();
+        assert_eq!(functions(&lines), vec![(0, 92)], "{head}");
+    }
+    // a function after a test module is still seen
+    let mut text = vec!["#[cfg(test)]".to_string(), "mod tests {}".to_string()];
+    text.extend(body("    fn late() {"));
+    let lines: Vec<&str> = text.iter().map(String::as_str).collect();
+    assert_eq!(functions(&lines), vec![(2, 92)]);
+    assert!(!opens_function("    let fn_name = 1;"));
 }
 
 #[test]
