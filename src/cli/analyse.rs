@@ -267,10 +267,9 @@ fn what_it_used(name: &str, recorded: bool, args: &ScenarioArgs, model: &Model) 
     if !args.overrides.is_empty() {
         source.push(format!("--set {}", args.overrides.join(" ")));
     }
-    let s = &model.scenario;
-    let motion = elevib::model::motion::Motion::from_config(&s.motion);
-    let (lo, hi) = motion.height_range(s.motion.duration);
-    let (reach_lo, reach_hi) = (lo - s.car.l2, hi + s.car.l1);
+    let (reach_lo, reach_hi) = model
+        .stations
+        .reach(&model.motion, model.scenario.motion.duration);
     let (a, b) = model.rail.range();
     let mut cropped = Vec::new();
     if reach_lo > a {

@@ -1,7 +1,7 @@
 //! `elevib convert`: a recording in the other encoding (JSON for Foxglove,
 //! packed for archives), message for message and bit for bit.
 
-use super::{check_overwrite, encoding_named};
+use super::{EncodingArg, check_overwrite};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use elevib::record::{convert::convert, integrity::check_consistency, reader};
@@ -26,8 +26,8 @@ pub struct ConvertArgs {
     )]
     pub output: PathBuf,
     /// `json` (one message a step, what Foxglove reads) or `packed`.
-    #[arg(long, value_name = "ENC", default_value = "json", value_parser = ["json", "packed"])]
-    pub encoding: String,
+    #[arg(long, value_name = "ENC", value_enum, default_value_t = EncodingArg::Json)]
+    pub encoding: EncodingArg,
     /// Overwrite the output file if it exists.
     #[arg(long)]
     pub force: bool,
@@ -57,7 +57,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
             p.message
         );
     }
-    let encoding = encoding_named(&args.encoding);
+    let encoding = args.encoding.into();
     let out = convert(&rec, encoding, std::io::Cursor::new(Vec::new()))
         .with_context(|| format!("cannot convert {name}"))?
         .into_inner();

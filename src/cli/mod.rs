@@ -107,21 +107,41 @@ pub struct OutputArgs {
     /// step (Foxglove and every MCAP tool read it), or `packed`, lossless
     /// blocks a quarter of the size for archives (`elevib convert` turns
     /// them back into JSON).
-    #[arg(long, value_name = "ENC", default_value = "json", value_parser = ["json", "packed"])]
-    pub encoding: String,
+    #[arg(long, value_name = "ENC", value_enum, default_value_t = EncodingArg::Json)]
+    pub encoding: EncodingArg,
 }
 
 impl OutputArgs {
     pub fn encoding(&self) -> elevib::record::writer::Encoding {
-        encoding_named(&self.encoding)
+        self.encoding.into()
     }
 }
 
-/// `json` or `packed` (as clap checked it).
-pub fn encoding_named(name: &str) -> elevib::record::writer::Encoding {
-    match name {
-        "packed" => elevib::record::writer::Encoding::Packed,
-        _ => elevib::record::writer::Encoding::Json,
+/// `--encoding`: how a run file stores its per-step channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum EncodingArg {
+    /// One JSON message a step (Foxglove and every MCAP tool read it).
+    #[default]
+    Json,
+    /// Lossless columnar blocks, a quarter of the size, for archives.
+    Packed,
+}
+
+impl From<EncodingArg> for elevib::record::writer::Encoding {
+    fn from(e: EncodingArg) -> Self {
+        match e {
+            EncodingArg::Json => Self::Json,
+            EncodingArg::Packed => Self::Packed,
+        }
+    }
+}
+
+impl std::fmt::Display for EncodingArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            EncodingArg::Json => "json",
+            EncodingArg::Packed => "packed",
+        })
     }
 }
 
