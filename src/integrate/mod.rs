@@ -12,32 +12,9 @@
 use nalgebra::allocator::Allocator;
 use nalgebra::{Cholesky, DMatrix, DefaultAllocator, Dim, OMatrix, OVector};
 
-/// Integration scheme.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Scheme {
-    /// Wilson-θ; unconditionally stable for θ ≥ (1+√3)/2.
-    Wilson { theta: f64 },
-    /// Newmark with parameters β, γ (average acceleration: ¼, ½).
-    Newmark { beta: f64, gamma: f64 },
-}
+pub use scheme::Scheme;
+use scheme::Coefficients;
 
-impl Scheme {
-    pub const NEWMARK_AVERAGE: Scheme = Scheme::Newmark {
-        beta: 0.25,
-        gamma: 0.5,
-    };
-
-    /// The weights (β, γ) of the step's kinematic update from t to t + dt,
-    /// `v₁ = v + dt((1 − γ)a + γ a₁)`, `u₁ = u + dt v + dt²((½ − β)a + β a₁)`:
-    /// Newmark's own; Wilson-θ's is the linear-acceleration update (β = ⅙,
-    /// γ = ½) once the acceleration at t + dt is known.
-    pub fn kinematic_weights(self) -> (f64, f64) {
-        match self {
-            Scheme::Wilson { .. } => (1.0 / 6.0, 0.5),
-            Scheme::Newmark { beta, gamma } => (beta, gamma),
-        }
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IntegrateError {
@@ -217,8 +194,8 @@ where
     scheme: Scheme,
     dt: f64,
     system: S,
-    /// Scheme constants; see `with_system`.
-    coef: [f64; 9],
+    /// The scheme's constants at this dt.
+    coef: Coefficients,
     rhs: OVector<f64, D>,
     work: OVector<f64, D>,
 }
@@ -244,36 +221,8 @@ where
     DefaultAllocator: Allocator<D>,
 {
     pub fn with_system(mut system: S, dt: f64, scheme: Scheme) -> Result<Self, IntegrateError> {
-        let coef = match scheme {
-            Scheme::Wilson { theta } => {
-                let tau = theta * dt;
-                let a0 = 6.0 / (tau * tau);
-                let a1 = 3.0 / tau;
-                [
-                    a0,
-                    a1,
-                    2.0 * a1,
-                    tau / 2.0,
-                    a0 / theta,
-                    -2.0 * a1 / theta,
-                    1.0 - 3.0 / theta,
-                    dt / 2.0,
-                    dt * dt / 6.0,
-                ]
-            }
-            Scheme::Newmark { beta, gamma } => [
-                1.0 / (beta * dt * dt),
-                gamma / (beta * dt),
-                1.0 / (beta * dt),
-                1.0 / (2.0 * beta) - 1.0,
-                gamma / beta - 1.0,
-                dt / 2.0 * (gamma / beta - 2.0),
-                0.0,
-                0.0,
-                0.0,
-            ],
-        };
-        system.prepare_effective(coef[0], coef[1], dt)?;
+        let coef = Coefficients::of(scheme, dt);
+        system.prepare_effective(coef.mass[0], coef.damping[0], dt)?;
         let zeros = OVector::<f64, D>::zeros_generic(system.shape(), nalgebra::Const::<1>);
         Ok(Self {
             scheme,
@@ -330,31 +279,30 @@ where
                 let (u, v, a) = (s.u.as_slice(), s.v.as_slice(), s.a.as_slice());
                 let operands = [r_now.as_slice(), r_next.as_slice(), u, v, a];
                 let (rhs, work) = (self.rhs.as_mut_slice(), self.work.as_mut_slice());
-                vector::wilson_load(rhs, work, operands, theta, c[0], c[2]);
+                vector::wilson_load(rhs, work, operands, theta, c.mass);
                 self.system.mul_m(1.0, &self.work, &mut self.rhs);
-                vector::operand(self.work.as_mut_slice(), [u, v, a], [c[1], 2.0, c[3]]);
+                vector::operand(self.work.as_mut_slice(), [u, v, a], c.damping);
                 self.system.mul_c(1.0, &self.work, &mut self.rhs);
                 self.system.solve_effective(&mut self.rhs);
                 // rhs = u(t + θdt); a_new = a4(u_θ − u) + a5 v + a6 a;
                 // u += dt v + a8 (a_new + 2a); v += a7 (a_new + a)
                 let state = [s.u.as_mut_slice(), s.v.as_mut_slice(), s.a.as_mut_slice()];
                 let (rhs, work) = (self.rhs.as_mut_slice(), self.work.as_mut_slice());
-                vector::wilson_update(rhs, work, state, self.dt, &c);
+                vector::wilson_update(rhs, work, state, self.dt, &c.wilson);
             }
             Scheme::Newmark { gamma, .. } => {
                 // R̂ = R_{t+dt} + M(c0 u + c2 v + c3 a) + C(c1 u + c4 v + c5 a)
                 let (u, v, a) = (s.u.as_slice(), s.v.as_slice(), s.a.as_slice());
                 self.rhs.as_mut_slice().copy_from_slice(r_next.as_slice());
-                vector::operand(self.work.as_mut_slice(), [u, v, a], [c[0], c[2], c[3]]);
+                vector::operand(self.work.as_mut_slice(), [u, v, a], c.mass);
                 self.system.mul_m(1.0, &self.work, &mut self.rhs);
-                vector::operand(self.work.as_mut_slice(), [u, v, a], [c[1], c[4], c[5]]);
+                vector::operand(self.work.as_mut_slice(), [u, v, a], c.damping);
                 self.system.mul_c(1.0, &self.work, &mut self.rhs);
                 self.system.solve_effective(&mut self.rhs);
                 // a_new = c0 (u_new − u) − c2 v − c3 a; v += dt((1 − γ) a + γ a_new)
                 let state = [s.u.as_mut_slice(), s.v.as_mut_slice(), s.a.as_mut_slice()];
-                let coefficients = [c[0], c[2], c[3]];
                 let (rhs, work) = (self.rhs.as_slice(), self.work.as_mut_slice());
-                vector::newmark_update(rhs, work, state, coefficients, self.dt, gamma);
+                vector::newmark_update(rhs, work, state, c.mass, self.dt, gamma);
             }
         }
     }
@@ -410,6 +358,7 @@ where
     }
 }
 
+mod scheme;
 pub(crate) mod vector;
 
 #[cfg(test)]

@@ -13,20 +13,19 @@ fn axpy(a: f64, x: f64, b: f64, y: f64) -> f64 {
 }
 
 /// Wilson-θ's step before the mass product: `rhs = θ·r_next + (1 − θ)·r_now`
-/// and the mass product's operand `work = 2a + (c2·v + c0·u)`.
+/// and the mass product's operand `work = ca·a + (cv·v + cu·u)` (Wilson-θ's
+/// mass factors: `2a + (a2·v + a0·u)`).
 #[multiversion::multiversion(targets = "simd")]
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn wilson_load(
     rhs: &mut [f64],
     work: &mut [f64],
     [r_now, r_next, u, v, a]: [&[f64]; 5],
     theta: f64,
-    c0: f64,
-    c2: f64,
+    [cu, cv, ca]: [f64; 3],
 ) {
     for i in 0..rhs.len().min(work.len()) {
         rhs[i] = axpy(theta, r_next[i], 1.0 - theta, r_now[i]);
-        work[i] = axpy(2.0, a[i], 1.0, axpy(c2, v[i], c0, u[i]));
+        work[i] = axpy(ca, a[i], 1.0, axpy(cv, v[i], cu, u[i]));
     }
 }
 
@@ -50,17 +49,17 @@ pub(crate) fn wilson_update(
     work: &mut [f64],
     [u, v, a]: [&mut [f64]; 3],
     dt: f64,
-    c: &[f64; 9],
+    c: &super::scheme::WilsonUpdate,
 ) {
-    let twice_c8 = 2.0 * c[8];
+    let twice_dt2_6 = 2.0 * c.dt2_6;
     for i in 0..rhs.len() {
         rhs[i] = axpy(-1.0, u[i], 1.0, rhs[i]);
-        let a_new = axpy(c[5], v[i], 1.0, axpy(c[4], rhs[i], c[6], a[i]));
+        let a_new = axpy(c.on_v, v[i], 1.0, axpy(c.lag, rhs[i], c.on_a, a[i]));
         work[i] = a_new;
         let mut ui = axpy(dt, v[i], 1.0, u[i]);
-        ui = axpy(c[8], a_new, 1.0, ui);
-        u[i] = axpy(twice_c8, a[i], 1.0, ui);
-        v[i] = axpy(c[7], a[i], 1.0, axpy(c[7], a_new, 1.0, v[i]));
+        ui = axpy(c.dt2_6, a_new, 1.0, ui);
+        u[i] = axpy(twice_dt2_6, a[i], 1.0, ui);
+        v[i] = axpy(c.half_dt, a[i], 1.0, axpy(c.half_dt, a_new, 1.0, v[i]));
         a[i] = a_new;
     }
 }
