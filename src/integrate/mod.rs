@@ -12,9 +12,8 @@
 use nalgebra::allocator::Allocator;
 use nalgebra::{Cholesky, DMatrix, DefaultAllocator, Dim, OMatrix, OVector};
 
-pub use scheme::Scheme;
 use scheme::Coefficients;
-
+pub use scheme::Scheme;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IntegrateError {
@@ -47,11 +46,48 @@ pub struct SolverStats {
     /// Times a preferred preconditioner could not be built and a simpler
     /// one was used instead.
     pub fallbacks: usize,
-    /// The preconditioner of the iterative solves (empty for a direct solver).
-    pub preconditioner: &'static str,
-    /// How the sparse products were made: `block_csr` or `factor_by_factor`
-    /// (empty for dense matrices).
-    pub products: &'static str,
+    /// The preconditioner of the iterative solves (none for a direct solver).
+    pub preconditioner: Preconditioning,
+    /// How the products with the matrices were made.
+    pub products: ProductForm,
+}
+
+/// The preconditioner of an iterative solve of the effective stiffness.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preconditioning {
+    /// A direct solve, or conjugate gradients unpreconditioned.
+    #[default]
+    None,
+    /// The mass matrix's inverse (exact per group, or by tensor factors).
+    MassInverse,
+    /// The inverses of the diagonal blocks.
+    BlockJacobi,
+}
+
+/// How the products with a system's matrices are made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProductForm {
+    /// Dense matrices.
+    #[default]
+    Dense,
+    /// Block-CSR storage of the assembled matrices.
+    BlockCsr,
+    /// One factor of the Kronecker sums at a time, never assembled.
+    FactorByFactor,
+}
+
+/// An iterative solve that did not converge: where a run must stop.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error(
+    "the conjugate-gradient solve of the effective stiffness did not converge: \
+     {iterations} iterations left a relative residual of {residual:.3e} (tolerance {tolerance:.1e})"
+)]
+pub struct SolveFailure {
+    pub iterations: usize,
+    pub residual: f64,
+    pub tolerance: f64,
 }
 
 /// The matrices of `M ü + C u̇ + K u = R` as operators: what a scheme needs
@@ -80,7 +116,7 @@ where
     }
     /// The first solve that failed (an iterative solver that did not
     /// converge), if any: a run must stop there, not return numbers.
-    fn failure(&self) -> Option<String> {
+    fn failure(&self) -> Option<SolveFailure> {
         None
     }
 }
@@ -115,7 +151,7 @@ where
     fn statistics(&self) -> Option<SolverStats> {
         (**self).statistics()
     }
-    fn failure(&self) -> Option<String> {
+    fn failure(&self) -> Option<SolveFailure> {
         (**self).failure()
     }
 }

@@ -6,7 +6,9 @@
 use super::block::{BlockCsr, KroneckerSystem};
 use super::modes::ModeOperator;
 use super::precond::Preconditioner;
-use crate::integrate::{Operators, SolverStats, vector};
+use crate::integrate::{
+    Operators, Preconditioning, ProductForm, SolveFailure, SolverStats, vector,
+};
 use nalgebra::{DMatrix, DVector, Matrix2};
 use std::collections::BTreeMap;
 
@@ -83,7 +85,7 @@ pub struct Structured {
     pub max_iterations: Option<usize>,
     pub stats: SolverStats,
     total_iterations: usize,
-    failure: Option<String>,
+    failure: Option<SolveFailure>,
 }
 
 impl Structured {
@@ -125,8 +127,8 @@ impl Structured {
         let stats = SolverStats {
             fallbacks: mass_fallback,
             products: match products {
-                Products::Modes { .. } => "factor_by_factor",
-                Products::Csr { .. } => "block_csr",
+                Products::Modes { .. } => ProductForm::FactorByFactor,
+                Products::Csr { .. } => ProductForm::BlockCsr,
             },
             ..SolverStats::default()
         };
@@ -217,14 +219,14 @@ struct PcgOutcome {
 }
 
 impl Structured {
-    /// The preconditioner used for the effective stiffness, by name.
-    pub fn preconditioner(&self) -> &'static str {
+    /// The preconditioner used for the effective stiffness.
+    pub fn preconditioner(&self) -> Preconditioning {
         match &self.effective_precond {
             Some(Preconditioner::MassGroups { .. } | Preconditioner::MassByModes { .. }) => {
-                "mass_inverse"
+                Preconditioning::MassInverse
             }
-            Some(Preconditioner::BlockJacobi(_)) => "block_jacobi",
-            None => "none",
+            Some(Preconditioner::BlockJacobi(_)) => Preconditioning::BlockJacobi,
+            None => Preconditioning::None,
         }
     }
 }
@@ -353,11 +355,11 @@ impl Operators<nalgebra::Dyn> for Structured {
         self.stats.mean_iterations = self.total_iterations as f64 / self.stats.solves as f64;
         self.stats.worst_residual = self.stats.worst_residual.max(outcome.residual);
         if !outcome.converged && self.failure.is_none() {
-            self.failure = Some(format!(
-                "the conjugate-gradient solve of the effective stiffness did not converge: \
-                 {it} iterations left a relative residual of {:.3e} (tolerance {:.1e})",
-                outcome.residual, self.tolerance
-            ));
+            self.failure = Some(SolveFailure {
+                iterations: it,
+                residual: outcome.residual,
+                tolerance: self.tolerance,
+            });
         }
         b.as_mut_slice().copy_from_slice(self.guess.as_slice());
         std::mem::swap(older, last);
@@ -380,8 +382,8 @@ impl Operators<nalgebra::Dyn> for Structured {
         );
         b.copy_from(&x);
     }
-    fn failure(&self) -> Option<String> {
-        self.failure.clone()
+    fn failure(&self) -> Option<SolveFailure> {
+        self.failure
     }
     fn statistics(&self) -> Option<SolverStats> {
         Some(self.stats)

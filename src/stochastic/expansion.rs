@@ -143,9 +143,8 @@ pub fn solve_order_reporting(
                 preconditioner: if r.solver.solves > 0 {
                     r.solver.preconditioner
                 } else {
-                    "none"
-                }
-                .into(),
+                    crate::integrate::Preconditioning::None
+                },
                 fallbacks: r.solver.fallbacks,
             });
             Ok((system.basis, r, points))
@@ -349,7 +348,7 @@ pub fn collocate_reporting(
             iterations_mean: 0.0,
             iterations_max: 0,
             worst_residual: 0.0,
-            preconditioner: "none".into(),
+            preconditioner: crate::integrate::Preconditioning::None,
             fallbacks: 0,
         }),
     };

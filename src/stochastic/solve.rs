@@ -97,8 +97,11 @@ pub struct BlockLoad {
 pub enum SolveError {
     #[error(transparent)]
     Model(#[from] ModelError),
-    #[error("at t = {t} s: {message}")]
-    Solver { t: f64, message: String },
+    #[error("at t = {t} s: {failure}")]
+    Solver {
+        t: f64,
+        failure: crate::integrate::SolveFailure,
+    },
     #[error(
         "the {quantity} is not a finite number at t = {t} s (the extended system diverged); \
          lower pce.order or the CVs, or reduce solver.dt"
@@ -114,8 +117,7 @@ pub struct SolverReport {
     pub iterations_mean: f64,
     pub iterations_max: usize,
     pub worst_residual: f64,
-    /// `mass_inverse`, `block_jacobi` or `none`.
-    pub preconditioner: String,
+    pub preconditioner: crate::integrate::Preconditioning,
     pub fallbacks: usize,
 }
 
@@ -261,10 +263,10 @@ pub fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
     for k in 1..steps {
         fill(&mut r_next, k);
         it.step(&mut state, &r_now, &r_next);
-        if let Some(message) = it.system().failure() {
+        if let Some(failure) = it.system().failure() {
             return Err(SolveError::Solver {
                 t: k as f64 * dt,
-                message,
+                failure,
             });
         }
         record(&state);

@@ -344,8 +344,8 @@ fn a_pcg_that_does_not_converge_is_an_error_not_numbers() {
     let r = run(&["random.m.cv=0.05", "random.k.cv=0.05", "pce.order=2"]);
     let report = r.pce.solver_report.unwrap();
     assert_eq!(
-        (report.path.as_str(), report.preconditioner.as_str()),
-        ("pcg", "mass_inverse")
+        (report.path.as_str(), report.preconditioner),
+        ("pcg", elevib::integrate::Preconditioning::MassInverse)
     );
     assert!(report.iterations_max >= 1 && report.worst_residual <= 1e-11);
     assert_eq!(run(&[]).pce.solver_report.unwrap().path, "dense");

@@ -503,8 +503,11 @@ fn factor_by_factor_and_block_csr_products_agree_at_r6() {
         under_the_rail(&model, &factored, Assembly::Auto),
         under_the_rail(&model, &merged, Assembly::Auto),
     );
-    assert_eq!(a.solver.products, "factor_by_factor");
-    assert_eq!(b.solver.products, "block_csr");
+    assert_eq!(
+        a.solver.products,
+        elevib::integrate::ProductForm::FactorByFactor
+    );
+    assert_eq!(b.solver.products, elevib::integrate::ProductForm::BlockCsr);
     assert_eq!(a.solver.max_iterations, b.solver.max_iterations);
     for (name, x, y, allowed) in [
         ("mean", &a.accel.mean, &b.accel.mean, 3e-11),
