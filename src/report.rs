@@ -251,7 +251,7 @@ impl Report {
         let s = &model.scenario;
         Report {
             elevib_version: crate::VERSION.to_string(),
-            scenario: s.clone(),
+            scenario: s.scenario().clone(),
             shoe: ShoeSummary {
                 a_coefficient: model.law.hertz.a,
                 k_lin: model.law.k_lin,

@@ -266,7 +266,7 @@ pub(super) fn finish(f: Finish) -> Outcome {
         priors: f.priors.to_vec(),
         band,
         measured,
-        scenario: f.model.scenario.clone(),
+        scenario: f.model.scenario.scenario().clone(),
     }
 }
 

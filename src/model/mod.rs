@@ -82,7 +82,8 @@ fn coverage_error(scenario: &Scenario, profile: &RailProfile, reach: (f64, f64))
 /// Everything deterministic about a run, resolved from its scenario.
 #[derive(Debug, Clone)]
 pub struct Model {
-    pub scenario: Scenario,
+    /// The scenario the model was built from, still vouched for.
+    pub scenario: Validated,
     pub motion: Motion,
     pub stations: Stations,
     /// The profile samples the run uses (process mode: the deterministic part).
@@ -96,8 +97,8 @@ pub struct Model {
 
 impl Model {
     /// Resolve a validated scenario. `survey` replaces the generated rail.
-    pub fn build(scenario: &Validated, survey: Option<&RailProfile>) -> Result<Self, ModelError> {
-        let scenario = scenario.scenario();
+    pub fn build(validated: &Validated, survey: Option<&RailProfile>) -> Result<Self, ModelError> {
+        let scenario = validated.scenario();
         let motion = Motion::from_config(&scenario.motion);
         let stations = Stations {
             l1: scenario.car.l1,
@@ -132,7 +133,7 @@ impl Model {
         let t = time_grid(scenario.steps(), scenario.solver.dt);
         let excitation = Excitation::build(&t, &motion, stations, &rail, &law)?;
         Ok(Self {
-            scenario: scenario.clone(),
+            scenario: validated.clone(),
             motion,
             stations,
             rail,

@@ -110,7 +110,7 @@ pub fn recorded_steps(steps: usize, every: usize) -> Vec<usize> {
 
 /// The `/run/config` message of a run.
 pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions) -> RunConfigMsg {
-    let s = &model.scenario;
+    let s = model.scenario.scenario();
     let scenario_json = serde_json::to_string_pretty(s).expect("a scenario serializes");
     RunConfigMsg {
         elevib_version: crate::VERSION.to_string(),
