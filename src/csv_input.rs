@@ -2,7 +2,7 @@
 //! told by the header row, and a cell read as a finite number.
 
 /// The first line that is neither blank nor a `#` comment: the header row.
-pub fn header_line(text: &str) -> Option<&str> {
+pub(crate) fn header_line(text: &str) -> Option<&str> {
     text.lines()
         .map(str::trim)
         .find(|l| !l.is_empty() && !l.starts_with('#'))
@@ -10,7 +10,7 @@ pub fn header_line(text: &str) -> Option<&str> {
 
 /// The delimiter of a header row: commas, or semicolons or tabs when the
 /// header has no comma; with its name for messages.
-pub fn delimiter_of(header: &str) -> (u8, &'static str) {
+pub(crate) fn delimiter_of(header: &str) -> (u8, &'static str) {
     if header.contains(',') {
         (b',', "commas")
     } else if header.contains(';') {
@@ -34,7 +34,7 @@ pub fn reader(text: &str, delimiter: u8) -> csv::Reader<&[u8]> {
 }
 
 /// A cell as a finite number, or what is wrong with it in words.
-pub fn finite_number(raw: &str) -> Result<f64, String> {
+pub(crate) fn finite_number(raw: &str) -> Result<f64, String> {
     if raw.is_empty() {
         return Err("the cell is blank".to_string());
     }

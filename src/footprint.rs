@@ -7,11 +7,11 @@ use crate::config::{ConfigError, MotionProfileKind, Scenario, StatsMode};
 use crate::text::num;
 
 /// Most rail samples a generated profile may have (48 bytes each in the run).
-pub const MAX_RAIL_POINTS: f64 = 1e7;
+pub(crate) const MAX_RAIL_POINTS: f64 = 1e7;
 /// Largest |height| a shoe may reach (m): grid indices stay exact integers.
-pub const MAX_HEIGHT_M: f64 = 1e6;
+pub(crate) const MAX_HEIGHT_M: f64 = 1e6;
 /// Most memory a run may plan to use (bytes).
-pub const MAX_BYTES: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
+pub(crate) const MAX_BYTES: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
 
 /// Sizes a scenario implies (as f64: a careless value may exceed any integer).
 #[derive(Debug, Clone, PartialEq)]

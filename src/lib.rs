@@ -29,11 +29,11 @@ pub mod analyse;
 pub mod calibrate;
 pub mod campaign;
 pub mod config;
-pub mod csv_input;
+pub(crate) mod csv_input;
 pub mod export;
 pub mod footprint;
 pub mod integrate;
-pub mod kinematics;
+pub(crate) mod kinematics;
 pub mod measured;
 pub mod model;
 pub mod output;
@@ -48,7 +48,7 @@ pub mod sparse;
 pub mod stochastic;
 pub mod survey;
 pub mod text;
-pub mod validate;
+mod validate;
 
 /// The version written into every output.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

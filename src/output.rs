@@ -100,7 +100,7 @@ pub fn remove_own_files() {
 }
 
 /// This machine's name, reduced to characters safe in a file name.
-pub fn host_name() -> String {
+pub(crate) fn host_name() -> String {
     let mut buf = [0u8; 256];
     // SAFETY: the buffer is valid for its length; gethostname NUL-terminates
     // or truncates within it.
@@ -120,7 +120,7 @@ pub fn host_name() -> String {
 }
 
 /// Whether process `pid` is alive on this machine.
-pub fn process_alive(pid: u32) -> bool {
+pub(crate) fn process_alive(pid: u32) -> bool {
     if pid == std::process::id() {
         return true;
     }
@@ -356,7 +356,7 @@ fn hold_for_kill_tests(tmp: &Path) {
 /// the client, and two machines could then both hold a folder: give each
 /// machine its own shard (`--shard`), whose locks are its own.
 #[derive(Debug)]
-pub struct FolderLock {
+pub(crate) struct FolderLock {
     path: PathBuf,
     file: Option<std::fs::File>,
     /// The pid of an owner that died holding the lock (its words were
@@ -366,13 +366,13 @@ pub struct FolderLock {
 
 impl FolderLock {
     /// The folder's lock (`.elevib.lock`).
-    pub fn acquire(dir: &Path) -> Result<Self, OutputError> {
+    pub(crate) fn acquire(dir: &Path) -> Result<Self, OutputError> {
         Self::acquire_named(dir, LOCK_NAME)
     }
 
     /// A lock of its own name in the folder: shards of one campaign share
     /// its folder and write disjoint files, so each takes its own.
-    pub fn acquire_named(dir: &Path, name: &str) -> Result<Self, OutputError> {
+    pub(crate) fn acquire_named(dir: &Path, name: &str) -> Result<Self, OutputError> {
         use std::io::{Read, Seek};
         use std::os::unix::fs::MetadataExt;
         let path = dir.join(name);

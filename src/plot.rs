@@ -23,7 +23,7 @@ pub use ride::{measured_vs_predicted, ride_histogram, sobol};
 
 /// Times (s) at which a shoe passes a joint of a generated rail: the upper
 /// shoe's and the lower shoe's.
-pub fn joint_passages(model: &Model) -> [Vec<f64>; 2] {
+pub(crate) fn joint_passages(model: &Model) -> [Vec<f64>; 2] {
     let e = &model.excitation;
     if model.rail.pulse_mm.is_none() {
         return [Vec::new(), Vec::new()];

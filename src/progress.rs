@@ -11,11 +11,11 @@ pub struct Stage {
 }
 
 /// The hook long work reports to.
-pub type Progress<'a> = &'a (dyn Fn(Stage) + Sync);
+pub(crate) type Progress<'a> = &'a (dyn Fn(Stage) + Sync);
 
 /// A hook that ignores every report.
 pub fn silent(_: Stage) {}
 
 /// Steps between two reports of an integration (a report per step would
 /// cost more than the step of a small system).
-pub const STEPS_PER_REPORT: usize = 512;
+pub(crate) const STEPS_PER_REPORT: usize = 512;

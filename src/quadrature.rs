@@ -27,7 +27,7 @@ impl Rule {
 /// The n-point Gauss rule of the measure whose orthonormal polynomials obey
 /// `x p_k = b_{k+1} p_{k+1} + a_k p_k + b_k p_{k−1}`; `diagonal(k) = a_k`,
 /// `off_diagonal(k) = b_k` for k ≥ 1.
-pub fn golub_welsch(
+pub(crate) fn golub_welsch(
     n: usize,
     diagonal: impl Fn(usize) -> f64,
     off_diagonal: impl Fn(usize) -> f64,
@@ -55,7 +55,7 @@ pub fn golub_welsch(
 }
 
 /// Gauss–Legendre rule for `∫_lo^hi g(x) dx` (not normalised).
-pub fn integrate_interval(n: usize, lo: f64, hi: f64, mut g: impl FnMut(f64) -> f64) -> f64 {
+pub(crate) fn integrate_interval(n: usize, lo: f64, hi: f64, mut g: impl FnMut(f64) -> f64) -> f64 {
     let rule = golub_welsch(
         n,
         |_| 0.0,

@@ -36,7 +36,7 @@ impl Purpose {
 }
 
 /// Stream `stream` of `purpose` under `seed`.
-pub fn stream(purpose: Purpose, seed: u64, stream: u64) -> ChaCha8Rng {
+pub(crate) fn stream(purpose: Purpose, seed: u64, stream: u64) -> ChaCha8Rng {
     let mut hash = Sha256::new();
     hash.update(purpose.tag());
     hash.update(seed.to_le_bytes());
@@ -46,7 +46,7 @@ pub fn stream(purpose: Purpose, seed: u64, stream: u64) -> ChaCha8Rng {
 }
 
 /// The run's own rail noise: ChaCha8 from `seed_from_u64(rail.seed)`.
-pub fn run_rail_noise(seed: u64) -> ChaCha8Rng {
+pub(crate) fn run_rail_noise(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
 }
 

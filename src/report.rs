@@ -51,7 +51,7 @@ pub struct Report {
 
 /// Steps per period of the car's fastest mode below which a run warns:
 /// Wilson-θ's period error is ≈ 1 % at 20 steps a period.
-pub const MIN_STEPS_PER_PERIOD: f64 = 20.0;
+pub(crate) const MIN_STEPS_PER_PERIOD: f64 = 20.0;
 
 /// `x` rounded down to two significant figures, as text (0.04653 → "0.046").
 fn two_figures_down(x: f64) -> String {
@@ -101,7 +101,7 @@ pub struct VariableSummary {
 }
 
 /// The summaries of a run's random variables.
-pub fn variable_summaries(
+pub(crate) fn variable_summaries(
     s: &Scenario,
     vars: &[crate::stochastic::basis::RandomVariable],
 ) -> Vec<VariableSummary> {
@@ -218,12 +218,12 @@ pub(crate) fn run_keeping_samples(
 }
 
 /// Indices of ten equal instants `duration·k/10`, k = 1…10.
-pub fn instant_indices(steps: usize) -> Vec<usize> {
+pub(crate) fn instant_indices(steps: usize) -> Vec<usize> {
     (1..=10).map(|k| (k * steps + 5) / 10).collect()
 }
 
 /// SD/|mean|, finite: 0 where the SD is 0, huge (not ∞) where the mean is 0.
-pub fn coefficient_of_variation(sd: f64, mean: f64) -> f64 {
+pub(crate) fn coefficient_of_variation(sd: f64, mean: f64) -> f64 {
     if sd == 0.0 {
         0.0
     } else {

@@ -19,7 +19,7 @@ pub enum DeviationUnit {
 
 impl DeviationUnit {
     /// Factor to millimetres.
-    pub fn to_mm(self) -> f64 {
+    pub(crate) fn to_mm(self) -> f64 {
         match self {
             DeviationUnit::Mm => 1.0,
             DeviationUnit::Um => 1e-3,
@@ -48,7 +48,7 @@ pub struct SurveyFormat {
 
 /// Largest |deviation| (mm) of any real guide rail survey: beyond it the
 /// values are most likely in another unit (µm read as mm).
-pub const PLAUSIBLE_DEVIATION_MM: f64 = 20.0;
+pub(crate) const PLAUSIBLE_DEVIATION_MM: f64 = 20.0;
 
 impl Default for SurveyFormat {
     fn default() -> Self {

@@ -5,7 +5,7 @@
 //! 40 KB `--set` value or a `1e-300` comes back as a line, not a page.
 
 /// Longest piece of a user's input repeated in a message (characters).
-pub const ECHO_LIMIT: usize = 80;
+pub(crate) const ECHO_LIMIT: usize = 80;
 
 /// A number as a person writes it: shortest round-trip digits, switching to
 /// exponent form when plain form would be long (`1e-300`, not 300 zeros).
@@ -20,7 +20,7 @@ pub fn num(value: f64) -> String {
 
 /// A number to `digits` significant digits, in plain form (8398.9, 96.300,
 /// 0.0012345).
-pub fn significant(value: f64, digits: usize) -> String {
+pub(crate) fn significant(value: f64, digits: usize) -> String {
     if value == 0.0 || !value.is_finite() {
         return format!("{value}");
     }
@@ -29,7 +29,7 @@ pub fn significant(value: f64, digits: usize) -> String {
     format!("{value:.decimals$}")
 }
 
-/// `text`, cut to [`ECHO_LIMIT`] characters with a note of how long it was.
+/// `text`, cut to `ECHO_LIMIT` characters with a note of how long it was.
 pub fn clip(text: &str) -> String {
     let count = text.chars().count();
     if count <= ECHO_LIMIT {
@@ -41,7 +41,7 @@ pub fn clip(text: &str) -> String {
 
 /// Every quoted or back-quoted span of `message` clipped (parsers quote the
 /// offending input whole).
-pub fn clip_quoted(message: &str) -> String {
+pub(crate) fn clip_quoted(message: &str) -> String {
     let mut out = String::with_capacity(message.len().min(1024));
     let mut rest = message;
     while let Some(open) = rest.find(['"', '`']) {
@@ -75,7 +75,7 @@ pub fn plural(count: usize, singular: &str, plural: &str) -> String {
 
 /// A serde message in words: Rust type names replaced by what they mean
 /// to a person writing a scenario, and echoed input clipped.
-pub fn serde_message(message: &str) -> String {
+pub(crate) fn serde_message(message: &str) -> String {
     let mut m = message.to_string();
     for (rust, words) in [
         ("expected f64", "expected a number"),

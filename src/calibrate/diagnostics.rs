@@ -112,13 +112,13 @@ fn split_rhat_of(chains: &[Vec<f64>]) -> f64 {
 
 /// Rank-normalised split-R̂ (Vehtari et al. 2021, eq. 14): ≤ 1.01 when the
 /// chains agree.
-pub fn split_rhat(chains: &[Vec<f64>]) -> f64 {
+pub(crate) fn split_rhat(chains: &[Vec<f64>]) -> f64 {
     split_rhat_of(&rank_normalised(&split(chains)))
 }
 
 /// Bulk effective sample size: of the rank-normalised split chains, with
 /// Geyer's initial monotone sequence of autocorrelation pairs.
-pub fn bulk_ess(chains: &[Vec<f64>]) -> f64 {
+pub(crate) fn bulk_ess(chains: &[Vec<f64>]) -> f64 {
     let halves = rank_normalised(&split(chains));
     let m = halves.len();
     let n = halves[0].len();

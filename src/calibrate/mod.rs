@@ -29,28 +29,28 @@ use posterior::{Data, LogPosterior, TraceSurrogate};
 
 /// Half-width of the lag's flat prior around the alignment (s): wide
 /// enough for the joint hits a 10 % change of l1 or l2 moves at 8 m/s.
-pub const LAG_HALF_WIDTH: f64 = 0.05;
+pub(crate) const LAG_HALF_WIDTH: f64 = 0.05;
 /// Most passes of the refinement.
-pub const MAX_PASSES: usize = 6;
+pub(crate) const MAX_PASSES: usize = 6;
 /// The re-centred expansion's SD in posterior SDs at first: the surrogate
 /// is then right over ±3 of its own SDs, fifteen posterior SDs. A
 /// re-centred pass whose likelihood is still off across its posterior
 /// halves it (down to [`NARROWEST`]): a response that is rough in a
 /// parameter (the guide distances move the joints' hits in time) needs
 /// the expansion over a narrower range.
-pub const WIDENING: f64 = 5.0;
+pub(crate) const WIDENING: f64 = 5.0;
 /// The narrowest re-centred expansion in posterior SDs.
-pub const NARROWEST: f64 = 1.25;
+pub(crate) const NARROWEST: f64 = 1.25;
 /// The surrogate is right enough when its RMS error at the posterior mean
 /// is at most this fraction of the noise,
-pub const SURROGATE_TOLERANCE: f64 = 0.2;
+pub(crate) const SURROGATE_TOLERANCE: f64 = 0.2;
 /// and its log likelihood differs from the model's by amounts that spread
 /// over at most this many nats across the posterior (a constant offset
 /// leaves the posterior as it is).
 pub const LIKELIHOOD_TOLERANCE: f64 = 1.0;
 /// Evenly spaced posterior draws the likelihood is checked at (besides
 /// the two farthest from the mean).
-pub const LIKELIHOOD_CHECKS: usize = 8;
+pub(crate) const LIKELIHOOD_CHECKS: usize = 8;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
@@ -78,7 +78,7 @@ pub enum CalibrationError {
 
 /// How the sampler runs (from the scenario's `calibration.*`).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Settings {
+pub(crate) struct Settings {
     pub stride: usize,
     /// σ of the meter noise (m/s²) when known.
     pub noise: Option<f64>,

@@ -135,7 +135,7 @@ impl TraceSurrogate {
 
 /// The log prior density of a parameter under its scenario distribution
 /// (up to a constant), −∞ outside its support.
-pub fn log_prior(v: &RandomVariable, value: f64) -> f64 {
+pub(crate) fn log_prior(v: &RandomVariable, value: f64) -> f64 {
     let xi = (value - v.mean) / v.scale + v.family.mean();
     match v.family {
         Family::Hermite => -0.5 * xi * xi,
@@ -146,7 +146,7 @@ pub fn log_prior(v: &RandomVariable, value: f64) -> f64 {
 }
 
 /// The surrogate's trust region in its expansion's SDs.
-pub const TRUST: f64 = 8.0;
+pub(crate) const TRUST: f64 = 8.0;
 
 /// The measured samples a calibration fits: times on the meter's clock and
 /// the lateral acceleration (m/s²).
@@ -187,7 +187,7 @@ impl<'a> LogPosterior<'a> {
         }
     }
 
-    pub fn dims(&self) -> usize {
+    pub(crate) fn dims(&self) -> usize {
         self.priors.len() + 1
     }
 
@@ -223,7 +223,7 @@ impl<'a> LogPosterior<'a> {
     }
 
     /// Residuals y − a(t − τ, θ) at the data times.
-    pub fn residuals(&self, x: &[f64]) -> Vec<f64> {
+    pub(crate) fn residuals(&self, x: &[f64]) -> Vec<f64> {
         let (theta, tau) = x.split_at(self.priors.len());
         let steps = self.steps();
         let trace = self.surrogate.trace(theta, steps);
@@ -269,7 +269,7 @@ impl<'a> LogPosterior<'a> {
     /// The log likelihood (up to the constant of log p) of an
     /// acceleration trace whose first value is run step `first`, at lag
     /// `tau`: a deterministic run's (`first` 0) or the surrogate's.
-    pub fn log_likelihood_of_trace(&self, trace: &[f64], first: usize, tau: f64) -> f64 {
+    pub(crate) fn log_likelihood_of_trace(&self, trace: &[f64], first: usize, tau: f64) -> f64 {
         let scale = 1.0 / self.surrogate.dt;
         let shift = tau * scale + first as f64;
         let s = crate::integrate::vector::interpolated_squares(
@@ -284,7 +284,7 @@ impl<'a> LogPosterior<'a> {
 
     /// The surrogate's log likelihood at `x` (its log density less the
     /// prior).
-    pub fn surrogate_log_likelihood(&self, x: &[f64]) -> f64 {
+    pub(crate) fn surrogate_log_likelihood(&self, x: &[f64]) -> f64 {
         let (theta, tau) = x.split_at(self.priors.len());
         let steps = self.steps();
         let trace = self.surrogate.trace(theta, steps);
@@ -304,7 +304,7 @@ impl<'a> LogPosterior<'a> {
     /// Jacobian squared over the noise variance, plus the prior's
     /// curvature): the covariance of a Laplace approximation when
     /// inverted, which a sampler's proposal can start from.
-    pub fn gauss_newton(&self, x: &[f64]) -> nalgebra::DMatrix<f64> {
+    pub(crate) fn gauss_newton(&self, x: &[f64]) -> nalgebra::DMatrix<f64> {
         let d = self.priors.len();
         let (theta, tau) = x.split_at(d);
         let steps = self.steps();

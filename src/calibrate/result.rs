@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Draws used for the predictive figures, σ and the band (thinned evenly).
-pub const PREDICTIVE_DRAWS: usize = 1000;
+pub(crate) const PREDICTIVE_DRAWS: usize = 1000;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MeanSd {

@@ -36,7 +36,7 @@ pub struct Chains {
 
 impl Chains {
     /// Coordinate j of every chain, chain by chain.
-    pub fn coordinate(&self, j: usize) -> Vec<Vec<f64>> {
+    pub(crate) fn coordinate(&self, j: usize) -> Vec<Vec<f64>> {
         self.draws
             .iter()
             .map(|c| c.iter().map(|x| x[j]).collect())
@@ -52,7 +52,7 @@ impl Chains {
 /// The maximum of `f` by Nelder–Mead from `start` with initial steps
 /// `scale` (standard coefficients; stops after `iterations` or when the
 /// simplex's values agree to 1e-10).
-pub fn maximise(
+pub(crate) fn maximise(
     f: &(dyn Fn(&[f64]) -> f64 + Sync),
     start: &[f64],
     scale: &[f64],

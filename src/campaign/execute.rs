@@ -40,7 +40,7 @@ pub enum Notice<'a> {
 }
 
 /// The hook notices go to.
-pub type Notices<'a> = &'a (dyn Fn(Notice) + Sync);
+pub(crate) type Notices<'a> = &'a (dyn Fn(Notice) + Sync);
 
 /// How a campaign ended (its failed runs are in the manifest).
 #[derive(Debug, Clone)]

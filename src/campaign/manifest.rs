@@ -76,7 +76,7 @@ impl RideKey {
 
 /// Instants whose |mean| is below this share of the peak |mean| are left
 /// out of CV averages.
-pub const CV_MEAN_FLOOR: f64 = 0.1;
+pub(crate) const CV_MEAN_FLOOR: f64 = 0.1;
 
 /// Whether instant `row` counts in a CV average of a run with this peak.
 pub(super) fn cv_counts(row: &crate::report::InstantRow, peak_abs_mean: f64) -> bool {

@@ -2,19 +2,19 @@
 //! in parallel, archived with a manifest and compared
 //! (`schemas/campaign.schema.json`, `schemas/manifest.schema.json`).
 //!
-//! - [`plan`]: the campaign file, its expansion into runs with stable safe
+//! - `plan`: the campaign file, its expansion into runs with stable safe
 //!   names, shard selection;
-//! - [`execute`]: running it into a folder — resume, atomic files, the live
+//! - `execute`: running it into a folder — resume, atomic files, the live
 //!   manifest, failures recorded and the rest carried on;
 //! - [`manifest`]: the archive's manifest and key figures;
 //! - [`summary`]: `summary.md` with the paper's findings, and the plots;
-//! - [`merge`]: gathering shards.
+//! - [`merge`](mod@merge): gathering shards.
 
 pub mod error;
-pub mod execute;
+pub(crate) mod execute;
 pub mod manifest;
 pub mod merge;
-pub mod plan;
+pub(crate) mod plan;
 pub mod summary;
 
 pub use error::{CampaignError, MAX_NAME_LEN, MAX_RUNS};

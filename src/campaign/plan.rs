@@ -133,7 +133,7 @@ impl std::fmt::Display for Shard {
 
 impl Shard {
     /// Run k (in expansion order) belongs to shard k mod N.
-    pub fn selects(&self, k: usize) -> bool {
+    pub(crate) fn selects(&self, k: usize) -> bool {
         k % self.count == self.index
     }
 }

@@ -444,7 +444,7 @@ fn read_acceleration(path: &Path) -> Result<Vec<AccelerationMsg>, CampaignError>
 }
 
 /// Most runs whose mean and SD histories are overlaid in one plot.
-pub const MAX_OVERLAID_RUNS: usize = 12;
+pub(crate) const MAX_OVERLAID_RUNS: usize = 12;
 /// A swept path as an axis label: with its unit, when it has one.
 fn with_unit(path: &str) -> String {
     match crate::config::paths::find(path) {
@@ -454,7 +454,7 @@ fn with_unit(path: &str) -> String {
 }
 
 /// Most series of one plot against a swept value.
-pub const MAX_SERIES: usize = 8;
+pub(crate) const MAX_SERIES: usize = 8;
 
 /// At most [`MAX_SERIES`] of `series`, evenly spread over them (first and last kept).
 fn thinned<T>(series: Vec<T>) -> Vec<T> {

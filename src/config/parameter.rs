@@ -99,7 +99,7 @@ const TABLE: [Row; PARAMETERS] = [
 impl Parameter {
     /// Every parameter, in the order used everywhere (random-variable
     /// numbering, multi-index positions, `random.*` in the scenario).
-    pub const ALL: [Parameter; PARAMETERS] = [
+    pub(crate) const ALL: [Parameter; PARAMETERS] = [
         Parameter::Mass,
         Parameter::Inertia,
         Parameter::Stiffness,
@@ -120,23 +120,23 @@ impl Parameter {
         TABLE[self as usize].paths
     }
 
-    /// Its position in [`Parameter::ALL`] and in value arrays.
+    /// Its position in `Parameter::ALL` and in value arrays.
     pub const fn index(self) -> usize {
         self as usize
     }
 
-    pub const fn enters(self) -> Enters {
+    pub(crate) const fn enters(self) -> Enters {
         TABLE[self as usize].enters
     }
 
     /// The CV of the paper's case.
-    pub const fn default_cv(self) -> f64 {
+    pub(crate) const fn default_cv(self) -> f64 {
         TABLE[self as usize].default_cv
     }
 
     /// What a non-positive value at a quadrature node breaks, and whether
     /// zero is still admissible; `None` when any value is.
-    pub const fn admissibility(self) -> Option<(&'static str, bool)> {
+    pub(crate) const fn admissibility(self) -> Option<(&'static str, bool)> {
         TABLE[self as usize].breaks
     }
 
@@ -146,7 +146,7 @@ impl Parameter {
     }
 }
 
-/// The names of [`Parameter::ALL`], in order.
+/// The names of `Parameter::ALL`, in order.
 pub const PARAMETER_NAMES: [&str; PARAMETERS] = {
     let mut names = [""; PARAMETERS];
     let mut i = 0;

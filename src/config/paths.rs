@@ -361,7 +361,7 @@ pub fn find(path: &str) -> Option<PathSpec> {
 }
 
 /// The value at a dotted path of a JSON tree.
-pub fn value_at<'a>(tree: &'a Value, path: &str) -> Option<&'a Value> {
+pub(crate) fn value_at<'a>(tree: &'a Value, path: &str) -> Option<&'a Value> {
     path.split('.').try_fold(tree, |node, key| node.get(key))
 }
 

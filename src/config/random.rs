@@ -21,7 +21,7 @@ pub enum Distribution {
 impl Distribution {
     /// Largest coefficient of variation for which every draw stays physical
     /// (normal: p ≤ 0 lies more than 4 SD below the mean).
-    pub fn max_cv(self) -> f64 {
+    pub(crate) fn max_cv(self) -> f64 {
         match self {
             Distribution::Normal => 0.25,
             Distribution::Uniform => 1.0 / 3f64.sqrt(),
@@ -111,7 +111,7 @@ impl RandomConfig {
     }
 
     /// One parameter's randomness, to change.
-    pub fn of_mut(&mut self, p: Parameter) -> &mut RandomParam {
+    pub(crate) fn of_mut(&mut self, p: Parameter) -> &mut RandomParam {
         &mut self.0[p.index()]
     }
 

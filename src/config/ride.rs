@@ -30,7 +30,7 @@ pub enum RideSamples {
 
 impl RideSamples {
     /// The most samples a run may draw.
-    pub fn at_most(self, max_samples: usize) -> usize {
+    pub(crate) fn at_most(self, max_samples: usize) -> usize {
         match self {
             RideSamples::Auto => max_samples,
             RideSamples::Fixed(n) => n,

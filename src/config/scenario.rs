@@ -281,7 +281,7 @@ impl<'de> Deserialize<'de> for PceOrder {
 impl PceOrder {
     /// The order a fixed expansion uses, or `max` for `auto` (sizes are
     /// bounded by the largest order that may be tried).
-    pub fn at_most(self, max: usize) -> usize {
+    pub(crate) fn at_most(self, max: usize) -> usize {
         match self {
             PceOrder::Fixed(p) => p,
             PceOrder::Auto => max,
@@ -395,13 +395,13 @@ pub struct Scenario {
 /// Largest number of basis terms accepted (a 2·P-DOF dense system).
 pub const MAX_BASIS_TERMS: usize = 5000;
 /// Largest polynomial order accepted.
-pub const MAX_ORDER: usize = 10;
+pub(crate) const MAX_ORDER: usize = 10;
 /// Largest number of time steps accepted.
-pub const MAX_STEPS: usize = 20_000_000;
+pub(crate) const MAX_STEPS: usize = 20_000_000;
 
 impl Scenario {
     /// A parameter's mean value: the scenario's own value of it.
-    pub fn mean_of(&self, p: Parameter) -> f64 {
+    pub(crate) fn mean_of(&self, p: Parameter) -> f64 {
         match p {
             Parameter::Mass => self.car.m,
             Parameter::Inertia => self.car.j,
@@ -415,7 +415,7 @@ impl Scenario {
     }
 
     /// Set a parameter's mean value.
-    pub fn set_mean(&mut self, p: Parameter, value: f64) {
+    pub(crate) fn set_mean(&mut self, p: Parameter, value: f64) {
         let slot = match p {
             Parameter::Mass => &mut self.car.m,
             Parameter::Inertia => &mut self.car.j,
@@ -446,7 +446,7 @@ pub fn value_name<T: Serialize>(value: &T) -> String {
 
 impl Scenario {
     /// How many car parameters are random (CV > 0).
-    pub fn random_variable_count(&self) -> usize {
+    pub(crate) fn random_variable_count(&self) -> usize {
         Parameter::ALL
             .iter()
             .filter(|&&p| self.random.of(p).cv > 0.0)

@@ -275,7 +275,7 @@ where
         &self.system
     }
 
-    pub fn dim(&self) -> usize {
+    pub(crate) fn dim(&self) -> usize {
         self.rhs.len()
     }
 
@@ -285,7 +285,7 @@ where
 
     /// Start from `u0`, `v0` with the acceleration the equation of motion
     /// gives under the load `r0` (Wilson-θ overshoots otherwise).
-    pub fn initial_state(
+    pub(crate) fn initial_state(
         &self,
         u0: OVector<f64, D>,
         v0: OVector<f64, D>,

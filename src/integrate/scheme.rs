@@ -20,7 +20,7 @@ impl Scheme {
     /// `v₁ = v + dt((1 − γ)a + γ a₁)`, `u₁ = u + dt v + dt²((½ − β)a + β a₁)`:
     /// Newmark's own; Wilson-θ's is the linear-acceleration update (β = ⅙,
     /// γ = ½) once the acceleration at t + dt is known.
-    pub fn kinematic_weights(self) -> (f64, f64) {
+    pub(crate) fn kinematic_weights(self) -> (f64, f64) {
         match self {
             Scheme::Wilson { .. } => (1.0 / 6.0, 0.5),
             Scheme::Newmark { beta, gamma } => (beta, gamma),

@@ -250,7 +250,7 @@ fn against_band(p: &Prediction, window: &[f64]) -> (f64, f64) {
 
 /// Fraction of samples whose figure is at or below `value` (a sample
 /// without figures counts as 0, as in the distribution).
-pub fn rank_of(
+pub(crate) fn rank_of(
     samples: &[Option<RideFigures>],
     value: f64,
     pick: impl Fn(&RideFigures) -> f64,
@@ -332,7 +332,7 @@ fn best_lag(p: &Prediction, t: &[f64], x: &[f64], max_lag: f64) -> Option<f64> {
 }
 
 /// "P71"; below or above every sample said so.
-pub fn percentile_words(rank: f64) -> String {
+pub(crate) fn percentile_words(rank: f64) -> String {
     if rank <= 0.0 {
         "below every predicted sample (P0)".into()
     } else if rank >= 1.0 {

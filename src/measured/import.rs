@@ -19,7 +19,7 @@ pub enum AccelUnit {
 }
 
 impl AccelUnit {
-    pub fn to_si(self) -> f64 {
+    pub(crate) fn to_si(self) -> f64 {
         match self {
             AccelUnit::MetresPerSecondSquared => 1.0,
             AccelUnit::G => STANDARD_GRAVITY,
@@ -52,11 +52,11 @@ impl AccelUnit {
 }
 
 /// Standard gravity (m/s²).
-pub const STANDARD_GRAVITY: f64 = 9.806_65;
+pub(crate) const STANDARD_GRAVITY: f64 = 9.806_65;
 
 /// Largest |acceleration| a ride meter on a car floor can mean: beyond 2 g
 /// the column is most likely in another unit (mg read as m/s²).
-pub const PLAUSIBLE_ACCELERATION: f64 = 2.0 * STANDARD_GRAVITY;
+pub(crate) const PLAUSIBLE_ACCELERATION: f64 = 2.0 * STANDARD_GRAVITY;
 
 /// Time unit of the time column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -66,7 +66,7 @@ pub enum TimeUnit {
 }
 
 impl TimeUnit {
-    pub fn to_si(self) -> f64 {
+    pub(crate) fn to_si(self) -> f64 {
         match self {
             TimeUnit::Seconds => 1.0,
             TimeUnit::Milliseconds => 1e-3,

@@ -22,7 +22,7 @@ pub enum MeterAxis {
 }
 
 impl MeterAxis {
-    pub const ALL: [MeterAxis; 3] = [MeterAxis::X, MeterAxis::Y, MeterAxis::Z];
+    pub(crate) const ALL: [MeterAxis; 3] = [MeterAxis::X, MeterAxis::Y, MeterAxis::Z];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -90,7 +90,7 @@ impl MeasuredRide {
 
 /// The median of the steps of an increasing sequence (0 for fewer than two
 /// values).
-pub fn median_step(t: &[f64]) -> f64 {
+pub(crate) fn median_step(t: &[f64]) -> f64 {
     let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
     if steps.is_empty() {
         return 0.0;

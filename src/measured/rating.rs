@@ -13,14 +13,14 @@ use serde::Serialize;
 /// Width of the centred moving average the vertical acceleration is
 /// smoothed with before its ramps are looked for (s): wide enough to take
 /// a meter's noise down sevenfold at 512 samples/s, narrow beside a ramp.
-pub const SMOOTHING_S: f64 = 0.1;
+pub(crate) const SMOOTHING_S: f64 = 0.1;
 /// Smallest smoothed vertical acceleration taken as a ramp (m/s²): lifts
 /// accelerate at 0.3–1.5 m/s²; below 0.1 it is vibration or drift.
-pub const SMALLEST_RAMP: f64 = 0.1;
+pub(crate) const SMALLEST_RAMP: f64 = 0.1;
 /// Rates below which a rating warns that Wd's 100 Hz band limit lies above
 /// a third of the Nyquist frequency: from 300 samples/s up, the distortion
 /// is confined to above 50 Hz, where Wd has fallen below 0.04.
-pub const WD_FAITHFUL_RATE_HZ: f64 = 300.0;
+pub(crate) const WD_FAITHFUL_RATE_HZ: f64 = 300.0;
 
 /// How the window was chosen.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -232,9 +232,9 @@ fn choose_window(
 
 /// The constant-speed region of a trip from its vertical acceleration
 /// (docs/measured.md): z less its median (the level at rest and at
-/// constant speed, most of a trip), smoothed over [`SMOOTHING_S`]; the
+/// constant speed, most of a trip), smoothed over `SMOOTHING_S`; the
 /// ramps are the stretches beyond half the largest |smoothed z| when that
-/// is at least [`SMALLEST_RAMP`]; a ramp ends (starts) where the straight
+/// is at least `SMALLEST_RAMP`; a ramp ends (starts) where the straight
 /// line through its edge's 80 % and 20 % crossings reaches zero.
 pub fn cruise(t: &[f64], z: &[f64], step: f64) -> ([f64; 2], WindowRule) {
     let whole = |reason: &str| {

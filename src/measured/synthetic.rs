@@ -73,7 +73,7 @@ pub fn record(
 
 /// A record as a meter's CSV export (`time_s` to the ns, the axes in m/s²
 /// to six decimals, after the `#` lines of `comments`).
-pub fn to_csv(ride: &MeasuredRide, comments: &[&str]) -> String {
+pub(crate) fn to_csv(ride: &MeasuredRide, comments: &[&str]) -> String {
     use std::fmt::Write;
     let mut out = String::new();
     for c in comments {
@@ -92,9 +92,9 @@ pub fn to_csv(ride: &MeasuredRide, comments: &[&str]) -> String {
 }
 
 /// The parameter values the sample ride is made at (`car.k`, `car.c`).
-pub const SAMPLE_RIDE_SETTINGS: [&str; 2] = ["car.k=8400", "car.c=96"];
+pub(crate) const SAMPLE_RIDE_SETTINGS: [&str; 2] = ["car.k=8400", "car.c=96"];
 /// The sample ride's meter.
-pub const SAMPLE_METER: Meter = Meter {
+pub(crate) const SAMPLE_METER: Meter = Meter {
     rate_hz: 512.0,
     lead_s: 3.0,
     tail_s: 0.0,
@@ -103,8 +103,8 @@ pub const SAMPLE_METER: Meter = Meter {
 };
 
 /// `samples/ride.csv` from the text of `samples/survey.csv`: the default
-/// car at [`SAMPLE_RIDE_SETTINGS`] on that rail, recorded by
-/// [`SAMPLE_METER`].
+/// car at `SAMPLE_RIDE_SETTINGS` on that rail, recorded by
+/// `SAMPLE_METER`.
 pub fn sample_ride_csv(survey_csv: &str) -> Result<String, Box<dyn std::error::Error>> {
     let rail = crate::survey::parse(survey_csv, "samples/survey.csv", &Default::default())?;
     let scenario = crate::config::Scenario::default()

@@ -8,7 +8,7 @@
 //! the map's other four rows are. That is 30 fused multiply-adds a step
 //! instead of the full map's 60 multiplies and 54 adds.
 //!
-//! [`LANES`] cars advance side by side in fixed-size arrays indexed by car
+//! `LANES` cars advance side by side in fixed-size arrays indexed by car
 //! last, so every operation of one car is the same operation on all of them
 //! and the compiler turns the lanes into SIMD vectors. A car's history does
 //! not depend on its lane, its group or the thread count; fused
@@ -26,7 +26,7 @@ use nalgebra::DMatrix;
 
 /// Cars stepped together (two AVX2 vectors, one AVX-512 vector); the lane
 /// width of the signal module's lane-wise filter and scan.
-pub const LANES: usize = crate::signal::FILTER_LANES;
+pub(crate) const LANES: usize = crate::signal::FILTER_LANES;
 
 /// The generalized load of each car: one shared by all, or one per car.
 #[derive(Debug, Clone, Copy)]
@@ -48,9 +48,9 @@ impl Loads<'_> {
 }
 
 /// One value per lane.
-pub type Lane = [f64; LANES];
+pub(crate) type Lane = [f64; LANES];
 
-/// The histories of up to [`LANES`] cars in lane layout: step n's values of
+/// The histories of up to `LANES` cars in lane layout: step n's values of
 /// all of them side by side (what the lane-wise statistics and scans read
 /// without a transposition).
 #[derive(Debug, Clone, Default)]
@@ -65,7 +65,7 @@ pub struct LaneGroup {
 
 impl LaneGroup {
     /// Car `s`'s acceleration history as one vector.
-    pub fn accel_of(&self, s: usize) -> Vec<f64> {
+    pub(crate) fn accel_of(&self, s: usize) -> Vec<f64> {
         self.accel.iter().map(|a| a[s]).collect()
     }
 
@@ -77,15 +77,17 @@ impl LaneGroup {
             .collect()
     }
 
+    #[cfg(test)]
     /// Car `s`'s filtered history as one vector.
-    pub fn filtered_of(&self, s: usize) -> Vec<f64> {
+    pub(crate) fn filtered_of(&self, s: usize) -> Vec<f64> {
         self.filtered.iter().map(|a| a[s]).collect()
     }
 }
 
+#[cfg(test)]
 /// Acceleration of the observation point of every car under its load, one
 /// history per car; the error names the position of the car that failed.
-pub fn observation_accels(
+pub(crate) fn observation_accels(
     cars: &[CarParameters],
     loads: Loads,
     h_obs: f64,
@@ -96,7 +98,7 @@ pub fn observation_accels(
     Ok(LaneGroup::accels(&groups))
 }
 
-/// [`observation_accels`] in lane layout, [`LANES`] cars a group, with each
+/// `observation_accels` (the one-car reference) in lane layout, `LANES` cars a group, with each
 /// acceleration also run through the cascade `sections` in the same pass
 /// when there are any: each car's filtered history is bit-identical to
 /// [`crate::signal::Filter::apply`] of its acceleration.

@@ -9,7 +9,7 @@ use crate::integrate::{IntegrateError, Integrator, Scheme};
 use nalgebra::{Matrix2, SymmetricEigen};
 
 /// The arithmetic the car's matrices need of their entries.
-pub trait Ring: Clone {
+pub(crate) trait Ring: Clone {
     fn zero() -> Self;
     fn add(&self, other: &Self) -> Self;
     fn mul(&self, other: &Self) -> Self;
@@ -48,7 +48,7 @@ pub struct CarMatrices<T> {
 /// The car's matrices from its parameters: `M = diag(m, J)`; four shoes of
 /// stiffness k (damping c), two at +l1 and two at −l2, give
 /// `[[4s, −2s(l1 − l2)], [−2s(l1 − l2), 2s(l1² + l2²)]]` for s = k, c.
-pub fn car_matrices<T: Ring>(value: impl Fn(Parameter) -> T) -> CarMatrices<T> {
+pub(crate) fn car_matrices<T: Ring>(value: impl Fn(Parameter) -> T) -> CarMatrices<T> {
     let (l1, l2) = (value(Parameter::UpperArm), value(Parameter::LowerArm));
     let lever = l1.sub(&l2);
     let squares = l1.mul(&l1).add(&l2.mul(&l2));

@@ -34,7 +34,7 @@ pub struct Stations {
 }
 
 impl Stations {
-    pub fn heights(&self, centroid: f64) -> (f64, f64) {
+    pub(crate) fn heights(&self, centroid: f64) -> (f64, f64) {
         (centroid + self.l1, centroid - self.l2)
     }
 
@@ -46,7 +46,7 @@ impl Stations {
     }
 
     /// `[2F_u + 2F_l, −2 l̄1 F_u + 2 l̄2 F_l]` for per-shoe forces F_u, F_l.
-    pub fn generalized(&self, f_upper: f64, f_lower: f64) -> [f64; 2] {
+    pub(crate) fn generalized(&self, f_upper: f64, f_lower: f64) -> [f64; 2] {
         let [u, l] = self.directions();
         [
             u[0] * f_upper + l[0] * f_lower,
@@ -62,7 +62,7 @@ impl Stations {
 }
 
 /// Time grid `t_n = n·dt`, n = 0..=steps.
-pub fn time_grid(steps: usize, dt: f64) -> Vec<f64> {
+pub(crate) fn time_grid(steps: usize, dt: f64) -> Vec<f64> {
     (0..=steps).map(|n| n as f64 * dt).collect()
 }
 

@@ -146,7 +146,7 @@ impl Model {
 
     /// The run's shoe law at other values of its parameters (one
     /// realization of random shoe parameters); the car's are not read.
-    pub fn law_at(&self, p: &ParameterValues) -> ShoeLaw {
+    pub(crate) fn law_at(&self, p: &ParameterValues) -> ShoeLaw {
         let mut shoe = self.scenario.shoe.clone();
         shoe.modulus = p[Parameter::ShoeModulus.index()];
         shoe.k = p[Parameter::ShoeSpring.index()];
@@ -155,13 +155,13 @@ impl Model {
 
     /// The generalized load `[force_x, moment]` of the run's deviations
     /// with the shoe law at parameter values `p`.
-    pub fn load_at(&self, p: &ParameterValues) -> [Vec<f64>; 2] {
+    pub(crate) fn load_at(&self, p: &ParameterValues) -> [Vec<f64>; 2] {
         self.load_with(&self.law_at(p))
     }
 
     /// The generalized load `[force_x, moment]` of the run's deviations
     /// under another shoe law.
-    pub fn load_with(&self, law: &ShoeLaw) -> [Vec<f64>; 2] {
+    pub(crate) fn load_with(&self, law: &ShoeLaw) -> [Vec<f64>; 2] {
         let e = &self.excitation;
         let (mut fx, mut mt) = (Vec::with_capacity(e.t.len()), Vec::with_capacity(e.t.len()));
         for (du, dl) in e.d_upper_mm.iter().zip(&e.d_lower_mm) {
@@ -192,7 +192,7 @@ impl Model {
 }
 
 /// The scheme a scenario asks for.
-pub fn scheme_of(scenario: &Scenario) -> Scheme {
+pub(crate) fn scheme_of(scenario: &Scenario) -> Scheme {
     match scenario.solver.method {
         SolverMethod::Wilson => Scheme::Wilson {
             theta: scenario.solver.theta,
@@ -285,7 +285,7 @@ fn the_transition_form_equals_the_stepped_scheme() {
 }
 
 /// Integrate one car under an excitation.
-pub fn response_of(
+pub(crate) fn response_of(
     car: &CarParameters,
     excitation: &Excitation,
     h_obs: f64,
@@ -315,7 +315,7 @@ pub fn response_of(
 
 /// Integrate one car under the generalized load `(force_x[n], moment[n])`
 /// and hand every state (t_0 … t_N) to `visit`.
-pub fn for_each_step(
+pub(crate) fn for_each_step(
     car: &CarParameters,
     force_x: &[f64],
     moment: &[f64],

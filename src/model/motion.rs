@@ -101,7 +101,7 @@ impl Motion {
     }
 
     /// Lowest and highest centroid heights over [0, duration].
-    pub fn height_range(&self, duration: f64) -> (f64, f64) {
+    pub(crate) fn height_range(&self, duration: f64) -> (f64, f64) {
         // Both profiles move upward monotonically.
         (self.at(0.0).position, self.at(duration).position)
     }

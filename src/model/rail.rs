@@ -70,7 +70,7 @@ impl RailProfile {
     /// covering `[lo, hi]` with one grid step of margin each side.
     /// `realization` selects the noise stream: 0 is the run's own rail,
     /// others are independent draws (process-mode Monte Carlo).
-    pub fn generate(rail: &RailConfig, lo: f64, hi: f64, realization: u64) -> Self {
+    pub(crate) fn generate(rail: &RailConfig, lo: f64, hi: f64, realization: u64) -> Self {
         let grid = grid_indices(rail.grid, lo, hi);
         let count = (grid.end() - grid.start() + 1) as usize;
         let mut rng = noise_rng(rail.seed, realization);
@@ -102,7 +102,7 @@ impl RailProfile {
     }
 
     /// Interval index `i` and weight `λ` with `y = (1−λ) y_i + λ y_{i+1}`.
-    pub fn locate(&self, y: f64) -> Result<(usize, f64), RailError> {
+    pub(crate) fn locate(&self, y: f64) -> Result<(usize, f64), RailError> {
         let (lo, hi) = self.range();
         if !(y >= lo && y <= hi) {
             return Err(RailError::OutOfRange { height: y, lo, hi });
@@ -114,7 +114,7 @@ impl RailProfile {
     }
 
     /// Linear interpolation of the samples at height `y` (mm).
-    pub fn deviation_at(&self, y: f64) -> Result<f64, RailError> {
+    pub(crate) fn deviation_at(&self, y: f64) -> Result<f64, RailError> {
         let (i, lambda) = self.locate(y)?;
         let (d0, d1) = (self.deviation_mm[i], self.deviation_mm[i + 1]);
         Ok(d0 + lambda * (d1 - d0))
@@ -126,7 +126,7 @@ impl RailProfile {
     }
 
     /// Error unless every height in `[lo, hi]` is covered.
-    pub fn check_covers(&self, lo: f64, hi: f64) -> Result<(), RailError> {
+    pub(crate) fn check_covers(&self, lo: f64, hi: f64) -> Result<(), RailError> {
         let (a, b) = self.range();
         if lo < a {
             return Err(RailError::OutOfRange {
@@ -174,7 +174,7 @@ pub fn grid_indices(grid: f64, lo: f64, hi: f64) -> std::ops::RangeInclusive<i64
 /// The generator of the rail noise: realization 0 is the run's own rail
 /// (`seed_from_u64(rail.seed)`), realization 1 + i process-mode Monte Carlo
 /// sample i's (a stream of its own purpose, see [`crate::random`]).
-pub fn noise_rng(seed: u64, realization: u64) -> ChaCha8Rng {
+pub(crate) fn noise_rng(seed: u64, realization: u64) -> ChaCha8Rng {
     match realization {
         0 => crate::random::run_rail_noise(seed),
         r => crate::random::stream(crate::random::Purpose::SampleRailNoise, seed, r - 1),
@@ -183,7 +183,7 @@ pub fn noise_rng(seed: u64, realization: u64) -> ChaCha8Rng {
 
 /// Joint pulse (mm, unscaled) at height y: a raised cosine of width w at
 /// every joint `first_joint + n·length`, n ≥ 0, sign alternating.
-pub fn joint_pulse(rail: &RailConfig, y: f64) -> f64 {
+pub(crate) fn joint_pulse(rail: &RailConfig, y: f64) -> f64 {
     let n = ((y - rail.first_joint) / rail.length).round();
     if n < 0.0 {
         return 0.0;
@@ -202,7 +202,7 @@ pub fn joint_pulse(rail: &RailConfig, y: f64) -> f64 {
 }
 
 /// Heights of the joints within [lo, hi] (for plots and summaries).
-pub fn joint_heights(rail: &RailConfig, lo: f64, hi: f64) -> Vec<f64> {
+pub(crate) fn joint_heights(rail: &RailConfig, lo: f64, hi: f64) -> Vec<f64> {
     let first = ((lo - rail.first_joint) / rail.length).ceil().max(0.0) as i64;
     (first..)
         .map(|n| rail.first_joint + n as f64 * rail.length)

@@ -48,7 +48,7 @@ impl HertzShoe {
     /// Least-squares slope through the origin over `[0, z_fit]`:
     /// `k_lin = 3/z_fit³ ∫₀^z_fit z F(z) dz` (N/m). The integrand is analytic
     /// on the closed interval, so a 32-point Gauss rule is exact to rounding.
-    pub fn linear_fit(&self, z_fit: f64) -> f64 {
+    pub(crate) fn linear_fit(&self, z_fit: f64) -> f64 {
         3.0 / z_fit.powi(3) * integrate_interval(32, 0.0, z_fit, |z| z * self.force(z))
     }
 }
@@ -83,7 +83,7 @@ impl ShoeLaw {
     }
 
     /// Force of the law not chosen (for comparison channels).
-    pub fn other_force(&self, z: f64) -> f64 {
+    pub(crate) fn other_force(&self, z: f64) -> f64 {
         let other = match self.model {
             ShoeModel::Nonlinear => ShoeModel::Linear,
             ShoeModel::Linear => ShoeModel::Nonlinear,
@@ -91,7 +91,7 @@ impl ShoeLaw {
         self.force_with(other, z)
     }
 
-    pub fn force_with(&self, model: ShoeModel, z: f64) -> f64 {
+    pub(crate) fn force_with(&self, model: ShoeModel, z: f64) -> f64 {
         match model {
             ShoeModel::Nonlinear => self.hertz.force(z),
             ShoeModel::Linear => self.k_lin * z,

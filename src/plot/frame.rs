@@ -29,9 +29,9 @@ pub fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-pub const SIZE: (u32, u32) = (1000, 520);
+pub(crate) const SIZE: (u32, u32) = (1000, 520);
 
-pub type Chart<'a, 'b> = ChartContext<
+pub(crate) type Chart<'a, 'b> = ChartContext<
     'a,
     SVGBackend<'b>,
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
@@ -39,7 +39,7 @@ pub type Chart<'a, 'b> = ChartContext<
 
 /// One SVG chart: frame, axes and legend around what `draw` puts in it.
 #[allow(clippy::too_many_arguments)] // the chart's frame, spelled out once
-pub fn chart(
+pub(crate) fn chart(
     what: &'static str,
     size: (u32, u32),
     title: &str,
@@ -80,7 +80,7 @@ pub fn chart(
 }
 
 /// A legend entry drawn as a short line.
-pub fn line_key(color: RGBAColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+pub(crate) fn line_key(color: RGBAColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color)
 }
 

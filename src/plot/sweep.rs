@@ -15,7 +15,7 @@ pub struct SweepSeries {
 }
 
 /// P(exceed limit) against a swept value, with 95 % intervals as whiskers.
-pub fn exceedance_against(
+pub(crate) fn exceedance_against(
     path: &str,
     limit_mg: Option<f64>,
     series: &[SweepSeries],
@@ -38,7 +38,7 @@ pub fn exceedance_against(
 
 /// The rated max pk-pk (P50, with its P5–P95 band as whiskers) against a
 /// swept value, the limit as a dashed line.
-pub fn pkpk_against(
+pub(crate) fn pkpk_against(
     path: &str,
     limit_mg: Option<f64>,
     series: &[SweepSeries],

@@ -4,7 +4,7 @@
 use super::Topic;
 use serde::{Deserialize, Serialize};
 
-pub const CALIBRATION_POSTERIOR: Topic = Topic {
+pub(crate) const CALIBRATION_POSTERIOR: Topic = Topic {
     topic: "/calibration/posterior",
     schema_name: "elevib.CalibrationPosterior",
     schema: include_str!("../../schemas/calibration-posterior.schema.json"),
@@ -13,7 +13,7 @@ pub const CALIBRATION_POSTERIOR: Topic = Topic {
 /// `/calibration/posterior`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct CalibrationPosteriorMsg {
+pub(crate) struct CalibrationPosteriorMsg {
     pub parameters: Vec<String>,
     pub units: Vec<String>,
     pub prior_mean: Vec<f64>,

@@ -15,7 +15,7 @@ use std::io::{Seek, Write};
 
 /// The channels of measured rides, of a run held against one and of a
 /// calibration.
-pub const MEASURED_TOPICS: [Topic; 4] = [
+pub(crate) const MEASURED_TOPICS: [Topic; 4] = [
     MEASURED_ACCELERATION,
     MEASURED_SOURCE,
     COMPARISON_SUMMARY,

@@ -15,9 +15,9 @@ pub mod measured;
 pub mod packed;
 pub mod reader;
 pub mod recording;
-pub mod sink;
+pub(crate) mod sink;
 pub mod survey;
-pub mod unpacking;
+pub(crate) mod unpacking;
 pub mod verdict;
 pub mod writer;
 
@@ -46,7 +46,7 @@ pub const SHOE_FORCES: Topic = Topic {
     schema_name: "elevib.ShoeForces",
     schema: include_str!("../../schemas/shoe-forces.schema.json"),
 };
-pub const PCE_COEFFICIENTS: Topic = Topic {
+pub(crate) const PCE_COEFFICIENTS: Topic = Topic {
     topic: "/pce/coefficients",
     schema_name: "elevib.PceCoefficients",
     schema: include_str!("../../schemas/pce-coefficients.schema.json"),
@@ -72,7 +72,7 @@ pub const SENSITIVITY_SOBOL: Topic = Topic {
     schema_name: "elevib.SensitivitySobol",
     schema: include_str!("../../schemas/sensitivity-sobol.schema.json"),
 };
-pub const RIDE_QUALITY: Topic = Topic {
+pub(crate) const RIDE_QUALITY: Topic = Topic {
     topic: "/ride/quality",
     schema_name: "elevib.RideQuality",
     schema: include_str!("../../schemas/ride-quality.schema.json"),
@@ -93,7 +93,7 @@ pub const TOPICS: [Topic; 9] = [
 
 /// The channels with a message every recorded step: packed by
 /// `--encoding packed`.
-pub const PER_STEP: [Topic; 5] = [
+pub(crate) const PER_STEP: [Topic; 5] = [
     SHOE_FORCES,
     PCE_COEFFICIENTS,
     RESPONSE_ACCELERATION,
@@ -102,7 +102,7 @@ pub const PER_STEP: [Topic; 5] = [
 ];
 
 /// Name of the metadata record and of the scenario attachment.
-pub const METADATA_NAME: &str = "elevib";
+pub(crate) const METADATA_NAME: &str = "elevib";
 pub const SCENARIO_ATTACHMENT: &str = "scenario.json";
 
 /// `/run/config`.
@@ -190,7 +190,7 @@ pub struct ShoeForcesMsg {
 /// `/pce/coefficients`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct PceCoefficientsMsg {
+pub(crate) struct PceCoefficientsMsg {
     pub t: f64,
     pub accel: Vec<f64>,
     pub x: Vec<f64>,
@@ -351,17 +351,17 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 // Measured rides (`record::measured` writes and reads their files; a run
 // held against one adds the aligned trace and the comparison).
 
-pub const MEASURED_ACCELERATION: Topic = Topic {
+pub(crate) const MEASURED_ACCELERATION: Topic = Topic {
     topic: "/measured/acceleration",
     schema_name: "elevib.MeasuredAcceleration",
     schema: include_str!("../../schemas/measured-acceleration.schema.json"),
 };
-pub const MEASURED_SOURCE: Topic = Topic {
+pub(crate) const MEASURED_SOURCE: Topic = Topic {
     topic: "/measured/source",
     schema_name: "elevib.MeasuredSource",
     schema: include_str!("../../schemas/measured-source.schema.json"),
 };
-pub const COMPARISON_SUMMARY: Topic = Topic {
+pub(crate) const COMPARISON_SUMMARY: Topic = Topic {
     topic: "/comparison/summary",
     schema_name: "elevib.ComparisonSummary",
     schema: include_str!("../../schemas/comparison-summary.schema.json"),
@@ -449,7 +449,7 @@ impl MeasuredSourceMsg {
 /// `/comparison/summary`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ComparisonSummaryMsg {
+pub(crate) struct ComparisonSummaryMsg {
     pub axis: String,
     pub lag_s: f64,
     pub lag_fixed: bool,
@@ -513,7 +513,7 @@ pub fn samples(ride: &crate::measured::MeasuredRide) -> Vec<MeasuredAcceleration
 
 /// The aligned trace of a comparison at run time `t` of step n, if the
 /// record covers it.
-pub fn aligned_sample(
+pub(crate) fn aligned_sample(
     c: &crate::measured::comparison::MeasuredComparison,
     t: f64,
     n: usize,

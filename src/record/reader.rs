@@ -45,7 +45,7 @@ fn op_name(op: u8) -> &'static str {
 }
 
 /// Largest uncompressed chunk accepted (elevib writes chunks of ~1 MiB).
-pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
+pub(crate) const MAX_CHUNK_BYTES: u64 = 1 << 30;
 
 /// How a walk over records ended early.
 struct Stop {

@@ -26,7 +26,11 @@ pub enum Encoding {
 }
 
 /// The writer options of every file elevib writes, by encoding.
-pub fn write_options(encoding: Encoding, library: &str, profile: &str) -> mcap::WriteOptions {
+pub(crate) fn write_options(
+    encoding: Encoding,
+    library: &str,
+    profile: &str,
+) -> mcap::WriteOptions {
     mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         // JSON: level 1, a third faster than the default 3 on these files
@@ -51,7 +55,7 @@ pub fn write_options(encoding: Encoding, library: &str, profile: &str) -> mcap::
 }
 
 /// A channel to register.
-pub struct NewChannel<'a> {
+pub(crate) struct NewChannel<'a> {
     /// The id to keep (a converted file's), or `None` for the next free one.
     pub id: Option<u16>,
     pub schema_id: u16,
@@ -112,7 +116,7 @@ fn pack(messages: &[Waiting]) -> Option<Vec<u8>> {
     packed::pack(&json.iter().map(|m| Message::from(&**m)).collect::<Vec<_>>())
 }
 
-pub struct Sink<W: Write + Seek> {
+pub(crate) struct Sink<W: Write + Seek> {
     pub writer: mcap::Writer<W>,
     pending: BTreeMap<u16, Pending>,
 }
@@ -175,7 +179,7 @@ impl<W: Write + Seek> Sink<W> {
     }
 
     /// A message given as a row of numbers, as `write` would have it as JSON.
-    pub fn write_row(&mut self, channel: u16, row: Row) -> Result<(), mcap::McapError> {
+    pub(crate) fn write_row(&mut self, channel: u16, row: Row) -> Result<(), mcap::McapError> {
         let Some(pending) = self.pending.get_mut(&channel) else {
             return self.write_direct(channel, &row.unpacked());
         };
@@ -204,7 +208,7 @@ impl<W: Write + Seek> Sink<W> {
 
     /// Write every waiting block, in channel order (packed in parallel):
     /// before the metadata and attachments, and at the end.
-    pub fn flush_all(&mut self) -> Result<(), mcap::McapError> {
+    pub(crate) fn flush_all(&mut self) -> Result<(), mcap::McapError> {
         let waiting: Vec<(u16, Vec<Waiting>)> = self
             .pending
             .iter_mut()

@@ -62,7 +62,7 @@ pub fn expand(rec: &mut Recording) {
 
 /// Messages per channel as the file stores them (a packed block is one):
 /// what the file's statistics count.
-pub fn stored_counts(rec: &Recording) -> std::collections::BTreeMap<u16, u64> {
+pub(crate) fn stored_counts(rec: &Recording) -> std::collections::BTreeMap<u16, u64> {
     let mut counts = std::collections::BTreeMap::new();
     for m in &rec.messages {
         if !rec.packed_records.contains_key(&m.channel_id) {

@@ -67,7 +67,7 @@ fn distribution_lines(
 }
 
 /// `/ride/quality`'s `verdict`.
-pub fn ride_lines(report: &Report) -> Vec<String> {
+pub(crate) fn ride_lines(report: &Report) -> Vec<String> {
     let r = &report.ride;
     let weighted = r.weighting == RideWeighting::Wd;
     let at = &r.at_mean_parameters;
@@ -114,7 +114,7 @@ pub fn ride_lines(report: &Report) -> Vec<String> {
 }
 
 /// `/response/summary`'s `verdict`.
-pub fn summary_lines(report: &Report) -> Vec<String> {
+pub(crate) fn summary_lines(report: &Report) -> Vec<String> {
     let p = &report.peaks;
     let e = &report.expansion;
     let mut lines = vec![

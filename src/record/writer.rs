@@ -99,7 +99,7 @@ fn find_null(v: &Value, path: String) -> Option<String> {
 }
 
 /// Steps recorded on per-step channels.
-pub fn recorded_steps(steps: usize, every: usize) -> Vec<usize> {
+pub(crate) fn recorded_steps(steps: usize, every: usize) -> Vec<usize> {
     let every = every.max(1);
     let mut v: Vec<usize> = (0..=steps).step_by(every).collect();
     if v.last() != Some(&steps) {
@@ -109,7 +109,11 @@ pub fn recorded_steps(steps: usize, every: usize) -> Vec<usize> {
 }
 
 /// The `/run/config` message of a run.
-pub fn run_config(model: &Model, result: &StochasticResult, opts: &RecordOptions) -> RunConfigMsg {
+pub(crate) fn run_config(
+    model: &Model,
+    result: &StochasticResult,
+    opts: &RecordOptions,
+) -> RunConfigMsg {
     let s = model.scenario.scenario();
     let scenario_json = serde_json::to_string_pretty(s).expect("a scenario serializes");
     RunConfigMsg {

@@ -21,7 +21,7 @@ pub struct MeasuredInput<'a> {
     pub alignment: crate::measured::comparison::Alignment,
 }
 
-/// [`run`], and the measured ride held against the prediction (the
+/// `run`, and the measured ride held against the prediction (the
 /// report's `measured`).
 pub fn run_with_ride(
     model: &Model,

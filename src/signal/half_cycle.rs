@@ -20,7 +20,7 @@ pub struct PeakToPeak {
 /// split at its sign changes, a sample exactly 0 joins the half-cycle before
 /// it, and the pieces before the first and after the last sign change are
 /// not complete. `peaks` is cleared and refilled (no allocation once warm).
-pub fn half_cycle_peaks_into(x: &[f64], peaks: &mut Vec<f64>) {
+pub(crate) fn half_cycle_peaks_into(x: &[f64], peaks: &mut Vec<f64>) {
     let mut scan = HalfCycleScan::default();
     std::mem::swap(&mut scan.peaks, peaks);
     scan.peaks.clear();
@@ -34,7 +34,7 @@ const LANES: usize = 16;
 /// The half-cycle scan of a signal fed in pieces (a surrogate sample is
 /// produced a time chunk at a time, so it never leaves the cache).
 #[derive(Debug, Clone, Default)]
-pub struct HalfCycleScan {
+pub(crate) struct HalfCycleScan {
     /// Peaks of the complete half-cycles so far.
     pub peaks: Vec<f64>,
     /// Sign of the current half-cycle (0 before the first non-zero sample).
@@ -46,14 +46,6 @@ pub struct HalfCycleScan {
 }
 
 impl HalfCycleScan {
-    /// Start again (keeps the allocation).
-    pub fn reset(&mut self) {
-        self.peaks.clear();
-        self.sign = 0.0;
-        self.complete = false;
-        self.peak = 0.0;
-    }
-
     /// Scan the next piece of the signal.
     pub fn feed(&mut self, x: &[f64]) {
         feed_scan(self, x);
@@ -169,7 +161,7 @@ fn scan_changing_block(scan: &mut HalfCycleScan, block: &[f64; LANES]) {
 /// signal: each bit-identical to [`half_cycle_peaks_into`] of that signal.
 /// Steps where every signal keeps its half-cycle's sign only raise
 /// lane-wise maxima; any other step applies the rule lane by lane.
-pub fn half_cycle_peaks_lanes(by_step: &[[f64; FILTER_LANES]]) -> [Vec<f64>; FILTER_LANES] {
+pub(crate) fn half_cycle_peaks_lanes(by_step: &[[f64; FILTER_LANES]]) -> [Vec<f64>; FILTER_LANES] {
     let mut scans: [HalfCycleScan; FILTER_LANES] = Default::default();
     scan_lanes(&mut scans, by_step);
     scans.map(|s| s.peaks)
@@ -254,7 +246,7 @@ fn block_max(b: &[f64; LANES]) -> f64 {
 }
 
 /// Peak-to-peak figures from the peaks of consecutive complete half-cycles.
-pub fn peak_to_peak_of_peaks(peaks: &[f64], values: &mut Vec<f64>) -> Option<PeakToPeak> {
+pub(crate) fn peak_to_peak_of_peaks(peaks: &[f64], values: &mut Vec<f64>) -> Option<PeakToPeak> {
     values.clear();
     values.extend(peaks.windows(2).map(|w| w[0] + w[1]));
     if values.is_empty() {
@@ -272,7 +264,7 @@ pub fn peak_to_peak_of_peaks(peaks: &[f64], values: &mut Vec<f64>) -> Option<Pea
 
 /// Peak-to-peak figures of `x`, or `None` with fewer than two complete
 /// half-cycles. `peaks` and `values` are scratch buffers.
-pub fn peak_to_peak_with(
+pub(crate) fn peak_to_peak_with(
     x: &[f64],
     peaks: &mut Vec<f64>,
     values: &mut Vec<f64>,
@@ -281,7 +273,7 @@ pub fn peak_to_peak_with(
     peak_to_peak_of_peaks(peaks, values)
 }
 
-/// Peak-to-peak figures of `x` (see [`peak_to_peak_with`]).
+/// Peak-to-peak figures of `x` (see `peak_to_peak_with`).
 pub fn peak_to_peak(x: &[f64]) -> Option<PeakToPeak> {
     peak_to_peak_with(x, &mut Vec::new(), &mut Vec::new())
 }

@@ -5,7 +5,7 @@
 
 /// 0-based index of the nearest-rank q-quantile of n sorted values:
 /// the smallest value at least a fraction q of the values do not exceed.
-pub fn nearest_rank(n: usize, q: f64) -> usize {
+pub(crate) fn nearest_rank(n: usize, q: f64) -> usize {
     // The 1e-9 keeps 0.95·20 = 19 from rounding up to 20.
     let rank = (q * n as f64 - 1e-9).ceil().max(1.0) as usize;
     rank.min(n) - 1
@@ -47,7 +47,7 @@ impl Spread {
 }
 
 /// The 95 % Wilson score interval of a proportion `hits / n`.
-pub fn wilson_interval(hits: usize, n: usize) -> [f64; 2] {
+pub(crate) fn wilson_interval(hits: usize, n: usize) -> [f64; 2] {
     if n == 0 {
         return [0.0, 1.0];
     }
@@ -73,7 +73,7 @@ pub fn wilson_interval(hits: usize, n: usize) -> [f64; 2] {
 
 /// Nearest-rank P5 and P95 of `values` (reordered): a fresh selection,
 /// where a bracket missed, and the reference the brackets are held to.
-pub fn percentiles_5_95(values: &mut [f64]) -> [f64; 2] {
+pub(crate) fn percentiles_5_95(values: &mut [f64]) -> [f64; 2] {
     let n = values.len();
     let hi = nearest_rank(n, 0.95);
     let lo = nearest_rank(n, 0.05);

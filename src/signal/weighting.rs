@@ -11,7 +11,7 @@ pub struct Biquad {
 
 /// An analog second-order section `(n2 s² + n1 s + n0) / (d2 s² + d1 s + d0)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AnalogSection {
+pub(crate) struct AnalogSection {
     pub num: [f64; 3],
     pub den: [f64; 3],
     /// Frequency (Hz) where the bilinear transform is pre-warped to be exact.
@@ -32,7 +32,7 @@ impl AnalogSection {
 
     /// The bilinear transform at step `dt`, pre-warped at `warp_hz`:
     /// `s = K (1 − z⁻¹)/(1 + z⁻¹)` with `K = ω₀ / tan(ω₀ dt / 2)`.
-    pub fn discretise(&self, dt: f64) -> Biquad {
+    pub(crate) fn discretise(&self, dt: f64) -> Biquad {
         let w0 = 2.0 * std::f64::consts::PI * self.warp_hz;
         let k = w0 / (w0 * dt / 2.0).tan();
         let k2 = k * k;
@@ -52,7 +52,7 @@ impl AnalogSection {
 
 /// The Wd weighting of ISO 2631-1 / ISO 8041 (horizontal whole-body
 /// acceleration): band limits 0.4 and 100 Hz, a-v transition at 2 Hz.
-pub fn wd_sections() -> [AnalogSection; 3] {
+pub(crate) fn wd_sections() -> [AnalogSection; 3] {
     let omega = |f: f64| 2.0 * std::f64::consts::PI * f;
     let q1 = std::f64::consts::FRAC_1_SQRT_2;
     let (w1, w2, w3, w4, q4) = (omega(0.4), omega(100.0), omega(2.0), omega(2.0), 0.63);
@@ -136,4 +136,4 @@ impl Filter {
 
 /// Signals held side by side in lane layout (`model::batch` steps its cars
 /// in lanes of this width; [`half_cycle_peaks_lanes`] scans them).
-pub const FILTER_LANES: usize = 8;
+pub(crate) const FILTER_LANES: usize = 8;

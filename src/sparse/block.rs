@@ -148,7 +148,7 @@ impl BlockCsr {
     }
 
     /// Whether any row has a block off the diagonal (terms are coupled).
-    pub fn couples_terms(&self) -> bool {
+    pub(crate) fn couples_terms(&self) -> bool {
         (0..self.row_start.len() - 1)
             .any(|r| (self.row_start[r]..self.row_start[r + 1]).any(|i| self.cols[i] as usize != r))
     }

@@ -2,7 +2,7 @@
 //! §12): exact order statistics of one step's values after another.
 //!
 //! From one step to the next the samples' values move little, so the value
-//! at a rank stays near the last step's. [`StepRanks`] keeps, for each of
+//! at a rank stays near the last step's. `StepRanks` keeps, for each of
 //! the two ranks, a bracket of values around the last step's answer. One
 //! pass counts the values below and inside each bracket; when both ranks
 //! fall inside, a second collects those values and the rank is selected
@@ -101,7 +101,7 @@ fn count_keys(values: &[f64], bounds: [i64; 4]) -> [usize; 4] {
 
 /// Nearest-rank P5 and P95 of a sequence of steps' values.
 #[derive(Default)]
-pub struct StepRanks {
+pub(crate) struct StepRanks {
     p5: Bracket,
     p95: Bracket,
     /// The length of the step the brackets were aimed for.
@@ -164,7 +164,7 @@ impl StepRanks {
 
 /// Per-step P5 and P95 of stored sample traces (process mode's band), in
 /// tasks of consecutive steps.
-pub fn band_of_traces(traces: &[Vec<f32>]) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn band_of_traces(traces: &[Vec<f32>]) -> (Vec<f64>, Vec<f64>) {
     let steps = traces.first().map_or(0, Vec::len);
     let tasks: Vec<Vec<[f64; 2]>> = (0..steps)
         .into_par_iter()

@@ -52,7 +52,7 @@ impl Family {
     }
 
     /// Recurrence off-diagonal b_k (k ≥ 1).
-    pub fn off_diagonal(self, k: usize) -> f64 {
+    pub(crate) fn off_diagonal(self, k: usize) -> f64 {
         let k = k as f64;
         match self {
             Family::Hermite => k.sqrt(),
@@ -61,7 +61,7 @@ impl Family {
         }
     }
 
-    /// E[ξ].
+    /// E\[ξ\].
     pub fn mean(self) -> f64 {
         match self {
             Family::Hermite | Family::Legendre => 0.0,
@@ -70,7 +70,7 @@ impl Family {
     }
 
     /// Orthonormal polynomials p_0 … p_n at x.
-    pub fn orthonormal(self, n: usize, x: f64) -> Vec<f64> {
+    pub(crate) fn orthonormal(self, n: usize, x: f64) -> Vec<f64> {
         let mut p = Vec::with_capacity(n + 1);
         p.push(1.0);
         if n >= 1 {
@@ -86,7 +86,7 @@ impl Family {
 
     /// Derivatives p'_0 … p'_n at x of the orthonormal polynomials, by the
     /// derivative of their recurrence.
-    pub fn orthonormal_derivative(self, n: usize, x: f64) -> Vec<f64> {
+    pub(crate) fn orthonormal_derivative(self, n: usize, x: f64) -> Vec<f64> {
         let p = self.orthonormal(n, x);
         let mut d = Vec::with_capacity(n + 1);
         d.push(0.0);
@@ -223,7 +223,7 @@ impl Basis {
         self.indices.is_empty()
     }
 
-    pub fn dims(&self) -> usize {
+    pub(crate) fn dims(&self) -> usize {
         self.families.len()
     }
 
@@ -239,7 +239,7 @@ impl Basis {
     /// ψ_α(ξ) for the terms `which` only, in that order: the values
     /// [`Basis::evaluate`] gives them (a sampler that keeps 64 of 4 096 terms
     /// forms 64 products, not 4 096).
-    pub fn evaluate_terms(&self, xi: &[f64], which: &[usize]) -> Vec<f64> {
+    pub(crate) fn evaluate_terms(&self, xi: &[f64], which: &[usize]) -> Vec<f64> {
         let tables = self.univariate(xi);
         which
             .iter()

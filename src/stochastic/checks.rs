@@ -18,7 +18,7 @@ use crate::text::num;
 
 /// Error unless every random parameter stays admissible at the extreme
 /// node of the (order + 1)-point rule of its family.
-pub fn definite_at(scenario: &Scenario, order: usize) -> Result<(), ConfigError> {
+pub(crate) fn definite_at(scenario: &Scenario, order: usize) -> Result<(), ConfigError> {
     for v in random_variables(scenario) {
         let Some((what, zero_ok)) = v.parameter.admissibility() else {
             continue;
@@ -52,15 +52,6 @@ pub fn definite_at(scenario: &Scenario, order: usize) -> Result<(), ConfigError>
         });
     }
     Ok(())
-}
-
-/// The highest order ≤ `max` at which [`definite_at`] holds (at least
-/// `from`, which the caller has validated).
-pub fn highest_definite_order(scenario: &Scenario, from: usize, max: usize) -> usize {
-    (from..=max)
-        .take_while(|&p| definite_at(scenario, p).is_ok())
-        .last()
-        .unwrap_or(from)
 }
 
 #[cfg(test)]

@@ -26,7 +26,7 @@ use serde::Serialize;
 
 /// Above this many terms at order p + 1 the estimate uses the indicator
 /// (a second solve would cost more than the run itself).
-pub const ONE_MORE_ORDER_MAX_TERMS: usize = 2000;
+pub(crate) const ONE_MORE_ORDER_MAX_TERMS: usize = 2000;
 
 /// One order tried and the change of the SD to the next order.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -94,7 +94,7 @@ pub fn solve_order(
 
 /// [`solve_order`], reporting its steps (Galerkin) or deterministic runs
 /// (collocation) as the stage "expansion".
-pub fn solve_order_reporting(
+pub(crate) fn solve_order_reporting(
     model: &Model,
     vars: &[RandomVariable],
     force_x: &[f64],
@@ -158,7 +158,7 @@ pub fn solve_order_reporting(
 }
 
 /// Every parameter's value at the standard variables `xi` (means elsewhere).
-pub fn parameters_at(model: &Model, vars: &[RandomVariable], xi: &[f64]) -> ParameterValues {
+pub(crate) fn parameters_at(model: &Model, vars: &[RandomVariable], xi: &[f64]) -> ParameterValues {
     let mut p = model.scenario.parameter_means();
     for (v, &x) in vars.iter().zip(xi) {
         p[v.parameter.index()] = v.value(x);
@@ -171,7 +171,7 @@ pub fn parameters_at(model: &Model, vars: &[RandomVariable], xi: &[f64]) -> Para
 /// variable (exact for the polynomial part; with these points Galerkin and
 /// collocation take the load identically). Returns the loads and the
 /// number of points.
-pub fn project_shoe_load(
+pub(crate) fn project_shoe_load(
     model: &Model,
     vars: &[RandomVariable],
     basis: &Basis,
@@ -279,7 +279,7 @@ fn coefficient_histories(
 }
 
 /// [`collocate`], reporting `(runs done, runs)` after each batch of nodes.
-pub fn collocate_reporting(
+pub(crate) fn collocate_reporting(
     model: &Model,
     vars: &[RandomVariable],
     basis: &Basis,
@@ -418,7 +418,7 @@ pub fn expand(
 }
 
 /// [`expand`], reporting each order's solve as the stage "expansion".
-pub fn expand_reporting(
+pub(crate) fn expand_reporting(
     model: &Model,
     vars: &[RandomVariable],
     force_x: &[f64],

@@ -26,7 +26,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 /// The highest total degree tried.
-pub const MAX_DEGREE: usize = 10;
+pub(crate) const MAX_DEGREE: usize = 10;
 
 /// At least this many samples per fitted coefficient.
 const SAMPLES_PER_TERM: usize = 10;
@@ -244,9 +244,10 @@ fn finish(
     })
 }
 
+#[cfg(test)]
 /// Indices of `values[s] = f(points[s])`, `points` the standard variables
 /// of the `families`.
-pub fn regression_sensitivity(
+pub(crate) fn regression_sensitivity(
     families: &[Family],
     points: &[Vec<f64>],
     values: &[f64],
@@ -255,7 +256,7 @@ pub fn regression_sensitivity(
 }
 
 /// Indices of several figures at the same points (one design for all).
-pub fn regression_sensitivities(
+pub(crate) fn regression_sensitivities(
     families: &[Family],
     points: &[Vec<f64>],
     figures: &[&[f64]],

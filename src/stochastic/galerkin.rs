@@ -3,7 +3,7 @@
 //!
 //! M(ξ), C(ξ), K(ξ) are written as sums of separable terms, a constant 2×2
 //! block times a monomial Π η_i^{e_i} of the centred standard variables
-//! η_i = ξ_i − E[ξ_i]. Each term's Galerkin matrix is the product of
+//! η_i = ξ_i − E\[ξ_i\]. Each term's Galerkin matrix is the product of
 //! univariate tables ⟨η^e ψ_a ψ_b⟩, so the extended operator is
 //! Σ_e G_e ⊗ B_e with sparse G_e — for any number of variables and any
 //! order. Integrating it is `stochastic::solve`'s; storing and solving it,
@@ -174,7 +174,7 @@ impl IndexLookup {
 }
 
 /// The univariate Galerkin table `⟨η^e ψ_a ψ_b⟩`, a, b ≤ order, with
-/// η = ξ − E[ξ], by an `points`-point Gauss rule (exact when
+/// η = ξ − E\[ξ\], by an `points`-point Gauss rule (exact when
 /// 2·points − 1 ≥ 2·order + e).
 pub fn galerkin_table(family: Family, order: usize, e: usize, points: usize) -> DMatrix<f64> {
     let rule = family.gauss(points);

@@ -11,7 +11,7 @@ pub mod galerkin;
 pub mod histogram;
 pub mod montecarlo;
 pub mod noise;
-pub mod poly;
+pub(crate) mod poly;
 pub mod process;
 pub mod recorded;
 pub mod ride;

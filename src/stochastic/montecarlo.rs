@@ -11,14 +11,13 @@ use crate::config::PARAMETERS;
 use crate::model::ModelError;
 use crate::model::batch::{LANES, Lane, LaneGroup};
 use crate::random::Purpose;
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 /// Samples per chunk: the unit of parallel work and of progress reports.
-pub const CHUNK: usize = 32;
+pub(crate) const CHUNK: usize = 32;
 /// Chunks computed at once before they are merged (bounds the memory of a
 /// large Monte Carlo run to this many per-step accumulators).
-pub const CHUNKS_IN_FLIGHT: usize = 64;
+pub(crate) const CHUNKS_IN_FLIGHT: usize = 64;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MonteCarloError {
@@ -83,7 +82,7 @@ impl Accumulator {
     /// [`Accumulator::push`] of the first `cars` lanes of a lane-layout
     /// history, lane by lane: the same operations in the same order, so
     /// the statistics are bit-identical to pushing each car's history.
-    pub fn push_lanes(&mut self, by_step: &[Lane], cars: usize) {
+    pub(crate) fn push_lanes(&mut self, by_step: &[Lane], cars: usize) {
         push_lanes(self, by_step, cars);
     }
 
@@ -209,11 +208,6 @@ impl ChunkHistories for Vec<LaneGroup> {
     }
 }
 
-/// The generator of Monte Carlo sample i's standard variables.
-pub fn sample_rng(seed: u64, sample: usize) -> ChaCha8Rng {
-    crate::random::stream(Purpose::MonteCarloParameters, seed, sample as u64)
-}
-
 /// Draw Monte Carlo sample i's parameters (means where they are not random).
 pub fn sample_parameters(
     means: [f64; PARAMETERS],
@@ -225,7 +219,7 @@ pub fn sample_parameters(
 }
 
 /// Draw sample i's parameters from the streams of `purpose`.
-pub fn sample_parameters_of(
+pub(crate) fn sample_parameters_of(
     purpose: Purpose,
     means: [f64; PARAMETERS],
     vars: &[RandomVariable],
@@ -270,14 +264,14 @@ pub fn run(
 
 /// Where a sampling run draws its parameters from.
 #[derive(Debug, Clone, Copy)]
-pub struct Draw {
+pub(crate) struct Draw {
     pub purpose: Purpose,
     pub seed: u64,
     pub means: [f64; PARAMETERS],
 }
 
 /// One sample: its index and its parameters.
-pub type Sample = (usize, [f64; PARAMETERS]);
+pub(crate) type Sample = (usize, [f64; PARAMETERS]);
 
 /// [`run`], also returning what `observe` makes of every sample, in sample
 /// order (the ride figures of each sample, say). `responses` and `observe`
@@ -285,7 +279,7 @@ pub type Sample = (usize, [f64; PARAMETERS]);
 /// `responses` returns their histories in order (as vectors, or in lane
 /// layout), or the position of the one that failed; `observe(samples,
 /// histories)` one value per sample.
-pub fn run_observed<O: Send, H: ChunkHistories>(
+pub(crate) fn run_observed<O: Send, H: ChunkHistories>(
     samples: std::ops::Range<usize>,
     len: usize,
     draw: &Draw,

@@ -36,7 +36,7 @@ impl NoiseGrid {
     /// clamp only guards against rounding at its ends. (Always inlined: the
     /// load kernel below needs it compiled with its SIMD level.)
     #[inline(always)]
-    pub fn locate(&self, y: f64) -> (usize, f64) {
+    pub(crate) fn locate(&self, y: f64) -> (usize, f64) {
         let u = y / self.grid;
         let j = u.floor();
         // the clamp as an unsigned minimum, which the compiler can carry
@@ -51,7 +51,7 @@ impl NoiseGrid {
     }
 
     /// One realization of the field (mm) drawn from `rng`.
-    pub fn sample_from(&self, mut rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
+    pub(crate) fn sample_from(&self, mut rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
         (0..self.count)
             .map(|_| {
                 let z: f64 = StandardNormal.sample(&mut rng);
@@ -88,7 +88,7 @@ fn interpolate(field: &[f64], j: usize, l: f64) -> f64 {
 }
 
 /// Where each shoe is on the noise grid at each step of a run: the
-/// interval and weight of [`NoiseGrid::locate`]. The same for every noise
+/// interval and weight of `NoiseGrid::locate`. The same for every noise
 /// realization, so a batch of loads locates the shoes once.
 #[derive(Debug, Clone)]
 pub struct GridPositions {
@@ -99,13 +99,14 @@ pub struct GridPositions {
     count: usize,
 }
 
+#[cfg(test)]
 /// Generalized load of the deterministic profile plus one noise realization.
-pub fn noisy_load(model: &Model, noise: &NoiseGrid, field: &[f64]) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn noisy_load(model: &Model, noise: &NoiseGrid, field: &[f64]) -> (Vec<f64>, Vec<f64>) {
     noisy_load_at(model, &noise.positions(model), field)
 }
 
 /// [`noisy_load`] with the shoes already located on the grid.
-pub fn noisy_load_at(
+pub(crate) fn noisy_load_at(
     model: &Model,
     positions: &GridPositions,
     field: &[f64],

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 
 /// A polynomial in the centred variables η: exponent vector → coefficient.
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct Poly(pub BTreeMap<Vec<u8>, f64>);
+pub(crate) struct Poly(pub BTreeMap<Vec<u8>, f64>);
 
 impl Poly {
     pub fn constant(c: f64, dims: usize) -> Self {
@@ -15,7 +15,7 @@ impl Poly {
     }
 
     /// `c + s·η_i`.
-    pub fn affine(c: f64, s: f64, i: usize, dims: usize) -> Self {
+    pub(crate) fn affine(c: f64, s: f64, i: usize, dims: usize) -> Self {
         let mut p = Self::constant(c, dims);
         let mut e = vec![0; dims];
         e[i] = 1;
@@ -35,7 +35,7 @@ impl Poly {
         Poly(self.0.iter().map(|(e, c)| (e.clone(), c * s)).collect())
     }
 
-    pub fn mul(&self, other: &Poly) -> Poly {
+    pub(crate) fn mul(&self, other: &Poly) -> Poly {
         let mut out = BTreeMap::new();
         for (ea, ca) in &self.0 {
             for (eb, cb) in &other.0 {
@@ -60,7 +60,7 @@ impl Poly {
 
 /// A symmetric 2×2 matrix whose entries are polynomials in η.
 #[derive(Debug, Clone)]
-pub struct PolyMatrix(pub [[Poly; 2]; 2]);
+pub(crate) struct PolyMatrix(pub [[Poly; 2]; 2]);
 
 impl PolyMatrix {
     /// Separable terms: monomial exponent → constant 2×2 block.

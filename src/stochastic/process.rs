@@ -180,7 +180,7 @@ fn add_load(active: &mut Vec<(usize, [f64; 2])>, f: usize, load: [f64; 2]) {
 /// Var_noise(a(t) | car) for one car, by feature tracking (see module docs,
 /// docs/model.md §7): each live feature's state integrated, retired
 /// features folded into the covariance P, which the step map carries on.
-pub fn conditional_variance(
+pub(crate) fn conditional_variance(
     car: &CarParameters,
     loads: &ChaosLoads,
     model: &Model,

@@ -8,10 +8,10 @@ use crate::config::BasisKind;
 /// Most coefficients kept per step and quantity; larger bases keep the
 /// terms of lowest total degree and the energy of the rest (so the SD can
 /// still be rebuilt from a recording).
-pub const MAX_RECORDED_TERMS: usize = 64;
+pub(crate) const MAX_RECORDED_TERMS: usize = 64;
 
 /// Basis positions kept: all when there are few, else the lowest total degrees.
-pub fn recorded_terms(basis: &Basis) -> Vec<usize> {
+pub(crate) fn recorded_terms(basis: &Basis) -> Vec<usize> {
     let mut order: Vec<usize> = (0..basis.len()).collect();
     order.sort_by_key(|&i| (basis.indices[i].iter().sum::<usize>(), i));
     order.truncate(MAX_RECORDED_TERMS);
@@ -21,12 +21,12 @@ pub fn recorded_terms(basis: &Basis) -> Vec<usize> {
 
 /// Memory the ride surrogate may take for the acceleration coefficients
 /// of every term (bytes): 4 096 terms of 6 251 steps are 205 MB.
-pub const SAMPLED_BUDGET_BYTES: usize = 256 << 20;
+pub(crate) const SAMPLED_BUDGET_BYTES: usize = 256 << 20;
 
 /// Basis positions whose acceleration coefficients the ride surrogate may
 /// sample: every term while their histories fit `SAMPLED_BUDGET_BYTES`,
 /// else the recorded ones.
-pub fn sampled_terms(basis: &Basis, steps: usize) -> Vec<usize> {
+pub(crate) fn sampled_terms(basis: &Basis, steps: usize) -> Vec<usize> {
     if basis.len().saturating_mul(steps).saturating_mul(8) <= SAMPLED_BUDGET_BYTES {
         (0..basis.len()).collect()
     } else {
@@ -35,11 +35,11 @@ pub fn sampled_terms(basis: &Basis, steps: usize) -> Vec<usize> {
 }
 
 /// Terms sampled when the expansion has at most this many: every one.
-pub const SAMPLE_EVERY_TERM_UP_TO: usize = 256;
+pub(crate) const SAMPLE_EVERY_TERM_UP_TO: usize = 256;
 
 /// Share of the window's variance the sampled terms hold at least when a
 /// larger expansion is cut to its largest terms.
-pub const SAMPLED_VARIANCE_SHARE: f64 = 0.999;
+pub(crate) const SAMPLED_VARIANCE_SHARE: f64 = 0.999;
 
 /// Positions in `terms` the surrogate samples, given their coefficients
 /// `traces[step · terms.len() + k]`: all of them up to
@@ -80,7 +80,7 @@ pub(crate) fn select_terms(
 /// Which basis terms are kept on the recording and which are of the
 /// highest degree.
 #[derive(Debug, Clone, PartialEq)]
-pub struct TermMasks {
+pub(crate) struct TermMasks {
     pub keep: Vec<bool>,
     pub top: Vec<bool>,
     /// The one variable a term depends on (first-order Sobol share), if one.

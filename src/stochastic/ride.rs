@@ -285,7 +285,11 @@ impl RideContext {
     }
 
     /// The distribution and exceedance of per-sample figures.
-    pub fn summarise(&self, source: RideSource, samples: &[Option<RideFigures>]) -> SampledRide {
+    pub(crate) fn summarise(
+        &self,
+        source: RideSource,
+        samples: &[Option<RideFigures>],
+    ) -> SampledRide {
         let without = samples.iter().filter(|f| f.is_none()).count();
         let figures: Vec<RideFigures> = samples.iter().map(|f| f.unwrap_or_default()).collect();
         let spread = |pick: fn(&RideFigures) -> f64| {
@@ -414,7 +418,7 @@ impl<'a> Surrogate<'a> {
 
     /// The ride distribution's standard variables of samples `range`
     /// (`ride.seed`'s own streams, one a sample).
-    pub fn ride_points(&self, seed: u64, range: std::ops::Range<usize>) -> Vec<Vec<f64>> {
+    pub(crate) fn ride_points(&self, seed: u64, range: std::ops::Range<usize>) -> Vec<Vec<f64>> {
         range
             .map(|i| self.draw(Purpose::RideParameters, seed, i))
             .collect()

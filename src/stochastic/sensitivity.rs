@@ -12,7 +12,7 @@ use crate::config::RideWeighting;
 use serde::{Deserialize, Serialize};
 
 /// Name used for the rail noise where it competes with the parameters.
-pub const RAIL_NOISE: &str = "rail noise";
+pub(crate) const RAIL_NOISE: &str = "rail noise";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WindowAverage {

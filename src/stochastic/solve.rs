@@ -164,7 +164,7 @@ pub fn solve_with(
 }
 
 /// [`solve_with`], reporting the steps done to `steps_done(done, total)`.
-pub fn solve_with_reporting(
+pub(crate) fn solve_with_reporting(
     system: &ExtendedSystem,
     loads: &[BlockLoad],
     h_obs: f64,
@@ -211,7 +211,7 @@ pub fn solve_on<S: Operators<nalgebra::Dyn>>(
 }
 
 /// [`solve_on`], reporting `(steps done, steps)` every few hundred steps.
-pub fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
+pub(crate) fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
     mut it: Integrator<nalgebra::Dyn, S>,
     basis: &Basis,
     loads: &[BlockLoad],
@@ -282,7 +282,7 @@ pub fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
 
 impl PceResponse {
     /// Error at the first step where a statistic is not finite.
-    pub fn check_finite(&self, dt: f64) -> Result<(), SolveError> {
+    pub(crate) fn check_finite(&self, dt: f64) -> Result<(), SolveError> {
         for (quantity, values) in [
             ("mean acceleration", &self.accel.mean),
             ("SD of the acceleration", &self.accel.sd),

@@ -27,7 +27,7 @@ use std::collections::HashMap;
 pub const PACKED_ENCODING: &str = "elevib-packed";
 /// At most this many messages go into one block (bounds the writer's and
 /// the reader's memory on long runs).
-pub const BLOCK_MESSAGES: usize = 8192;
+pub(crate) const BLOCK_MESSAGES: usize = 8192;
 const MAGIC: &[u8; 4] = b"EVP1";
 /// Pair searches (a column as the sum or difference of two earlier ones)
 /// only in messages of at most this many numbers: the search is quadratic.

@@ -4,10 +4,10 @@
 //! does with a message's JSON, and most of its cost).
 //!
 //! A channel's first message is checked once against its own JSON text
-//! ([`Template::new`]): the template holds only if `pack` reads the same
+//! (`Template::new`): the template holds only if `pack` reads the same
 //! pieces of text, kinds and words from that text. Every later message of
-//! the same shape ([`Template::fit`]) then goes into a block as its words
-//! alone, and [`pack_rows`] makes the block `pack` would make of those
+//! the same shape (`Template::fit`) then goes into a block as its words
+//! alone, and `pack_rows` makes the block `pack` would make of those
 //! messages' JSON, byte for byte: the text of a message is fixed by its
 //! shape and its numbers, and every number prints back as serde_json
 //! printed it (floats always with a `.` or an exponent, so their kind is
@@ -25,7 +25,7 @@ const CUT: u8 = 0xFF;
 /// A message taken apart: its JSON text with each number replaced by
 /// [`CUT`], and the numbers' kinds and words in text order.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
-pub struct Taken {
+pub(crate) struct Taken {
     skeleton: Vec<u8>,
     kinds: Vec<Kind>,
     words: Vec<u64>,
@@ -106,7 +106,7 @@ impl serde_json::ser::Formatter for Apart<'_> {
 
 /// Take a message apart, or `None` if it does not serialize or holds a
 /// number of a type `pack` would read as another.
-pub fn take_apart<T: Serialize>(message: &T, capacity: usize) -> Option<Taken> {
+pub(crate) fn take_apart<T: Serialize>(message: &T, capacity: usize) -> Option<Taken> {
     let mut taken = Taken {
         skeleton: Vec::with_capacity(capacity),
         ..Taken::default()
@@ -124,7 +124,7 @@ pub fn take_apart<T: Serialize>(message: &T, capacity: usize) -> Option<Taken> {
 
 /// The shape of a channel's messages, checked against a message's JSON.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Template {
+pub(crate) struct Template {
     skeleton: Vec<u8>,
     kinds: Vec<Kind>,
 }
@@ -155,7 +155,7 @@ impl Template {
     }
 
     /// Bytes of the text around the numbers, and one for each number.
-    pub fn text_len(&self) -> usize {
+    pub(crate) fn text_len(&self) -> usize {
         self.skeleton.len()
     }
 
@@ -186,7 +186,7 @@ impl Template {
 }
 
 /// A message's numbers as they fit a template (made only by
-/// [`Template::fit`], so there is a word for each of its numbers).
+/// `Template::fit`, so there is a word for each of its numbers).
 #[derive(Debug, Clone)]
 pub struct Fitted {
     template: Arc<Template>,
@@ -217,7 +217,7 @@ impl Row {
 /// The block `pack` makes of the rows' JSON messages, or `None` where it
 /// makes none (no rows, or more than u32::MAX of them) and where the rows
 /// are not of one template (pack their JSON instead).
-pub fn pack_rows(rows: &[&Row]) -> Option<Vec<u8>> {
+pub(crate) fn pack_rows(rows: &[&Row]) -> Option<Vec<u8>> {
     let first = rows.first()?;
     let template = &first.numbers.template;
     if rows.len() > u32::MAX as usize
