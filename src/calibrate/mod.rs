@@ -10,6 +10,7 @@
 
 mod chains;
 pub mod diagnostics;
+mod kernels;
 pub mod posterior;
 mod result;
 pub mod sampler;

@@ -53,7 +53,7 @@ impl TraceSurrogate {
         let mut out = vec![0.0; last + 1 - first];
         if !v.is_empty() {
             let block = &self.coefficients[first..];
-            crate::integrate::vector::gemv_strided(&mut out, block, self.steps, v);
+            super::kernels::gemv_strided(&mut out, block, self.steps, v);
         }
         out
     }
@@ -272,13 +272,8 @@ impl<'a> LogPosterior<'a> {
     pub(crate) fn log_likelihood_of_trace(&self, trace: &[f64], first: usize, tau: f64) -> f64 {
         let scale = 1.0 / self.surrogate.dt;
         let shift = tau * scale + first as f64;
-        let s = crate::integrate::vector::interpolated_squares(
-            trace,
-            &self.data.t,
-            &self.data.y,
-            scale,
-            shift,
-        );
+        let s =
+            super::kernels::interpolated_squares(trace, &self.data.t, &self.data.y, scale, shift);
         self.log_likelihood_of(s)
     }
 

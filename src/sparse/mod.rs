@@ -9,6 +9,7 @@ mod block;
 mod modes;
 mod precond;
 mod structured;
+pub(crate) mod vector;
 
 pub use block::{BlockCsr, KroneckerSystem, TensorFactors};
 pub use modes::ModeOperator;

@@ -6,9 +6,8 @@
 use super::block::{BlockCsr, KroneckerSystem};
 use super::modes::ModeOperator;
 use super::precond::Preconditioner;
-use crate::integrate::{
-    Operators, Preconditioning, ProductForm, SolveFailure, SolverStats, vector,
-};
+use super::vector;
+use crate::integrate::{Operators, Preconditioning, ProductForm, SolveFailure, SolverStats};
 use nalgebra::{DMatrix, DVector, Matrix2};
 use std::collections::BTreeMap;
 
