@@ -6,11 +6,11 @@
 //! produces such systems.
 
 mod block;
-mod modes;
 mod precond;
 mod structured;
+mod tensor_modes;
 pub(crate) mod vector;
 
 pub use block::{BlockCsr, KroneckerSystem, TensorFactors};
-pub use modes::ModeOperator;
 pub use structured::{DENSE_MAX_DOFS, Structured};
+pub use tensor_modes::ModeOperator;

@@ -1,7 +1,7 @@
 //! Preconditioners for conjugate gradients on block-CSR matrices.
 
 use super::block::{BlockCsr, TensorFactors};
-use super::modes::ModeOperator;
+use super::tensor_modes::ModeOperator;
 use nalgebra::{DMatrix, DVector, Matrix2};
 use std::collections::BTreeMap;
 
@@ -20,7 +20,7 @@ pub(super) enum Preconditioner {
     /// The same inverse on a tensor basis whose mass varies along one
     /// variable per DOF (m along its own, J along its own): one univariate
     /// inverse along that variable, applied factor by factor.
-    MassByModes {
+    MassByTensorModes {
         inverse: Box<ModeOperator>,
         scale: f64,
     },
@@ -39,7 +39,7 @@ impl Preconditioner {
                     z[2 * i + 1] = m[(1, 0)] * a + m[(1, 1)] * b;
                 }
             }
-            Preconditioner::MassByModes { inverse, scale } => {
+            Preconditioner::MassByTensorModes { inverse, scale } => {
                 z.as_mut_slice().fill(0.0);
                 inverse.apply(*scale, r, z);
             }
@@ -125,7 +125,7 @@ impl Preconditioner {
             tables,
             patterns,
         };
-        Some(Preconditioner::MassByModes {
+        Some(Preconditioner::MassByTensorModes {
             inverse: Box::new(ModeOperator::new(&inverse, &terms)),
             scale,
         })
@@ -222,7 +222,7 @@ mod tests {
         let csr = BlockCsr::new(&system, &system.mass);
         let groups = Preconditioner::mass_groups(&csr, 0.5).expect("coupled groups");
         let modes = Preconditioner::mass_by_modes(&factors, &mass, 0.5).expect("one mode a DOF");
-        assert!(matches!(modes, Preconditioner::MassByModes { .. }));
+        assert!(matches!(modes, Preconditioner::MassByTensorModes { .. }));
         let r = DVector::from_fn(18, |i, _| ((i * 13) % 7) as f64 - 2.5);
         let (mut a, mut b) = (DVector::from_element(18, 9.0), DVector::zeros(18));
         groups.apply(&r, &mut a);

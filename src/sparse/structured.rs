@@ -4,8 +4,8 @@
 //! preconditioned conjugate gradients when large.
 
 use super::block::{BlockCsr, KroneckerSystem};
-use super::modes::ModeOperator;
 use super::precond::Preconditioner;
+use super::tensor_modes::ModeOperator;
 use super::vector;
 use crate::integrate::{Operators, Preconditioning, ProductForm, SolveFailure, SolverStats};
 use nalgebra::{DMatrix, DVector, Matrix2};
@@ -18,7 +18,7 @@ pub const DENSE_MAX_DOFS: usize = 160;
 
 /// From this many basis terms up, tensor-basis operators solved by PCG are
 /// applied factor by factor rather than as merged block-CSR matrices.
-const MODES_MIN_ROWS: usize = 256;
+const TENSOR_MODES_MIN_ROWS: usize = 256;
 
 /// How the products by C, K and the effective stiffness are made.
 enum Products {
@@ -28,9 +28,9 @@ enum Products {
         stiffness: BlockCsr,
         effective: Option<BlockCsr>,
     },
-    /// Factor by factor (tensor bases from `MODES_MIN_ROWS` terms): M, C, K
+    /// Factor by factor (tensor bases from `TENSOR_MODES_MIN_ROWS` terms): M, C, K
     /// and the effective stiffness; no merged matrix is kept.
-    Modes {
+    TensorModes {
         operators: Box<[ModeOperator; 3]>,
         effective: Option<Box<ModeOperator>>,
     },
@@ -109,7 +109,7 @@ impl Structured {
         };
         let iterative = iterative || n > DENSE_MAX_DOFS;
         let products = match &system.factors {
-            Some(f) if iterative && system.rows >= MODES_MIN_ROWS => Products::Modes {
+            Some(f) if iterative && system.rows >= TENSOR_MODES_MIN_ROWS => Products::TensorModes {
                 operators: Box::new([
                     ModeOperator::new(f, &system.mass),
                     ModeOperator::new(f, &system.damping),
@@ -126,7 +126,7 @@ impl Structured {
         let stats = SolverStats {
             fallbacks: mass_fallback,
             products: match products {
-                Products::Modes { .. } => ProductForm::FactorByFactor,
+                Products::TensorModes { .. } => ProductForm::FactorByFactor,
                 Products::Csr { .. } => ProductForm::BlockCsr,
             },
             ..SolverStats::default()
@@ -221,7 +221,7 @@ impl Structured {
     /// The preconditioner used for the effective stiffness.
     pub fn preconditioner(&self) -> Preconditioning {
         match &self.effective_precond {
-            Some(Preconditioner::MassGroups { .. } | Preconditioner::MassByModes { .. }) => {
+            Some(Preconditioner::MassGroups { .. } | Preconditioner::MassByTensorModes { .. }) => {
                 Preconditioning::MassInverse
             }
             Some(Preconditioner::BlockJacobi(_)) => Preconditioning::BlockJacobi,
@@ -236,19 +236,19 @@ impl Operators<nalgebra::Dyn> for Structured {
     }
     fn mul_m(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
         match &self.products {
-            Products::Modes { operators, .. } => operators[0].apply(alpha, x, out),
+            Products::TensorModes { operators, .. } => operators[0].apply(alpha, x, out),
             Products::Csr { .. } => self.mass.apply(alpha, x, out),
         }
     }
     fn mul_c(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
         match &self.products {
-            Products::Modes { operators, .. } => operators[1].apply(alpha, x, out),
+            Products::TensorModes { operators, .. } => operators[1].apply(alpha, x, out),
             Products::Csr { damping, .. } => damping.apply(alpha, x, out),
         }
     }
     fn mul_k(&self, alpha: f64, x: &DVector<f64>, out: &mut DVector<f64>) {
         match &self.products {
-            Products::Modes { operators, .. } => operators[2].apply(alpha, x, out),
+            Products::TensorModes { operators, .. } => operators[2].apply(alpha, x, out),
             Products::Csr { stiffness, .. } => stiffness.apply(alpha, x, out),
         }
     }
@@ -273,12 +273,12 @@ impl Operators<nalgebra::Dyn> for Structured {
         if self.iterative {
             let merged = match &self.products {
                 Products::Csr { .. } => Some(BlockCsr::new(&self.system, &terms)),
-                Products::Modes { .. } => None,
+                Products::TensorModes { .. } => None,
             };
             // A random mass dominates the effective stiffness (c0 = 6/(θdt)² ≈
             // 3e6 s⁻²): invert it exactly; otherwise the block diagonal.
             let by_modes = match (&self.products, &self.system.factors) {
-                (Products::Modes { .. }, Some(f)) => {
+                (Products::TensorModes { .. }, Some(f)) => {
                     Preconditioner::mass_by_modes(f, &self.system.mass, 1.0 / c0)
                 }
                 _ => None,
@@ -301,7 +301,7 @@ impl Operators<nalgebra::Dyn> for Structured {
             );
             match &mut self.products {
                 Products::Csr { effective, .. } => *effective = merged,
-                Products::Modes { effective, .. } => {
+                Products::TensorModes { effective, .. } => {
                     let factors = self.system.factors.as_ref().expect("modes need factors");
                     *effective = Some(Box::new(ModeOperator::new(factors, &terms)));
                 }
@@ -324,7 +324,7 @@ impl Operators<nalgebra::Dyn> for Structured {
             Products::Csr {
                 effective: Some(a), ..
             } => a,
-            Products::Modes {
+            Products::TensorModes {
                 effective: Some(a), ..
             } => a.as_ref(),
             _ => unreachable!("prepared by Integrator::with_system"),
