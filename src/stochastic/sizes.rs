@@ -10,7 +10,7 @@ pub const MAX_COLLOCATION_NODES: usize = 4096;
 /// Number of terms of a basis without building it (saturating).
 pub fn basis_size(variables: usize, order: usize, kind: BasisKind) -> usize {
     match kind {
-        BasisKind::Tensor => (0..variables).fold(1usize, |n, _| n.saturating_mul(order + 1)),
+        BasisKind::Tensor => tensor_points(variables, order + 1),
         BasisKind::Total => {
             // C(variables + order, order)
             let mut c: u128 = 1;
@@ -22,7 +22,14 @@ pub fn basis_size(variables: usize, order: usize, kind: BasisKind) -> usize {
     }
 }
 
-/// Deterministic runs of a tensor collocation at `order` (saturating).
+/// Deterministic runs of a tensor collocation at `order` (saturating): a
+/// tensor rule of order + 1 points per variable, as many as the tensor
+/// basis has terms.
 pub fn collocation_nodes(variables: usize, order: usize) -> usize {
-    (0..variables).fold(1usize, |n, _| n.saturating_mul(order + 1))
+    tensor_points(variables, order + 1)
+}
+
+/// `per_variable^variables`, saturating.
+fn tensor_points(variables: usize, per_variable: usize) -> usize {
+    (0..variables).fold(1usize, |n, _| n.saturating_mul(per_variable))
 }
