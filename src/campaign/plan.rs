@@ -45,6 +45,37 @@ pub struct Study {
     pub kind: StudyKind,
     /// Run names, in the order the kind expects.
     pub runs: Vec<String>,
+    /// What the study should show, in words (e.g. a published finding).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub finding: String,
+    /// Bounds on the kind's figures that, all met, show the finding.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub expect: BTreeMap<String, Bound>,
+    /// Published values of the kind's figures: when ours differ from any by
+    /// more than `caveat_beyond` (a fraction), an agreement is only
+    /// qualitative, and `caveat` says why.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub published: BTreeMap<String, f64>,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub caveat: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub caveat_beyond: Option<f64>,
+}
+
+/// An open interval a figure must lie in (either end may be left open).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bound {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub above: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub below: Option<f64>,
+}
+
+impl Bound {
+    pub fn holds(&self, x: f64) -> bool {
+        self.above.is_none_or(|a| x > a) && self.below.is_none_or(|b| x < b)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -54,6 +85,19 @@ pub enum StudyKind {
     ShoeLaw,
     Cv,
     Irregularity,
+}
+
+impl StudyKind {
+    /// The figures a study of this kind computes, which `expect` and
+    /// `published` may name.
+    pub fn figures(self) -> &'static [&'static str] {
+        match self {
+            StudyKind::PceVsMc => &["mean_relative", "sd_relative"],
+            StudyKind::ShoeLaw => &["peak_ratio"],
+            StudyKind::Cv => &["sd_ratio", "cv_ratio", "mean_change"],
+            StudyKind::Irregularity => &["peak_ratio"],
+        }
+    }
 }
 
 /// The campaign file.
@@ -193,11 +237,38 @@ impl CampaignFile {
             column: e.column(),
             message: e.to_string(),
         })?;
-        serde_path_to_error::deserialize(value).map_err(|e| CampaignError::Shape {
-            file: file.to_string(),
-            path: e.path().to_string(),
-            message: e.into_inner().to_string(),
-        })
+        let parsed: Self =
+            serde_path_to_error::deserialize(value).map_err(|e| CampaignError::Shape {
+                file: file.to_string(),
+                path: e.path().to_string(),
+                message: e.into_inner().to_string(),
+            })?;
+        parsed.check_study_figures(file)?;
+        Ok(parsed)
+    }
+
+    /// Every figure a study's `expect` or `published` names is one its kind computes.
+    fn check_study_figures(&self, file: &str) -> Result<(), CampaignError> {
+        for (i, study) in self.studies.iter().enumerate() {
+            let known = study.kind.figures();
+            let named = study.expect.keys().map(|k| ("expect", k));
+            let named = named.chain(study.published.keys().map(|k| ("published", k)));
+            for (field, name) in named {
+                if !known.contains(&name.as_str()) {
+                    return Err(CampaignError::Shape {
+                        file: file.to_string(),
+                        path: format!("studies[{i}].{field}.{}", crate::text::clip(name)),
+                        message: format!(
+                            "a {} study computes {}; no `{}`",
+                            crate::config::value_name(&study.kind),
+                            known.join(", "),
+                            crate::text::clip(name)
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The number of runs, counted before anything is expanded.
@@ -326,6 +397,25 @@ impl CampaignFile {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_study_names_only_figures_its_kind_computes() {
+        let text = |figure: &str| {
+            format!(
+                r#"{{"runs": [{{"name": "a"}}], "studies": [{{"title": "t", "kind": "shoe_law",
+                    "runs": ["a"], "expect": {{"{figure}": {{"above": 1}}}}}}]}}"#
+            )
+        };
+        assert!(CampaignFile::parse(&text("peak_ratio"), "c.json").is_ok());
+        let e = CampaignFile::parse(&text("sd_ratio"), "c.json")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("studies[0].expect.sd_ratio") && e.contains("computes peak_ratio"),
+            "{e}"
+        );
+    }
+
     use super::*;
 
     fn file(text: &str) -> Result<Vec<PlannedRun>, CampaignError> {

@@ -1,10 +1,12 @@
-//! What a campaign's archive says: `summary.md` with the paper's findings
-//! (Figs. 11–14, Table 1) next to the runs', and the comparison plots.
+//! What a campaign's archive says: `summary.md` with the runs' figures, each
+//! study's finding (given as data in the campaign file, e.g. the paper's
+//! Figs. 11–14 and Table 1 in `samples/paper-studies.json`) beside what the
+//! runs show, and the comparison plots.
 
 use super::error::CampaignError;
 use super::manifest::{CV_MEAN_FLOOR, cv_counts, mean_cv};
 use super::manifest::{KeyFigures, Manifest, RideKey};
-use super::plan::StudyKind;
+use super::plan::{Study, StudyKind};
 use crate::output::{Replace, write_atomically};
 use crate::plot::PlotError;
 use crate::plot::sweep::{self, SweepSeries};
@@ -25,6 +27,8 @@ pub struct Finding {
     pub agrees: bool,
     /// Where the agreement is only qualitative, how the numbers differ.
     pub caveat: String,
+    /// Whether the study set expectations to check.
+    pub checked: bool,
 }
 
 fn find<'a>(m: &'a Manifest, name: &str) -> Option<&'a KeyFigures> {
@@ -34,75 +38,94 @@ fn find<'a>(m: &'a Manifest, name: &str) -> Option<&'a KeyFigures> {
         .map(|r| &r.key_figures)
 }
 
-/// The paper's findings (Figs. 11–14, Table 1) checked against the runs the studies name.
+/// What each study shows, from the runs it names: its figures, and whether
+/// they meet the study's expectations (a published finding, say, given as
+/// data in the campaign file).
 pub fn findings(m: &Manifest) -> Vec<Finding> {
     m.studies
         .iter()
         .map(|s| {
             let runs: Vec<Option<&KeyFigures>> = s.runs.iter().map(|n| find(m, n)).collect();
-            let title = &s.title;
-            match (s.kind, runs.as_slice()) {
-                (StudyKind::PceVsMc, [Some(a), ..]) => pce_vs_mc(title, a, &s.runs),
-                (StudyKind::ShoeLaw, [Some(nl), Some(lin), ..]) => shoe_law(title, nl, lin),
-                (StudyKind::Cv, [Some(big), Some(small), ..]) => cv_scaling(title, big, small),
+            let measured = match (s.kind, runs.as_slice()) {
+                (StudyKind::PceVsMc, [Some(a), ..]) => pce_vs_mc(a),
+                (StudyKind::ShoeLaw, [Some(nl), Some(lin), ..]) => Some(shoe_law(nl, lin)),
+                (StudyKind::Cv, [Some(big), Some(small), ..]) => Some(cv_scaling(big, small)),
                 (StudyKind::Irregularity, [Some(one), Some(half), ..]) => {
-                    irregularity(title, one, half)
+                    Some(irregularity(one, half))
                 }
-                _ => missing(title, &s.runs),
+                _ => None,
+            };
+            match measured {
+                Some((ours, figures)) => judged(s, ours, &figures),
+                None => Finding {
+                    study: s.title.clone(),
+                    paper: String::new(),
+                    ours: format!("runs {:?} not all in the manifest", s.runs),
+                    agrees: false,
+                    caveat: String::new(),
+                    checked: !s.expect.is_empty(),
+                },
             }
         })
         .collect()
 }
 
-/// A study whose runs are not all there (or lack the figures it compares).
-fn missing(title: &str, runs: &[String]) -> Finding {
-    Finding {
-        study: title.to_string(),
-        paper: String::new(),
-        ours: format!("runs {runs:?} not all in the manifest"),
-        agrees: false,
-        caveat: String::new(),
-    }
-}
+/// A study's figures in words and by name.
+type Measured = (String, Vec<(&'static str, f64)>);
 
-/// Fig. 11: the expansion against Monte Carlo.
-fn pce_vs_mc(title: &str, a: &KeyFigures, runs: &[String]) -> Finding {
-    match (a.pce_mc_mean_relative, a.pce_mc_sd_relative) {
-        (Some(dm), Some(ds)) => Finding {
-            study: title.to_string(),
-            paper: "the expansion's mean fits Monte Carlo well (Fig. 11)".into(),
-            ours: format!(
-                "max |Δmean| = {:.3} % of max |mean_MC|, max |ΔSD| = {:.2} % of max SD_MC ({} samples)",
-                100.0 * dm,
-                100.0 * ds,
-                a.montecarlo_samples
-            ),
-            agrees: dm < 0.005 && ds < 0.02,
-            caveat: String::new(),
+/// The figures against the study's expectations (every bound met) and its
+/// published values (ours further than `caveat_beyond` from any: the
+/// caveat applies).
+fn judged(study: &Study, ours: String, figures: &[(&'static str, f64)]) -> Finding {
+    let value = |name: &str| figures.iter().find(|(n, _)| *n == name).map(|(_, v)| *v);
+    let agrees = !study.expect.is_empty()
+        && study
+            .expect
+            .iter()
+            .all(|(name, bound)| value(name).is_some_and(|x| bound.holds(x)));
+    let beyond = study.caveat_beyond.unwrap_or(0.0);
+    let off = study
+        .published
+        .iter()
+        .any(|(name, &p)| value(name).is_some_and(|x| (x / p - 1.0).abs() > beyond));
+    Finding {
+        study: study.title.clone(),
+        paper: study.finding.clone(),
+        ours,
+        agrees,
+        caveat: if off {
+            study.caveat.clone()
+        } else {
+            String::new()
         },
-        _ => missing(title, runs),
+        checked: !study.expect.is_empty(),
     }
 }
 
-/// Fig. 12: the nonlinear shoe against the linear one.
-fn shoe_law(title: &str, nl: &KeyFigures, lin: &KeyFigures) -> Finding {
-    Finding {
-        study: title.to_string(),
-        paper: "the nonlinear shoe gives larger peaks at the joints than the linear one (Fig. 12)"
-            .into(),
-        ours: format!(
-            "peak |mean| {:.4} m/s² nonlinear vs {:.4} m/s² linear (ratio {:.2})",
-            nl.peak_abs_mean,
-            lin.peak_abs_mean,
-            nl.peak_abs_mean / lin.peak_abs_mean
-        ),
-        agrees: nl.peak_abs_mean > lin.peak_abs_mean,
-        caveat: String::new(),
-    }
+/// The expansion against Monte Carlo (when the run has it).
+fn pce_vs_mc(a: &KeyFigures) -> Option<Measured> {
+    let (dm, ds) = (a.pce_mc_mean_relative?, a.pce_mc_sd_relative?);
+    let ours = format!(
+        "max |Δmean| = {:.3} % of max |mean_MC|, max |ΔSD| = {:.2} % of max SD_MC ({} samples)",
+        100.0 * dm,
+        100.0 * ds,
+        a.montecarlo_samples
+    );
+    Some((ours, vec![("mean_relative", dm), ("sd_relative", ds)]))
 }
 
-/// Fig. 13 and Table 1: a ten times larger CV.
-fn cv_scaling(title: &str, big: &KeyFigures, small: &KeyFigures) -> Finding {
+/// One shoe law against another.
+fn shoe_law(nl: &KeyFigures, lin: &KeyFigures) -> Measured {
+    let ratio = nl.peak_abs_mean / lin.peak_abs_mean;
+    let ours = format!(
+        "peak |mean| {:.4} m/s² nonlinear vs {:.4} m/s² linear (ratio {:.2})",
+        nl.peak_abs_mean, lin.peak_abs_mean, ratio
+    );
+    (ours, vec![("peak_ratio", ratio)])
+}
+
+/// A larger CV against a smaller one.
+fn cv_scaling(big: &KeyFigures, small: &KeyFigures) -> Measured {
     let sd_ratio = big.mean_sd_at_instants / small.mean_sd_at_instants;
     // the CV over the instants both runs keep (a mean near zero
     // at one instant would dominate an average of ratios)
@@ -122,40 +145,28 @@ fn cv_scaling(title: &str, big: &KeyFigures, small: &KeyFigures) -> Finding {
         .map(|(a, b)| (a.mean - b.mean).abs())
         .fold(0.0, f64::max)
         / big.peak_abs_mean.max(f64::MIN_POSITIVE);
-    Finding {
-        study: title.to_string(),
-        paper: "a 10× larger CV leaves the mean nearly unchanged but raises the SD 8.1× and the CV 3× (Fig. 13, Table 1)".into(),
-        ours: format!(
-            "SD ratio {sd_ratio:.2}×, CV ratio {cv_ratio:.2}× (over the {kept} of {} instants where |mean| ≥ {} % of its peak in both runs), largest change of the mean at the ten instants {:.1} % of the peak",
-            big.instants.len(),
-            100.0 * CV_MEAN_FLOOR,
-            100.0 * mean_change
-        ),
-        agrees: sd_ratio > 3.0 && cv_ratio > 1.5 && mean_change < 0.2,
-        caveat: if (sd_ratio / 8.1 - 1.0).abs() > 0.25 || (cv_ratio / 3.0 - 1.0).abs() > 0.25 {
-            "qualitative only: the ratios depend on the paper's unpublished rail profile".to_string()
-        } else {
-            String::new()
-        },
-    }
+    let ours = format!(
+        "SD ratio {sd_ratio:.2}×, CV ratio {cv_ratio:.2}× (over the {kept} of {} instants where |mean| ≥ {} % of its peak in both runs), largest change of the mean at the ten instants {:.1} % of the peak",
+        big.instants.len(),
+        100.0 * CV_MEAN_FLOOR,
+        100.0 * mean_change
+    );
+    let figures = vec![
+        ("sd_ratio", sd_ratio),
+        ("cv_ratio", cv_ratio),
+        ("mean_change", mean_change),
+    ];
+    (ours, figures)
 }
 
-/// Fig. 14: half the irregularity.
-fn irregularity(title: &str, one: &KeyFigures, half: &KeyFigures) -> Finding {
-    Finding {
-        study: title.to_string(),
-        paper: "halving the irregularity makes the amplitude much smaller (Fig. 14)".into(),
-        ours: format!(
-            "peak |mean| {:.4} → {:.4} m/s² (ratio {:.3}); peak SD {:.4} → {:.4} m/s²",
-            one.peak_abs_mean,
-            half.peak_abs_mean,
-            half.peak_abs_mean / one.peak_abs_mean,
-            one.peak_sd,
-            half.peak_sd
-        ),
-        agrees: half.peak_abs_mean < 0.6 * one.peak_abs_mean,
-        caveat: String::new(),
-    }
+/// The irregularity scaled against the original.
+fn irregularity(one: &KeyFigures, half: &KeyFigures) -> Measured {
+    let ratio = half.peak_abs_mean / one.peak_abs_mean;
+    let ours = format!(
+        "peak |mean| {:.4} → {:.4} m/s² (ratio {:.3}); peak SD {:.4} → {:.4} m/s²",
+        one.peak_abs_mean, half.peak_abs_mean, ratio, one.peak_sd, half.peak_sd
+    );
+    (ours, vec![("peak_ratio", ratio)])
 }
 
 /// For every numeric path a campaign sweeps over at least three values,
@@ -332,16 +343,17 @@ fn run_row(s: &mut String, r: &super::manifest::ManifestRun) {
     );
 }
 
-/// The paper's findings beside the campaign's.
+/// Each study's expected finding beside what the runs show.
 fn findings_table(s: &mut String, m: &Manifest) {
     let found = findings(m);
     if !found.is_empty() {
-        let _ = writeln!(s, "\n## The paper's findings and ours\n");
+        let _ = writeln!(s, "\n## The studies' findings and ours\n");
         let _ = writeln!(s, "| study | the paper | elevib | agrees |");
         let _ = writeln!(s, "|---|---|---|---|");
         let cell = |t: &str| t.replace('|', "\\|");
         for f in &found {
             let verdict = match (f.agrees, f.caveat.is_empty()) {
+                _ if !f.checked => "—".to_string(),
                 (true, true) => "yes".to_string(),
                 (true, false) => format!("yes — {}", f.caveat),
                 (false, _) => "no".to_string(),
@@ -528,4 +540,39 @@ pub fn write_summary(manifest: &Manifest, dir: &Path) -> Result<(), CampaignErro
         summary_markdown(manifest, &names).as_bytes(),
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn study(json: &str) -> Study {
+        serde_json::from_str(json).unwrap()
+    }
+
+    /// The expectations are the study's data: every bound must hold, a
+    /// published value further off than `caveat_beyond` brings the caveat,
+    /// and a study without expectations is not called agreeing.
+    #[test]
+    fn a_study_is_judged_by_the_expectations_it_carries() {
+        let s = study(
+            r#"{"title": "t", "kind": "cv", "runs": [], "finding": "f",
+                "expect": {"sd_ratio": {"above": 3}, "mean_change": {"below": 0.2}},
+                "published": {"sd_ratio": 8.1}, "caveat_beyond": 0.25, "caveat": "c"}"#,
+        );
+        let f = |sd: f64, change: f64| {
+            judged(
+                &s,
+                String::new(),
+                &[("sd_ratio", sd), ("mean_change", change)],
+            )
+        };
+        assert!(f(8.0, 0.1).agrees && f(8.0, 0.1).caveat.is_empty());
+        assert!(f(4.0, 0.1).agrees && f(4.0, 0.1).caveat == "c");
+        assert!(!f(2.9, 0.1).agrees, "below the lower bound");
+        assert!(!f(8.0, 0.2).agrees, "the bound is open");
+        let bare = study(r#"{"title": "t", "kind": "cv", "runs": []}"#);
+        let g = judged(&bare, String::new(), &[("sd_ratio", 8.0)]);
+        assert!(!g.agrees && !g.checked && g.paper.is_empty());
+    }
 }
