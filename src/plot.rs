@@ -283,25 +283,9 @@ fn joint_lines(
 pub fn spectrum(model: &Model, report: &Report) -> Result<String, PlotError> {
     let what = "the spectrum plot";
     let r = &report.response;
-    let n = r.mean.len();
     let dt = model.scenario.solver.dt;
-    let span = n as f64 * dt;
     let top_hz = 20.0f64.min(0.5 / dt);
-    let bins = (top_hz * span) as usize;
-    let points: Vec<(f64, f64)> = (1..=bins)
-        .map(|k| {
-            let w = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
-            let (re, im) = r
-                .mean
-                .iter()
-                .enumerate()
-                .fold((0.0, 0.0), |(a, b), (i, &x)| {
-                    let p = w * i as f64;
-                    (a + x * p.cos(), b - x * p.sin())
-                });
-            (k as f64 / span, 2.0 * (re * re + im * im).sqrt() / n as f64)
-        })
-        .collect();
+    let points = crate::signal::amplitude_spectrum(&r.mean, dt, top_hz);
     let peak = points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-12);
     chart(
         what,
