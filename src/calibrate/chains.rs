@@ -62,18 +62,19 @@ struct LogCoordinates {
 
 impl LogCoordinates {
     fn to_sampler(self, x: &[f64]) -> Vec<f64> {
-        let d = self.parameters;
-        x.iter()
-            .enumerate()
-            .map(|(i, &v)| if i < d { v.ln() } else { v })
-            .collect()
+        self.map_parameters(x, f64::ln)
     }
 
     fn to_physical(self, u: &[f64]) -> Vec<f64> {
+        self.map_parameters(u, f64::exp)
+    }
+
+    /// `f` applied to the parameters, the rest (the lag, σ) as they are.
+    fn map_parameters(self, x: &[f64], f: fn(f64) -> f64) -> Vec<f64> {
         let d = self.parameters;
-        u.iter()
+        x.iter()
             .enumerate()
-            .map(|(i, &v)| if i < d { v.exp() } else { v })
+            .map(|(i, &v)| if i < d { f(v) } else { v })
             .collect()
     }
 

@@ -189,7 +189,12 @@ fn exact_trace(
 fn check_draws(chains: &sampler::Chains, moments: &Moments) -> Vec<Vec<f64>> {
     let all: Vec<&Vec<f64>> = chains.all().collect();
     let every = (all.len() / LIKELIHOOD_CHECKS).max(1);
-    let mut picked: Vec<Vec<f64>> = all.iter().step_by(every).map(|x| x.to_vec()).collect();
+    let mut picked: Vec<Vec<f64>> = all
+        .iter()
+        .step_by(every)
+        .take(LIKELIHOOD_CHECKS)
+        .map(|x| x.to_vec())
+        .collect();
     let distance = |x: &[f64]| -> f64 {
         x.iter()
             .zip(&moments.mean)

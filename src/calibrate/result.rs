@@ -474,9 +474,10 @@ impl Calibration {
             100.0 * p.exceedance.ci95[1]
         ));
         out.push(format!(
-            "surrogate at the posterior mean: {:.2e} relative RMS against a deterministic run, its log likelihood within {:.2e} nats of the model's over 10 posterior draws ({} passes); residuals' lag-1 autocorrelation {:.2}",
+            "surrogate at the posterior mean: {:.2e} relative RMS against a deterministic run, its log likelihood within {:.2e} nats of the model's over {} posterior draws ({} passes); residuals' lag-1 autocorrelation {:.2}",
             self.surrogate_check.relative_rms,
             self.passes.last().map_or(f64::NAN, |p| p.log_weight_spread),
+            super::LIKELIHOOD_CHECKS + 2,
             self.passes.len(),
             self.lag1_autocorrelation
         ));

@@ -47,7 +47,7 @@ pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
         100.0 * e.ci95[0],
         100.0 * e.ci95[1]
     );
-    let markers = markers(report);
+    let markers = markers(report, measured);
     chart(
         what,
         SIZE,
@@ -89,18 +89,12 @@ pub fn ride_histogram(report: &Report) -> Result<String, PlotError> {
 }
 
 /// The histogram's vertical lines: the limit, the figure at the mean
-/// parameters and, when there is one, the measured ride.
-fn markers(report: &Report) -> Vec<Marker> {
+/// parameters and, when there is one, the measured ride (its figure in mg
+/// and its rank).
+fn markers(report: &Report, measured: Option<(f64, f64)>) -> Vec<Marker> {
     let ride = &report.ride;
-    let mg = |v: f64| v / crate::config::MILLI_G;
-    let measured = report
-        .measured
-        .as_ref()
-        .map(|m| (mg(m.rated(ride.weighting).max_pkpk), m.rank.max_pkpk));
-    let at = mg(crate::stochastic::ride::RideQuality::rated(
-        ride.weighting,
-        &ride.at_mean_parameters,
-    ));
+    let at = crate::stochastic::ride::RideQuality::rated(ride.weighting, &ride.at_mean_parameters)
+        / crate::config::MILLI_G;
     let mut markers = vec![
         Marker {
             x: ride.limit_mg,

@@ -371,16 +371,13 @@ fn add_schema(
         encoding: header.encoding,
         data,
     };
-    if let Some(old) = rec.schemas.get(&header.id)
-        && *old != info
-    {
+    if redefined(&mut rec.schemas, header.id, info) {
         rec.problem(
             Severity::Error,
             Some(offset),
             format!("schema {} is defined twice, differently", header.id),
         );
     }
-    rec.schemas.insert(header.id, info);
 }
 
 fn add_channel(rec: &mut Recording, c: mcap::records::Channel, offset: u64) {
@@ -390,16 +387,25 @@ fn add_channel(rec: &mut Recording, c: mcap::records::Channel, offset: u64) {
         message_encoding: c.message_encoding,
         metadata: c.metadata,
     };
-    if let Some(old) = rec.channels.get(&c.id)
-        && *old != info
-    {
+    if redefined(&mut rec.channels, c.id, info) {
         rec.problem(
             Severity::Error,
             Some(offset),
             format!("channel {} is defined twice, differently", c.id),
         );
     }
-    rec.channels.insert(c.id, info);
+}
+
+/// Store a schema's or channel's definition under its id (the last one
+/// read wins); whether an earlier, different definition had that id.
+fn redefined<V: PartialEq>(
+    defined: &mut std::collections::BTreeMap<u16, V>,
+    id: u16,
+    info: V,
+) -> bool {
+    let differs = defined.get(&id).is_some_and(|old| *old != info);
+    defined.insert(id, info);
+    differs
 }
 
 fn add_message(
