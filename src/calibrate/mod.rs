@@ -13,6 +13,7 @@ pub mod diagnostics;
 mod kernels;
 pub mod posterior;
 mod result;
+use result::LIKELIHOOD_CHECKS;
 pub mod sampler;
 
 pub use chains::{CHAINS, SETTLED, WARMUP};
@@ -49,9 +50,6 @@ pub(crate) const SURROGATE_TOLERANCE: f64 = 0.2;
 /// over at most this many nats across the posterior (a constant offset
 /// leaves the posterior as it is).
 pub const LIKELIHOOD_TOLERANCE: f64 = 1.0;
-/// Evenly spaced posterior draws the likelihood is checked at (besides
-/// the two farthest from the mean).
-pub(crate) const LIKELIHOOD_CHECKS: usize = 8;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {

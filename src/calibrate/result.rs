@@ -16,6 +16,10 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+/// Evenly spaced posterior draws the likelihood is checked at (besides
+/// the two farthest from the mean).
+pub(crate) const LIKELIHOOD_CHECKS: usize = 8;
+
 /// Draws used for the predictive figures, σ and the band (thinned evenly).
 pub(crate) const PREDICTIVE_DRAWS: usize = 1000;
 
@@ -477,7 +481,7 @@ impl Calibration {
             "surrogate at the posterior mean: {:.2e} relative RMS against a deterministic run, its log likelihood within {:.2e} nats of the model's over {} posterior draws ({} passes); residuals' lag-1 autocorrelation {:.2}",
             self.surrogate_check.relative_rms,
             self.passes.last().map_or(f64::NAN, |p| p.log_weight_spread),
-            super::LIKELIHOOD_CHECKS + 2,
+            LIKELIHOOD_CHECKS + 2,
             self.passes.len(),
             self.lag1_autocorrelation
         ));
