@@ -101,7 +101,7 @@ fn pce() {
     let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
     let e = &model.excitation;
     let (a, b) = time(20, || {
-        solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap()
+        solve(&system, &e.load, -1.2, 1e-3, model.scheme).unwrap()
     });
     println!("| integrate (Wilson-θ) | {} | {} |", ms(a), ms(b));
     let (a, b) = time(20, || Model::build(&s.validate().unwrap(), None).unwrap());
@@ -121,7 +121,7 @@ fn expansion() {
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let e = &model.excitation;
-    let order = |p| solve_order(&model, &vars, &e.force_x, &e.moment, p).unwrap();
+    let order = |p| solve_order(&model, &vars, &e.load, p).unwrap();
     let (a, b) = time(20, || order(3));
     println!("| Galerkin order 3 alone | {} | {} |", ms(a), ms(b));
     for (label, sets) in [
@@ -141,13 +141,7 @@ fn expansion() {
         let s = scenario(&sets);
         let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let (a, b) = time(20, || {
-            expand(
-                &model,
-                &vars,
-                &model.excitation.force_x,
-                &model.excitation.moment,
-            )
-            .unwrap()
+            expand(&model, &vars, &model.excitation.load).unwrap()
         });
         println!("| {label} | {} | {} |", ms(a), ms(b));
     }
@@ -156,9 +150,7 @@ fn expansion() {
         3,
         BasisKind::Tensor,
     );
-    let (a, b) = time(20, || {
-        collocate(&model, &vars, &basis, &e.force_x, &e.moment).unwrap()
-    });
+    let (a, b) = time(20, || collocate(&model, &vars, &basis, &e.load).unwrap());
     println!(
         "| collocation order 3 alone (16 runs) | {} | {} |",
         ms(a),
@@ -173,7 +165,7 @@ fn montecarlo() {
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let e = &model.excitation;
     let (a, b) = time(50, || {
-        observation_accel(&model.car, &e.force_x, &e.moment, -1.2, model.scheme, 1e-3).unwrap()
+        observation_accel(&model.car, &e.load, -1.2, model.scheme, 1e-3).unwrap()
     });
     println!("| one sample | {} | {} |", ms(a), ms(b));
     montecarlo_stages(&model);
@@ -211,10 +203,7 @@ fn montecarlo_stages(model: &Model) {
         })
         .collect();
     let e = &model.excitation;
-    let loads = Loads::Shared {
-        force_x: &e.force_x,
-        moment: &e.moment,
-    };
+    let loads = Loads::Shared(&e.load);
     let h = model.observation_height();
     let ctx = RideContext::of(s);
     let stepped = |cars: &[_], sections| {
@@ -387,8 +376,7 @@ fn scaling() {
                 let reps = if terms <= 64 { 3 } else { 1 };
                 let mut stats = Default::default();
                 let (solve_t, _) = time(reps, || {
-                    let r =
-                        solve(&system, &e.force_x, &e.moment, -1.2, 1e-3, model.scheme).unwrap();
+                    let r = solve(&system, &e.load, -1.2, 1e-3, model.scheme).unwrap();
                     stats = r.solver;
                 });
                 let dofs = system.dofs();
@@ -449,7 +437,7 @@ fn steps() {
         let system = extended_system(&s.parameter_means(), &vars, &s.pce, s.pce.first_order());
         let e = &model.excitation;
         let (a, _) = time(5, || {
-            solve(&system, &e.force_x, &e.moment, -1.2, dt, model.scheme).unwrap()
+            solve(&system, &e.load, -1.2, dt, model.scheme).unwrap()
         });
         let n = s.steps();
         println!(

@@ -18,6 +18,7 @@
 // is what the compiler vectorises.
 #![allow(clippy::needless_range_loop)]
 
+use super::GeneralizedLoad;
 use super::ModelError;
 use super::car::CarParameters;
 use crate::integrate::Scheme;
@@ -31,18 +32,15 @@ pub(crate) const LANES: usize = crate::signal::FILTER_LANES;
 /// The generalized load of each car: one shared by all, or one per car.
 #[derive(Debug, Clone, Copy)]
 pub enum Loads<'a> {
-    Shared {
-        force_x: &'a [f64],
-        moment: &'a [f64],
-    },
-    PerCar(&'a [[Vec<f64>; 2]]),
+    Shared(&'a GeneralizedLoad),
+    PerCar(&'a [GeneralizedLoad]),
 }
 
 impl Loads<'_> {
-    fn of(&self, car: usize) -> (&[f64], &[f64]) {
+    fn of(&self, car: usize) -> &GeneralizedLoad {
         match self {
-            Loads::Shared { force_x, moment } => (force_x, moment),
-            Loads::PerCar(all) => (&all[car][0], &all[car][1]),
+            Loads::Shared(load) => load,
+            Loads::PerCar(all) => &all[car],
         }
     }
 }
@@ -123,7 +121,7 @@ pub fn observation_groups(
                 Ok(it.transition())
             })
             .collect::<Result<Vec<_>, (usize, ModelError)>>()?;
-        let loads: Vec<(&[f64], &[f64])> = (0..group.len()).map(|k| loads.of(first + k)).collect();
+        let loads: Vec<&GeneralizedLoad> = (0..group.len()).map(|k| loads.of(first + k)).collect();
         out.push(group_histories(
             group,
             &maps,
@@ -204,7 +202,7 @@ impl Kinematics {
 fn group_histories(
     group: &[CarParameters],
     maps: &[Map],
-    loads: &[(&[f64], &[f64])],
+    loads: &[&GeneralizedLoad],
     (h_obs, scheme, dt): (f64, Scheme, f64),
     sections: &[Biquad],
 ) -> LaneGroup {
@@ -213,7 +211,7 @@ fn group_histories(
         kinematics: Kinematics::of(scheme, dt),
     };
     let mut z: [Lane; 6] = [[0.0; LANES]; 6];
-    let steps = loads[0].0.len();
+    let steps = loads[0].steps();
     let mut force: [&[f64]; LANES] = [&[]; LANES];
     let mut moment: [&[f64]; LANES] = [&[]; LANES];
     for s in 0..LANES {
@@ -229,14 +227,13 @@ fn group_histories(
             row[9][s] = l1[(4 + i, 1)];
         }
         // every lane's load is as long as the first: indexing below is in range
-        force[s] = &loads[k].0[..steps];
-        moment[s] = &loads[k].1[..steps];
+        force[s] = &loads[k].force_x[..steps];
+        moment[s] = &loads[k].moment[..steps];
         // at rest, acceleration M⁻¹ r_0 (M is diagonal)
         z[4][s] = force[s][0] / group[k].m;
         z[5][s] = moment[s][0] / group[k].j;
     }
-    let shared = (1..group.len())
-        .all(|k| std::ptr::eq(loads[k].0, loads[0].0) && std::ptr::eq(loads[k].1, loads[0].1));
+    let shared = (1..group.len()).all(|k| std::ptr::eq(loads[k], loads[0]));
     let mut out = LaneGroup {
         cars: group.len(),
         accel: spare_buffer(steps),

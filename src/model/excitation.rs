@@ -3,6 +3,7 @@
 //! The stations sit at the mean geometry (`S + l̄1`, `S − l̄2`), so the
 //! excitation is deterministic in the random car parameters.
 
+use super::load::GeneralizedLoad;
 use super::motion::Motion;
 use super::rail::{RailError, RailProfile};
 use super::shoe::ShoeLaw;
@@ -22,8 +23,7 @@ pub struct Excitation {
     pub f_upper_other: Vec<f64>,
     pub f_lower_other: Vec<f64>,
     /// Generalized force on x (N) and moment on θ (N·m).
-    pub force_x: Vec<f64>,
-    pub moment: Vec<f64>,
+    pub load: GeneralizedLoad,
 }
 
 /// Mean station geometry: upper station `l1` above, lower `l2` below the centroid.
@@ -85,14 +85,12 @@ impl Excitation {
             f_lower: Vec::with_capacity(n),
             f_upper_other: Vec::with_capacity(n),
             f_lower_other: Vec::with_capacity(n),
-            force_x: Vec::with_capacity(n),
-            moment: Vec::with_capacity(n),
+            load: GeneralizedLoad::with_capacity(n),
         };
         for &ti in t {
             let (yu, yl) = stations.heights(motion.at(ti).position);
             let (du, dl) = (rail.deviation_at(yu)?, rail.deviation_at(yl)?);
             let (fu, fl) = (law.force(du * 1e-3), law.force(dl * 1e-3));
-            let [fx, mt] = stations.generalized(fu, fl);
             e.y_upper.push(yu);
             e.y_lower.push(yl);
             e.d_upper_mm.push(du);
@@ -101,15 +99,9 @@ impl Excitation {
             e.f_lower.push(fl);
             e.f_upper_other.push(law.other_force(du * 1e-3));
             e.f_lower_other.push(law.other_force(dl * 1e-3));
-            e.force_x.push(fx);
-            e.moment.push(mt);
+            e.load.push(stations.generalized(fu, fl));
         }
         Ok(e)
-    }
-
-    /// Generalized force at step n.
-    pub fn load(&self, n: usize) -> [f64; 2] {
-        [self.force_x[n], self.moment[n]]
     }
 }
 
@@ -139,7 +131,7 @@ mod tests {
         assert_eq!(e.y_upper[0], 1.6);
         assert_eq!(e.y_lower[0], -1.4);
         assert!((e.y_upper[6250] - 51.6).abs() < 1e-9);
-        assert!(e.force_x.iter().all(|&f| f == 0.0));
+        assert!(e.load.force_x.iter().all(|&f| f == 0.0));
     }
 
     #[test]

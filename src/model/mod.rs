@@ -4,6 +4,7 @@
 pub mod batch;
 pub mod car;
 pub mod excitation;
+pub mod load;
 pub mod motion;
 pub mod rail;
 pub mod shoe;
@@ -12,6 +13,7 @@ use crate::config::{Parameter, ParameterValues, Scenario, SolverMethod, StatsMod
 use crate::integrate::{IntegrateError, Scheme};
 use car::CarParameters;
 use excitation::{Excitation, Stations, time_grid};
+pub use load::GeneralizedLoad;
 use motion::Motion;
 use nalgebra::Vector2;
 use rail::{RailError, RailProfile};
@@ -153,25 +155,22 @@ impl Model {
         ShoeLaw::new(&shoe, self.law.z_fit)
     }
 
-    /// The generalized load `[force_x, moment]` of the run's deviations
-    /// with the shoe law at parameter values `p`.
-    pub(crate) fn load_at(&self, p: &ParameterValues) -> [Vec<f64>; 2] {
+    /// The generalized load of the run's deviations with the shoe law at parameter values `p`.
+    pub(crate) fn load_at(&self, p: &ParameterValues) -> GeneralizedLoad {
         self.load_with(&self.law_at(p))
     }
 
-    /// The generalized load `[force_x, moment]` of the run's deviations
-    /// under another shoe law.
-    pub(crate) fn load_with(&self, law: &ShoeLaw) -> [Vec<f64>; 2] {
+    /// The generalized load of the run's deviations under another shoe law.
+    pub(crate) fn load_with(&self, law: &ShoeLaw) -> GeneralizedLoad {
         let e = &self.excitation;
-        let (mut fx, mut mt) = (Vec::with_capacity(e.t.len()), Vec::with_capacity(e.t.len()));
+        let mut load = GeneralizedLoad::with_capacity(e.t.len());
         for (du, dl) in e.d_upper_mm.iter().zip(&e.d_lower_mm) {
-            let [a, b] = self
-                .stations
-                .generalized(law.force(du * 1e-3), law.force(dl * 1e-3));
-            fx.push(a);
-            mt.push(b);
+            load.push(
+                self.stations
+                    .generalized(law.force(du * 1e-3), law.force(dl * 1e-3)),
+            );
         }
-        [fx, mt]
+        load
     }
 
     /// Height of the observation point above the centroid (m).
@@ -220,12 +219,12 @@ pub struct Response {
 /// ([`batch`]); this full form is what that is held to.
 pub fn observation_accel(
     car: &CarParameters,
-    force_x: &[f64],
-    moment: &[f64],
+    load: &GeneralizedLoad,
     h_obs: f64,
     scheme: Scheme,
     dt: f64,
 ) -> Result<Vec<f64>, ModelError> {
+    let GeneralizedLoad { force_x, moment } = load;
     let mut it = car.integrator(dt, scheme)?;
     let (t, l0, l1) = it.transition();
     let t: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)]));
@@ -265,15 +264,7 @@ pub fn observation_accel(
 fn the_transition_form_equals_the_stepped_scheme() {
     let s = Scenario::default();
     let m = Model::build(&s.validate().unwrap(), None).unwrap();
-    let fast = observation_accel(
-        &m.car,
-        &m.excitation.force_x,
-        &m.excitation.moment,
-        -1.2,
-        m.scheme,
-        1e-3,
-    )
-    .unwrap();
+    let fast = observation_accel(&m.car, &m.excitation.load, -1.2, m.scheme, 1e-3).unwrap();
     let slow = m.deterministic_response().unwrap().accel;
     let peak = slow.iter().fold(0.0f64, |a, b| a.max(b.abs()));
     let worst = fast
@@ -298,38 +289,30 @@ pub(crate) fn response_of(
         theta: Vec::with_capacity(n),
         accel: Vec::with_capacity(n),
     };
-    for_each_step(
-        car,
-        &excitation.force_x,
-        &excitation.moment,
-        scheme,
-        dt,
-        |s| {
-            out.x.push(s.u[0]);
-            out.theta.push(s.u[1]);
-            out.accel.push(s.a[0] - h_obs * s.a[1]);
-        },
-    )?;
+    for_each_step(car, &excitation.load, scheme, dt, |s| {
+        out.x.push(s.u[0]);
+        out.theta.push(s.u[1]);
+        out.accel.push(s.a[0] - h_obs * s.a[1]);
+    })?;
     Ok(out)
 }
 
-/// Integrate one car under the generalized load `(force_x[n], moment[n])`
-/// and hand every state (t_0 … t_N) to `visit`.
+/// Integrate one car under a generalized load and hand every state
+/// (t_0 … t_N) to `visit`.
 pub(crate) fn for_each_step(
     car: &CarParameters,
-    force_x: &[f64],
-    moment: &[f64],
+    load: &GeneralizedLoad,
     scheme: Scheme,
     dt: f64,
     mut visit: impl FnMut(&crate::integrate::State<nalgebra::U2>),
 ) -> Result<(), ModelError> {
     let mut it = car.integrator(dt, scheme)?;
-    let load = |n: usize| Vector2::new(force_x[n], moment[n]);
-    let mut r_now = load(0);
+    let at = |n: usize| Vector2::from(load.at(n));
+    let mut r_now = at(0);
     let mut state = it.rest(&r_now);
     visit(&state);
-    for n in 1..force_x.len() {
-        let r_next = load(n);
+    for n in 1..load.steps() {
+        let r_next = at(n);
         it.step(&mut state, &r_now, &r_next);
         visit(&state);
         r_now = r_next;

@@ -384,8 +384,8 @@ fn step_messages<E: StepEncoding>(
             f_upper_linear_n: upper_linear,
             f_lower_nonlinear_n: lower_nonlinear,
             f_lower_linear_n: lower_linear,
-            fx_n: e.force_x[n],
-            m_theta_nm: e.moment[n],
+            fx_n: e.load.force_x[n],
+            m_theta_nm: e.load.moment[n],
         },
     )?);
     let pce = &result.pce;

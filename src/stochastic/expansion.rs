@@ -19,7 +19,7 @@ use super::solve::{
 };
 use crate::config::{Enters, MAX_BASIS_TERMS, MAX_ORDER, ParameterValues, PceMethod, PceOrder};
 use crate::model::car::CarParameters;
-use crate::model::{Model, for_each_step};
+use crate::model::{GeneralizedLoad, Model, for_each_step};
 use crate::progress::{Progress, Stage};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -78,18 +78,10 @@ fn method_ok(model: &Model, vars: &[RandomVariable], order: usize) -> bool {
 pub fn solve_order(
     model: &Model,
     vars: &[RandomVariable],
-    force_x: &[f64],
-    moment: &[f64],
+    load: &GeneralizedLoad,
     order: usize,
 ) -> Result<(Basis, PceResponse, usize), SolveError> {
-    solve_order_reporting(
-        model,
-        vars,
-        force_x,
-        moment,
-        order,
-        &crate::progress::silent,
-    )
+    solve_order_reporting(model, vars, load, order, &crate::progress::silent)
 }
 
 /// [`solve_order`], reporting its steps (Galerkin) or deterministic runs
@@ -97,8 +89,7 @@ pub fn solve_order(
 pub(crate) fn solve_order_reporting(
     model: &Model,
     vars: &[RandomVariable],
-    force_x: &[f64],
-    moment: &[f64],
+    load: &GeneralizedLoad,
     order: usize,
     progress: Progress,
 ) -> Result<(Basis, PceResponse, usize), SolveError> {
@@ -119,8 +110,7 @@ pub(crate) fn solve_order_reporting(
                 (
                     vec![BlockLoad {
                         block: 0,
-                        force_x: force_x.to_vec(),
-                        moment: moment.to_vec(),
+                        load: load.clone(),
                     }],
                     0,
                 )
@@ -151,7 +141,7 @@ pub(crate) fn solve_order_reporting(
         }
         PceMethod::Collocation => {
             let basis = Basis::new(vars.iter().map(|v| v.family).collect(), order, s.pce.basis);
-            let (r, nodes) = collocate_reporting(model, vars, &basis, force_x, moment, &report)?;
+            let (r, nodes) = collocate_reporting(model, vars, &basis, load, &report)?;
             Ok((basis, r, nodes))
         }
     }
@@ -189,13 +179,12 @@ pub(crate) fn project_shoe_load(
                 .all(|(i, &ai)| ai == 0 || shoe.contains(&i))
         })
         .collect();
-    let steps = model.excitation.force_x.len();
+    let steps = model.excitation.load.steps();
     let mut loads: Vec<BlockLoad> = blocks
         .iter()
         .map(|&block| BlockLoad {
             block,
-            force_x: vec![0.0; steps],
-            moment: vec![0.0; steps],
+            load: GeneralizedLoad::zeros(steps),
         })
         .collect();
     // every node in all variables: the car's at their means
@@ -209,23 +198,17 @@ pub(crate) fn project_shoe_load(
             xi
         })
         .collect();
-    let node_loads: Vec<[Vec<f64>; 2]> = nodes
+    let node_loads: Vec<GeneralizedLoad> = nodes
         .par_iter()
         .map(|xi| {
             let p = parameters_at(model, vars, xi);
             model.load_at(&p)
         })
         .collect();
-    for ((xi, (_, w)), [fx, mt]) in nodes.iter().zip(&rule).zip(&node_loads) {
+    for ((xi, (_, w)), node_load) in nodes.iter().zip(&rule).zip(&node_loads) {
         let psi = basis.evaluate(xi);
-        for load in &mut loads {
-            let c = w * psi[load.block];
-            for (out, f) in load.force_x.iter_mut().zip(fx) {
-                *out += c * f;
-            }
-            for (out, m) in load.moment.iter_mut().zip(mt) {
-                *out += c * m;
-            }
+        for block in &mut loads {
+            block.load.add_scaled(w * psi[block.block], node_load);
         }
     }
     (loads, rule.len())
@@ -253,10 +236,9 @@ pub fn collocate(
     model: &Model,
     vars: &[RandomVariable],
     basis: &Basis,
-    force_x: &[f64],
-    moment: &[f64],
+    load: &GeneralizedLoad,
 ) -> Result<(PceResponse, usize), SolveError> {
-    collocate_reporting(model, vars, basis, force_x, moment, &|_| {})
+    collocate_reporting(model, vars, basis, load, &|_| {})
 }
 
 /// The histories of acceleration, displacement and rotation from the
@@ -283,13 +265,12 @@ pub(crate) fn collocate_reporting(
     model: &Model,
     vars: &[RandomVariable],
     basis: &Basis,
-    force_x: &[f64],
-    moment: &[f64],
+    load: &GeneralizedLoad,
     runs_done: &(dyn Fn((usize, usize)) + Sync),
 ) -> Result<(PceResponse, usize), SolveError> {
     let s = &model.scenario;
     let rule = collocation_rule(vars, basis);
-    let steps = force_x.len();
+    let steps = load.steps();
     let terms = basis.len();
     let h = model.observation_height();
     // coefficient arrays [quantity][step * terms + α]: accel, x, θ, ẍ, θ̈
@@ -301,14 +282,14 @@ pub(crate) fn collocate_reporting(
                 let p = parameters_at(model, vars, xi);
                 let car = CarParameters::from_values(&p);
                 let own;
-                let (fx, mt): (&[f64], &[f64]) = if s.random.shoe_is_random() {
+                let node_load = if s.random.shoe_is_random() {
                     own = model.load_at(&p);
-                    (&own[0], &own[1])
+                    &own
                 } else {
-                    (force_x, moment)
+                    load
                 };
                 let mut out = Vec::with_capacity(steps);
-                for_each_step(&car, fx, mt, model.scheme, s.solver.dt, |st| {
+                for_each_step(&car, node_load, model.scheme, s.solver.dt, |st| {
                     out.push([st.a[0] - h * st.a[1], st.u[0], st.u[1], st.a[0], st.a[1]])
                 })?;
                 Ok(out)
@@ -411,18 +392,16 @@ fn one_more_order_affordable(model: &Model, vars: &[RandomVariable], order: usiz
 pub fn expand(
     model: &Model,
     vars: &[RandomVariable],
-    force_x: &[f64],
-    moment: &[f64],
+    load: &GeneralizedLoad,
 ) -> Result<Expansion, SolveError> {
-    expand_reporting(model, vars, force_x, moment, &crate::progress::silent)
+    expand_reporting(model, vars, load, &crate::progress::silent)
 }
 
 /// [`expand`], reporting each order's solve as the stage "expansion".
 pub(crate) fn expand_reporting(
     model: &Model,
     vars: &[RandomVariable],
-    force_x: &[f64],
-    moment: &[f64],
+    load: &GeneralizedLoad,
     progress: Progress,
 ) -> Result<Expansion, SolveError> {
     let s = &model.scenario;
@@ -432,7 +411,7 @@ pub(crate) fn expand_reporting(
     let last = s.pce.order.at_most(s.pce.max_order);
     let mut tried = Vec::new();
     let (mut basis, mut response, mut points) =
-        solve_order_reporting(model, vars, force_x, moment, start, progress)?;
+        solve_order_reporting(model, vars, load, start, progress)?;
     let mut order = start;
     let (estimate, at, estimator) = loop {
         if vars.is_empty() {
@@ -449,7 +428,7 @@ pub(crate) fn expand_reporting(
             tried.push(OrderTried { order, change: e });
             break (e, t, "highest_degree_share");
         }
-        let (b, r, pts) = solve_order_reporting(model, vars, force_x, moment, order + 1, progress)?;
+        let (b, r, pts) = solve_order_reporting(model, vars, load, order + 1, progress)?;
         let (e, t) = sd_change(&response.accel.sd, &r.accel.sd, dt);
         tried.push(OrderTried { order, change: e });
         if e <= tol || order >= last {

@@ -22,7 +22,7 @@ pub mod solve;
 
 use crate::config::StatsMode;
 use crate::model::batch::LaneGroup;
-use crate::model::{Model, ModelError};
+use crate::model::{GeneralizedLoad, Model, ModelError};
 use crate::progress::{Progress, Stage};
 use basis::{Basis, RandomVariable, random_variables};
 use expansion::{Expansion, ExpansionInfo};
@@ -76,15 +76,15 @@ pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, St
     let s = &model.scenario;
     let vars = random_variables(s);
     let (chaos, noise) = process_chaos(model);
-    let (fx, mt) = match &chaos {
-        Some(c) => (&c.mean_force_x, &c.mean_moment),
-        None => (&model.excitation.force_x, &model.excitation.moment),
+    let mean_load = match &chaos {
+        Some(c) => &c.mean,
+        None => &model.excitation.load,
     };
     let Expansion {
         basis,
         response: pce,
         info: expansion,
-    } = expansion::expand_reporting(model, &vars, fx, mt, progress)?;
+    } = expansion::expand_reporting(model, &vars, mean_load, progress)?;
     let mean = pce.accel.mean.clone();
     let sd_param = pce.accel.sd.clone();
     let sd_exc = match &chaos {
@@ -231,7 +231,7 @@ pub fn sample_histories(
     )?))
 }
 
-/// The generalized load (force, moment) of each sample when the samples do
+/// The generalized load of each sample when the samples do
 /// not share the run's: a random shoe gives each its own law, process mode
 /// its own rail noise (stream i of `purpose` and `seed`). `None`: every
 /// sample feels the run's excitation.
@@ -239,7 +239,7 @@ pub fn sample_loads(
     model: &Model,
     noise: Option<(&NoiseGrid, crate::random::Purpose, u64)>,
     samples: &[(usize, crate::config::ParameterValues)],
-) -> Option<Vec<[Vec<f64>; 2]>> {
+) -> Option<Vec<GeneralizedLoad>> {
     match noise {
         None if model.scenario.random.shoe_is_random() => {
             Some(samples.iter().map(|(_, p)| model.load_at(p)).collect())
@@ -249,8 +249,7 @@ pub fn sample_loads(
             let positions = grid.positions(model);
             let load = |i: usize| {
                 let field = grid.sample_from(&mut crate::random::stream(purpose, seed, i as u64));
-                let (fx, mt) = noise::noisy_load_at(model, &positions, &field);
-                [fx, mt]
+                noise::noisy_load_at(model, &positions, &field)
             };
             Some(samples.iter().map(|&(i, _)| load(i)).collect())
         }
@@ -276,10 +275,7 @@ pub fn sample_groups(
     let own = sample_loads(model, noise, samples);
     let loads = match &own {
         Some(own) => Loads::PerCar(own),
-        None => Loads::Shared {
-            force_x: &model.excitation.force_x,
-            moment: &model.excitation.moment,
-        },
+        None => Loads::Shared(&model.excitation.load),
     };
     observation_groups(&cars, loads, h, model.scheme, dt, sections)
 }

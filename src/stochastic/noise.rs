@@ -3,8 +3,8 @@
 //! grid points and added to the deterministic profile; the shoes' loads
 //! under one draw of it.
 
-use crate::model::Model;
 use crate::model::rail::{grid_indices, noise_rng};
+use crate::model::{GeneralizedLoad, Model};
 use rand_distr::{Distribution, StandardNormal};
 
 /// The rail-noise field of a process-mode run.
@@ -101,7 +101,7 @@ pub struct GridPositions {
 
 #[cfg(test)]
 /// Generalized load of the deterministic profile plus one noise realization.
-pub(crate) fn noisy_load(model: &Model, noise: &NoiseGrid, field: &[f64]) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn noisy_load(model: &Model, noise: &NoiseGrid, field: &[f64]) -> GeneralizedLoad {
     noisy_load_at(model, &noise.positions(model), field)
 }
 
@@ -110,20 +110,18 @@ pub(crate) fn noisy_load_at(
     model: &Model,
     positions: &GridPositions,
     field: &[f64],
-) -> (Vec<f64>, Vec<f64>) {
+) -> GeneralizedLoad {
     let e = &model.excitation;
-    let steps = e.t.len();
-    let mut fx = vec![0.0; steps];
-    let mut mt = vec![0.0; steps];
+    let mut load = GeneralizedLoad::zeros(e.t.len());
     noisy_load_into(
         model,
         positions,
         field,
         [&e.d_upper_mm, &e.d_lower_mm],
-        &mut fx,
-        &mut mt,
+        &mut load.force_x,
+        &mut load.moment,
     );
-    (fx, mt)
+    load
 }
 
 // Compiled per SIMD level: process mode builds 10⁴ such loads, and every

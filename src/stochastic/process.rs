@@ -24,7 +24,7 @@
 use super::basis::RandomVariable;
 use super::noise::NoiseGrid;
 use crate::model::car::CarParameters;
-use crate::model::{Model, ModelError};
+use crate::model::{GeneralizedLoad, Model, ModelError};
 use crate::quadrature::Rule;
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -36,8 +36,7 @@ const FORCE_QUADRATURE_NODES: usize = 96;
 /// every feature active then.
 #[derive(Debug, Clone)]
 pub struct ChaosLoads {
-    pub mean_force_x: Vec<f64>,
-    pub mean_moment: Vec<f64>,
+    pub mean: GeneralizedLoad,
     /// `steps[n]`: (feature, generalized load) for features active at step n.
     pub steps: Vec<Vec<(usize, [f64; 2])>>,
     /// Last step at which each feature has load.
@@ -68,8 +67,7 @@ pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoad
     let mut keys: HashMap<FeatureKey, usize> = HashMap::new();
     let mut last: Vec<usize> = Vec::new();
     let mut out = ChaosLoads {
-        mean_force_x: Vec::with_capacity(e.t.len()),
-        mean_moment: Vec::with_capacity(e.t.len()),
+        mean: GeneralizedLoad::with_capacity(e.t.len()),
         steps: Vec::with_capacity(e.t.len()),
         last: Vec::new(),
         captured_variance: 0.0,
@@ -116,8 +114,7 @@ pub fn chaos_loads(model: &Model, noise: &NoiseGrid, degree: usize) -> ChaosLoad
                 }
             }
         }
-        out.mean_force_x.push(mean[0]);
-        out.mean_moment.push(mean[1]);
+        out.mean.push(mean);
         out.steps.push(active);
     }
     out.last = last;
@@ -381,7 +378,8 @@ mod tests {
             let m = model(&[&format!("shoe.model={law}")]);
             let grid = NoiseGrid::of(&m);
             let field = grid.sample(7, 3);
-            let (fx, mt) = noisy_load(&m, &grid, &field);
+            let load = noisy_load(&m, &grid, &field);
+            let (fx, mt) = (&load.force_x, &load.moment);
             let e = &m.excitation;
             assert_eq!((fx.len(), mt.len()), (e.t.len(), e.t.len()));
             for n in 0..e.t.len() {
@@ -414,16 +412,15 @@ mod tests {
         let tracked = conditional_variance(&m.car, &loads, &m).unwrap();
         let mut brute = vec![0.0; steps];
         for f in 0..loads.last.len() {
-            let (mut fx, mut mt) = (vec![0.0; steps], vec![0.0; steps]);
+            let mut feature = GeneralizedLoad::zeros(steps);
             for (n, active) in loads.steps.iter().enumerate() {
                 for &(g, q) in active {
                     if g == f {
-                        fx[n] = q[0];
-                        mt[n] = q[1];
+                        [feature.force_x[n], feature.moment[n]] = q;
                     }
                 }
             }
-            let a = observation_accel(&m.car, &fx, &mt, h, m.scheme, m.scenario.solver.dt).unwrap();
+            let a = observation_accel(&m.car, &feature, h, m.scheme, m.scenario.solver.dt).unwrap();
             for (b, x) in brute.iter_mut().zip(a) {
                 *b += x * x;
             }
@@ -449,8 +446,8 @@ mod tests {
         let loads = chaos_loads(&m, &noise, 1);
         assert!((loads.captured_variance / loads.total_variance - 1.0).abs() < 1e-10);
         // and the mean load is the load of the deterministic profile
-        for (n, fx) in loads.mean_force_x.iter().enumerate() {
-            assert!((fx - m.excitation.force_x[n]).abs() < 1e-9 * (1.0 + fx.abs()));
+        for (n, fx) in loads.mean.force_x.iter().enumerate() {
+            assert!((fx - m.excitation.load.force_x[n]).abs() < 1e-9 * (1.0 + fx.abs()));
         }
         let nonlinear = chaos_loads(
             &model(&["stats.mode=process", "motion.duration=0.5"]),

@@ -6,7 +6,7 @@ use super::basis::Basis;
 use super::galerkin::ExtendedSystem;
 use super::recorded::{CoefficientHistory, TermMasks, recorded_terms, sampled_terms};
 use crate::integrate::{Dense, IntegrateError, Integrator, Operators, Scheme, SolverStats};
-use crate::model::ModelError;
+use crate::model::{GeneralizedLoad, ModelError};
 use crate::sparse::Structured;
 use nalgebra::DVector;
 
@@ -88,8 +88,7 @@ impl PceResponse {
 #[derive(Debug, Clone, PartialEq)]
 pub struct BlockLoad {
     pub block: usize,
-    pub force_x: Vec<f64>,
-    pub moment: Vec<f64>,
+    pub load: GeneralizedLoad,
 }
 
 /// Why an extended system could not be integrated.
@@ -121,20 +120,18 @@ pub struct SolverReport {
     pub fallbacks: usize,
 }
 
-/// Integrate the extended system under the deterministic generalized load
-/// `(force_x[n], moment[n])`, which acts on the α = 0 block only.
+/// Integrate the extended system under a deterministic generalized load,
+/// which acts on the α = 0 block only.
 pub fn solve(
     system: &ExtendedSystem,
-    force_x: &[f64],
-    moment: &[f64],
+    load: &GeneralizedLoad,
     h_obs: f64,
     dt: f64,
     scheme: Scheme,
 ) -> Result<PceResponse, SolveError> {
     let load = BlockLoad {
         block: 0,
-        force_x: force_x.to_vec(),
-        moment: moment.to_vec(),
+        load: load.clone(),
     };
     solve_with(system, &[load], h_obs, dt, scheme, Assembly::Auto)
 }
@@ -222,7 +219,7 @@ pub(crate) fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
     let p = basis.len();
     let recorded = recorded_terms(basis);
     let n = 2 * p;
-    let steps = loads.first().map_or(0, |l| l.force_x.len());
+    let steps = loads.first().map_or(0, |l| l.load.steps());
     let masks = TermMasks::new(basis, &recorded);
     let mut out = PceResponse::with_capacity(p, steps, recorded, sampled_terms(basis, steps));
     let store_sampled = out.sampled != out.recorded;
@@ -251,8 +248,7 @@ pub(crate) fn solve_on_reporting<S: Operators<nalgebra::Dyn>>(
     };
     let fill = |r: &mut DVector<f64>, k: usize| {
         for l in loads {
-            r[2 * l.block] = l.force_x[k];
-            r[2 * l.block + 1] = l.moment[k];
+            [r[2 * l.block], r[2 * l.block + 1]] = l.load.at(k);
         }
     };
     let mut r_now = DVector::zeros(n);

@@ -47,9 +47,7 @@ fn the_default_estimate_is_small_and_random_stiffness_is_flagged() {
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let vars = random_variables(&s);
     let ex = &model.excitation;
-    let four = solve_order(&model, &vars, &ex.force_x, &ex.moment, 4)
-        .unwrap()
-        .1;
+    let four = solve_order(&model, &vars, &ex.load, 4).unwrap().1;
     let (change, _) = sd_change(&r.sd_param, &four.accel.sd, 1e-3);
     assert_eq!(change, e.truncation_estimate);
 
@@ -95,11 +93,7 @@ fn the_indicator_flags_what_one_more_order_flags() {
         let vars = random_variables(&s);
         let ex = &model.excitation;
         let sols: Vec<_> = (2..=6)
-            .map(|p| {
-                solve_order(&model, &vars, &ex.force_x, &ex.moment, p)
-                    .unwrap()
-                    .1
-            })
+            .map(|p| solve_order(&model, &vars, &ex.load, p).unwrap().1)
             .collect();
         for w in sols.windows(2) {
             let (e, _) = sd_change(&w[0].accel.sd, &w[1].accel.sd, 1e-3);
@@ -177,14 +171,12 @@ fn collocation_equals_galerkin_for_affinely_entering_parameters() {
         let system = extended_system(&s.parameter_means(), &vars, &s.pce, order);
         let load = BlockLoad {
             block: 0,
-            force_x: ex.force_x.clone(),
-            moment: ex.moment.clone(),
+            load: ex.load.clone(),
         };
         let h = model.observation_height();
         let galerkin =
             solve_with(&system, &[load], h, 1e-3, model.scheme, Assembly::Dense).unwrap();
-        let (colloc, nodes) =
-            collocate(&model, &vars, &system.basis, &ex.force_x, &ex.moment).unwrap();
+        let (colloc, nodes) = collocate(&model, &vars, &system.basis, &ex.load).unwrap();
         assert_eq!(nodes, (order + 1).pow(4));
         let scale = peak(&galerkin.accel.sd);
         for (a, b) in [
@@ -249,11 +241,9 @@ fn collocation_and_galerkin_converge_together_on_the_default() {
     let ex = &model.excitation;
     let mut diffs = Vec::new();
     for order in 2..=6 {
-        let g = solve_order(&model, &vars, &ex.force_x, &ex.moment, order)
-            .unwrap()
-            .1;
+        let g = solve_order(&model, &vars, &ex.load, order).unwrap().1;
         let basis = Basis::new(vars.iter().map(|v| v.family).collect(), order, s.pce.basis);
-        let (c, _) = collocate(&model, &vars, &basis, &ex.force_x, &ex.moment).unwrap();
+        let (c, _) = collocate(&model, &vars, &basis, &ex.load).unwrap();
         let worst = g
             .accel
             .sd
@@ -329,8 +319,7 @@ fn a_pcg_that_does_not_converge_is_an_error_not_numbers() {
     let ex = &model.excitation;
     let load = BlockLoad {
         block: 0,
-        force_x: ex.force_x.clone(),
-        moment: ex.moment.clone(),
+        load: ex.load.clone(),
     };
     let e = solve_on(it, &system.basis, &[load], -1.2, 1e-3)
         .unwrap_err()

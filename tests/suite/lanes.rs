@@ -102,11 +102,11 @@ fn worst_gaps(overrides: &[&str]) -> [f64; 6] {
     let mut full_figures = Vec::with_capacity(SAMPLES);
     for (k, (_, p)) in samples.iter().enumerate() {
         let car = CarParameters::from_values(p);
-        let (fx, mt) = match &own {
-            Some(own) => (&own[k][0], &own[k][1]),
-            None => (&model.excitation.force_x, &model.excitation.moment),
+        let load = match &own {
+            Some(own) => &own[k],
+            None => &model.excitation.load,
         };
-        let a = observation_accel(&car, fx, mt, h, scheme, dt).unwrap();
+        let a = observation_accel(&car, load, h, scheme, dt).unwrap();
         full_figures.push(ctx.figures(&a, &mut scratch));
         full.push(a);
     }

@@ -240,8 +240,7 @@ fn under_the_rail(
     let e = &model.excitation;
     let load = elevib::stochastic::solve::BlockLoad {
         block: 0,
-        force_x: e.force_x.clone(),
-        moment: e.moment.clone(),
+        load: e.load.clone(),
     };
     let dt = model.scenario.solver.dt;
     elevib::stochastic::solve::solve_with(system, &[load], -1.2, dt, model.scheme, assembly)

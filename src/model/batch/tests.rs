@@ -35,15 +35,9 @@ fn cars(s: &Scenario) -> Vec<CarParameters> {
 }
 
 /// A load per car: the scenario's, scaled.
-fn per_car(e: &crate::model::Excitation, n: usize) -> Vec<[Vec<f64>; 2]> {
+fn per_car(e: &crate::model::Excitation, n: usize) -> Vec<GeneralizedLoad> {
     (0..n)
-        .map(|i| {
-            let k = 1.0 + 0.1 * i as f64;
-            [
-                e.force_x.iter().map(|f| f * k).collect(),
-                e.moment.iter().map(|m| m * k).collect(),
-            ]
-        })
+        .map(|i| e.load.scaled(1.0 + 0.1 * i as f64))
         .collect()
 }
 
@@ -64,10 +58,7 @@ fn every_lane_equals_the_full_map_to_rounding() {
         let (e, dt) = (&model.excitation, s.solver.dt);
         let cars = cars(&s);
         let per = per_car(e, cars.len());
-        let shared = Loads::Shared {
-            force_x: &e.force_x,
-            moment: &e.moment,
-        };
+        let shared = Loads::Shared(&e.load);
         let wd = crate::signal::Filter::wd(dt);
         let two = crate::signal::Filter {
             sections: wd.sections[..2].to_vec(),
@@ -81,8 +72,7 @@ fn every_lane_equals_the_full_map_to_rounding() {
                 let accels = LaneGroup::accels(&groups);
                 assert_eq!(accels.len(), cars.len());
                 for (k, car) in cars.iter().enumerate() {
-                    let (fx, mt) = loads.of(k);
-                    let full = observation_accel(car, fx, mt, -1.2, model.scheme, dt).unwrap();
+                    let full = observation_accel(car, loads.of(k), -1.2, model.scheme, dt).unwrap();
                     worst = worst.max(gap(&accels[k], &full));
                     let g = &groups[k / LANES];
                     let filtered = g.filtered_of(k % LANES);
@@ -105,18 +95,15 @@ fn a_cars_history_does_not_depend_on_its_lane() {
     let cars = cars(&s);
     let per = per_car(e, cars.len());
     let wd = crate::signal::Filter::wd(dt);
-    let shared = Loads::Shared {
-        force_x: &e.force_x,
-        moment: &e.moment,
-    };
+    let shared = Loads::Shared(&e.load);
     for loads in [shared, Loads::PerCar(&per)] {
         let together =
             observation_groups(&cars, loads, -1.2, model.scheme, dt, &wd.sections).unwrap();
         // reversed: every car in another lane, the short group first
         let reversed: Vec<CarParameters> = cars.iter().rev().cloned().collect();
-        let own: Vec<[Vec<f64>; 2]>;
+        let own: Vec<GeneralizedLoad>;
         let reversed_loads = match loads {
-            Loads::Shared { .. } => loads,
+            Loads::Shared(_) => loads,
             Loads::PerCar(all) => {
                 own = all.iter().rev().cloned().collect();
                 Loads::PerCar(&own)
@@ -139,13 +126,9 @@ fn a_cars_history_does_not_depend_on_its_lane() {
             assert_eq!(g.accel_of(s), h.accel_of(q), "car {k}");
             assert_eq!(g.filtered_of(s), h.filtered_of(q), "car {k}");
             // and alone
-            let (fx, mt) = loads.of(k);
             let alone = observation_accels(
                 &cars[k..=k],
-                Loads::Shared {
-                    force_x: fx,
-                    moment: mt,
-                },
+                Loads::Shared(loads.of(k)),
                 -1.2,
                 model.scheme,
                 dt,
@@ -164,15 +147,10 @@ fn reused_buffers_hold_only_the_run_they_are_given() {
     let (e, dt) = (&model.excitation, s.solver.dt);
     let cars = cars(&s);
     let wd = crate::signal::Filter::wd(dt);
-    let shared = Loads::Shared {
-        force_x: &e.force_x,
-        moment: &e.moment,
-    };
+    let shared = Loads::Shared(&e.load);
     let full = observation_accels(&cars, shared, -1.2, model.scheme, dt).unwrap();
-    let short = Loads::Shared {
-        force_x: &e.force_x[..100],
-        moment: &e.moment[..100],
-    };
+    let first_steps = e.load.prefix(100);
+    let short = Loads::Shared(&first_steps);
     let groups = observation_groups(&cars, short, -1.2, model.scheme, dt, &wd.sections).unwrap();
     for (k, g) in groups.iter().enumerate() {
         assert_eq!((g.accel.len(), g.filtered.len()), (100, 100));
