@@ -177,7 +177,7 @@ fn montecarlo() {
         let s = scenario(&["montecarlo.samples=10000".into()]);
         let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let (a, b) = time(3, || {
-            pool.install(|| stochastic::analyse(&model, &|_| {}).unwrap())
+            pool.install(|| stochastic::response(&model, &|_| {}).unwrap())
         });
         println!(
             "| 10⁴ samples + PCE, {threads} thread(s) | {} | {} |",
@@ -274,7 +274,7 @@ fn process_mode() {
         ms(a),
         ms(b)
     );
-    let (a, b) = time(5, || stochastic::analyse(&model, &|_| {}).unwrap());
+    let (a, b) = time(5, || stochastic::response(&model, &|_| {}).unwrap());
     println!("| whole process-mode analysis | {} | {} |", ms(a), ms(b));
 }
 
@@ -452,11 +452,12 @@ fn steps() {
 fn ride() {
     println!("\n## Ride figures of the default scenario (10⁴ samples, 6 251 steps)\n");
     println!("| case | min (ms) | median (ms) |\n|---|---|---|");
-    use elevib::stochastic::ride::{RideContext, Surrogate};
+    use elevib::stochastic::ride::RideContext;
+    use elevib::stochastic::surrogate::Surrogate;
     let s = Scenario::default();
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
     let at_mean = model.deterministic_response().unwrap().accel;
-    let result = stochastic::analyse(&model, &|_| {}).unwrap();
+    let result = stochastic::response(&model, &|_| {}).unwrap();
     let ctx = RideContext::of(&s);
     let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
     let points: Vec<Vec<f64>> = (0..10_000)
@@ -517,7 +518,7 @@ fn ride() {
         let s = scenario(&overrides);
         let model = Model::build(&s.validate().unwrap(), None).unwrap();
         let at_mean = model.deterministic_response().unwrap().accel;
-        let result = stochastic::analyse(&model, &|_| {}).unwrap();
+        let result = stochastic::response(&model, &|_| {}).unwrap();
         let (a, b) = time(3, || {
             stochastic::judge(&model, &at_mean, &result, &|_| {}).unwrap()
         });
@@ -582,7 +583,7 @@ fn calibration() {
     for (name, overrides) in cases {
         let s = scenario(&overrides);
         let model = Model::build(&s.validate().unwrap(), Some(&rail)).unwrap();
-        let result = stochastic::analyse(&model, &|_| {}).unwrap();
+        let result = stochastic::response(&model, &|_| {}).unwrap();
         let (a, b) = time(3, || {
             elevib::calibrate::calibrate(&model, Some(&rail), &result, &ride, 3.0, &|_| {}).unwrap()
         });

@@ -40,7 +40,7 @@ pub struct Report {
     /// Sobol indices per step, averaged over the ride window, of the ride figures.
     pub sensitivity: Sensitivity,
     /// What to watch in this run's numbers (e.g. a step too coarse for the car's modes).
-    pub warnings: Vec<String>,
+    pub warnings: Vec<InputWarning>,
     /// A measured ride held against the prediction (`analyse --ride`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub measured: Option<crate::measured::comparison::MeasuredComparison>,
@@ -60,23 +60,41 @@ fn two_figures_down(x: f64) -> String {
     format!("{:.*}", decimals, (x * scale).floor() / scale)
 }
 
+/// What a run's inputs warn of.
+#[derive(Debug, Clone, PartialEq)]
+pub enum InputWarning {
+    /// `solver.dt` takes fewer than [`MIN_STEPS_PER_PERIOD`] steps per
+    /// period of the car's fastest mode.
+    CoarseStep { dt: f64, fastest_hz: f64 },
+}
+
+impl std::fmt::Display for InputWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            InputWarning::CoarseStep { dt, fastest_hz } => write!(
+                f,
+                "solver.dt = {} s is {:.1} steps per period of the car's {:.3} Hz mode; below {} \
+                 the integration's phase error grows (lower solver.dt to {} s or less)",
+                crate::text::num(dt),
+                1.0 / (fastest_hz * dt),
+                fastest_hz,
+                MIN_STEPS_PER_PERIOD,
+                two_figures_down(1.0 / (fastest_hz * MIN_STEPS_PER_PERIOD))
+            ),
+        }
+    }
+}
+
+crate::text::serialize_as_text!(InputWarning);
+
 /// The warnings of a run's inputs.
-fn input_warnings(model: &Model) -> Vec<String> {
+fn input_warnings(model: &Model) -> Vec<InputWarning> {
     let f = model.car.natural_frequencies_hz();
-    let fastest = f[0].max(f[1]);
+    let fastest_hz = f[0].max(f[1]);
     let dt = model.scenario.solver.dt;
-    let per_period = 1.0 / (fastest * dt);
     let mut out = Vec::new();
-    if per_period < MIN_STEPS_PER_PERIOD {
-        out.push(format!(
-            "solver.dt = {} s is {:.1} steps per period of the car's {:.3} Hz mode; below {} \
-             the integration's phase error grows (lower solver.dt to {} s or less)",
-            crate::text::num(dt),
-            per_period,
-            fastest,
-            MIN_STEPS_PER_PERIOD,
-            two_figures_down(1.0 / (fastest * MIN_STEPS_PER_PERIOD))
-        ));
+    if 1.0 / (fastest_hz * dt) < MIN_STEPS_PER_PERIOD {
+        out.push(InputWarning::CoarseStep { dt, fastest_hz });
     }
     out
 }
@@ -210,7 +228,7 @@ pub(crate) fn run_keeping_samples(
     progress: crate::progress::Progress,
 ) -> Result<RunWithSamples, crate::stochastic::StochasticError> {
     let deterministic = model.deterministic_response()?;
-    let result = crate::stochastic::analyse(model, progress)?;
+    let result = crate::stochastic::response(model, progress)?;
     let mut verdict = crate::stochastic::judge(model, &deterministic.accel, &result, progress)?;
     let samples = std::mem::take(&mut verdict.distribution_samples);
     let report = Report::new(model, &deterministic, &result, verdict);

@@ -94,6 +94,19 @@ pub(crate) fn serde_message(message: &str) -> String {
     clip_quoted(&m)
 }
 
+/// Serialises a type as its `Display` text: the report and the run files
+/// hold warnings in words, while the code matches their variants.
+macro_rules! serialize_as_text {
+    ($($t:ty),+ $(,)?) => {$(
+        impl serde::Serialize for $t {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.collect_str(self)
+            }
+        }
+    )+};
+}
+pub(crate) use serialize_as_text;
+
 /// An error and its causes on one line, each said once: a cause whose text
 /// the line already holds is left out, and one that repeats the whole line
 /// replaces it.

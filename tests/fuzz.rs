@@ -395,7 +395,7 @@ fn mcap_reader_never_panics_or_allocates_by_a_damaged_field() {
                 }
                 Err(e) => short_message(&e)?,
             }
-            if let Err(e) = elevib::analyse::load(&bytes, "fuzz.mcap", "/rail/profile") {
+            if let Err(e) = elevib::replay::load(&bytes, "fuzz.mcap", "/rail/profile") {
                 short_message(&e)?;
             }
             // the measured-ride reader, and a rating of what it reads
@@ -521,7 +521,7 @@ fn scenario_overrides_and_files_never_panic() {
             if let Err(e) = scenario.validate() {
                 return short_message(&e);
             }
-            let f = elevib::footprint::Footprint::of(&scenario);
+            let f = elevib::validate::footprint::Footprint::of(&scenario);
             let affordable = f.steps <= 5e4
                 && f.rail_points <= 1e6
                 && f.basis_terms <= 64

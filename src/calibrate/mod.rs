@@ -17,7 +17,9 @@ use result::LIKELIHOOD_CHECKS;
 pub mod sampler;
 
 pub use chains::{CHAINS, SETTLED, WARMUP};
-pub use result::{Calibration, Outcome, ParameterPosterior, Pass, Quantiles};
+pub use result::{
+    Calibration, CalibrationWarning, Outcome, ParameterPosterior, Pass, Quantiles, Unconverged,
+};
 
 use chains::{Moments, sample_pass, sampler_covariance};
 
@@ -157,7 +159,7 @@ fn expansion(
         .map_err(|e| CalibrationError::Recentred(e.to_string()))?;
     let model =
         Model::build(&validated, rail).map_err(|e| CalibrationError::Recentred(e.to_string()))?;
-    let result = crate::stochastic::analyse(&model, progress)?;
+    let result = crate::stochastic::response(&model, progress)?;
     Ok((model, result))
 }
 

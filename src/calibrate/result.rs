@@ -84,7 +84,7 @@ pub struct Pass {
 }
 
 /// The report's `calibration`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Calibration {
     pub parameters: Vec<ParameterPosterior>,
     pub sigma_mg: Quantiles,
@@ -95,7 +95,7 @@ pub struct Calibration {
     pub lag1_autocorrelation: f64,
     pub samples_fitted: usize,
     pub passes: Vec<Pass>,
-    pub warnings: Vec<String>,
+    pub warnings: Vec<CalibrationWarning>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -310,7 +310,8 @@ fn predictive(
     draws: &[Vec<f64>],
     d: usize,
 ) -> Predictive {
-    use crate::stochastic::ride::{RideContext, RideQuality, RideSource, Surrogate};
+    use crate::stochastic::ride::{RideContext, RideQuality, RideSource};
+    use crate::stochastic::surrogate::Surrogate;
     let (model, result) = expansion;
     let ctx = RideContext::of(&model.scenario);
     let sampler = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
@@ -352,7 +353,77 @@ fn band(model: &Model, surrogate: &TraceSurrogate, draws: &[Vec<f64>], d: usize)
     [t, p5, mean, p95]
 }
 
-/// Every warning of docs/calibration.md, in words.
+/// A chain statistic that missed its bound.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unconverged {
+    pub name: String,
+    pub rhat: f64,
+    pub ess: f64,
+}
+
+/// Every warning of docs/calibration.md.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CalibrationWarning {
+    /// R̂ above 1.01 or bulk ESS below 400 for these parameters.
+    NotConverged(Vec<Unconverged>),
+    /// A posterior mean more than 3 prior SDs from the prior mean.
+    Extrapolated { name: String, prior_sds: f64 },
+    /// The surrogate is more than 2 % (RMS) off a deterministic run at the
+    /// posterior mean.
+    SurrogateOff { relative_rms: f64 },
+    /// The refinement stopped after `passes` passes without settling.
+    Unsettled { passes: usize },
+    /// The residuals are correlated: `stride` would thin them enough.
+    CorrelatedResiduals { lag1: f64, stride: usize },
+}
+
+impl std::fmt::Display for CalibrationWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CalibrationWarning::NotConverged(poor) => {
+                let poor: Vec<String> = poor
+                    .iter()
+                    .map(|u| format!("{} (R̂ {:.3}, ESS {:.0})", u.name, u.rhat, u.ess))
+                    .collect();
+                write!(
+                    f,
+                    "the chains have not converged for {}: R̂ must be ≤ 1.01 and the bulk ESS ≥ \
+                     400; raise calibration.draws",
+                    poor.join(", ")
+                )
+            }
+            CalibrationWarning::Extrapolated { name, prior_sds } => write!(
+                f,
+                "{name}'s posterior mean lies {prior_sds:.1} prior SDs from its prior mean: the prior \
+                 is extrapolated; write the re-centred scenario (--write-scenario) and calibrate \
+                 again with it"
+            ),
+            CalibrationWarning::SurrogateOff { relative_rms } => write!(
+                f,
+                "the surrogate is {:.1} % (RMS) off a deterministic run at the posterior mean",
+                100.0 * relative_rms
+            ),
+            CalibrationWarning::Unsettled { passes } => write!(
+                f,
+                "the refinement stopped after {passes} passes without the surrogate's error at the \
+                 posterior mean below a fifth of the noise, its log likelihood within 1 nat of the \
+                 model's across the posterior and the posterior settled (a parameter the ride does \
+                 not inform, or a ridge of parameters it cannot tell apart, e.g. m, J and every \
+                 stiffness and damping scaled together, needs more of the expansion than its prior \
+                 range allows: fix one of them, e.g. random.m.cv=0)"
+            ),
+            CalibrationWarning::CorrelatedResiduals { lag1, stride } => write!(
+                f,
+                "the residuals' lag-1 autocorrelation is {lag1:.2}: the samples are not independent \
+                 and the intervals are too narrow; set calibration.stride to {stride} or more"
+            ),
+        }
+    }
+}
+
+crate::text::serialize_as_text!(CalibrationWarning);
+
+/// Every warning of docs/calibration.md that the calibration gives.
 fn warnings(
     f: &Finish,
     parameters: &[ParameterPosterior],
@@ -360,55 +431,42 @@ fn warnings(
     ess: &BTreeMap<String, f64>,
     check: &SurrogateCheck,
     lag1: f64,
-) -> Vec<String> {
+) -> Vec<CalibrationWarning> {
     let mut out = Vec::new();
-    let poor: Vec<String> = rhat
+    let poor: Vec<Unconverged> = rhat
         .iter()
         .filter(|(name, r)| **r > 1.01 || ess[*name] < 400.0)
-        .map(|(name, r)| format!("{name} (R̂ {r:.3}, ESS {:.0})", ess[name]))
+        .map(|(name, r)| Unconverged {
+            name: name.clone(),
+            rhat: *r,
+            ess: ess[name],
+        })
         .collect();
     if !poor.is_empty() {
-        out.push(format!(
-            "the chains have not converged for {}: R̂ must be ≤ 1.01 and the bulk ESS ≥ 400; raise \
-             calibration.draws",
-            poor.join(", ")
-        ));
+        out.push(CalibrationWarning::NotConverged(poor));
     }
     for p in parameters {
         let z = (p.posterior.mean - p.prior.mean) / p.prior.sd;
         if z.abs() > 3.0 {
-            out.push(format!(
-                "{}'s posterior mean lies {:.1} prior SDs from its prior mean: the prior is \
-                 extrapolated; write the re-centred scenario (--write-scenario) and calibrate again \
-                 with it",
-                p.name,
-                z.abs()
-            ));
+            out.push(CalibrationWarning::Extrapolated {
+                name: p.name.clone(),
+                prior_sds: z.abs(),
+            });
         }
     }
     if check.relative_rms > 0.02 {
-        out.push(format!(
-            "the surrogate is {:.1} % (RMS) off a deterministic run at the posterior mean",
-            100.0 * check.relative_rms
-        ));
+        out.push(CalibrationWarning::SurrogateOff {
+            relative_rms: check.relative_rms,
+        });
     }
     if !f.converged {
-        out.push(format!(
-            "the refinement stopped after {} passes without the surrogate's error at the posterior \
-             mean below a fifth of the noise, its log likelihood within 1 nat of the model's across \
-             the posterior and the posterior settled (a parameter the ride does not inform, or a \
-             ridge of parameters it cannot tell apart, e.g. m, J and every stiffness and damping \
-             scaled together, needs more of the expansion than its prior range allows: fix one of \
-             them, e.g. random.m.cv=0)",
-            f.passes.len()
-        ));
+        out.push(CalibrationWarning::Unsettled {
+            passes: f.passes.len(),
+        });
     }
     if lag1 > 0.5 {
         let stride = ((1.0 / (1.0 - lag1)).ceil() as usize).max(2);
-        out.push(format!(
-            "the residuals' lag-1 autocorrelation is {lag1:.2}: the samples are not independent and \
-             the intervals are too narrow; set calibration.stride to {stride} or more"
-        ));
+        out.push(CalibrationWarning::CorrelatedResiduals { lag1, stride });
     }
     out
 }

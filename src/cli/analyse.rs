@@ -3,11 +3,11 @@
 use super::{OutputArgs, ScenarioArgs, run_and_record};
 use anyhow::{Context, Result};
 use clap::Args;
-use elevib::analyse::{compare, load};
 use elevib::config::{Scenario, Validated};
 use elevib::model::Model;
 use elevib::record::sha256_hex;
 use elevib::record::writer::RecordOptions;
+use elevib::replay::{compare, load};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -97,7 +97,7 @@ pub fn run(args: AnalyseArgs) -> Result<()> {
     let name = args.input.display().to_string();
     let bytes = std::fs::read(&args.input).with_context(|| format!("cannot read {name}"))?;
     let input = load(&bytes, &name, &args.rail_topic)?;
-    if let Some(w) = &input.warning {
+    if let Some(w) = &input.truncated {
         if !args.accept_truncated {
             anyhow::bail!("{w}; pass --accept-truncated to analyse what is intact");
         }
@@ -235,7 +235,7 @@ pub(super) fn measured_ride(
 pub(super) fn record_options(
     command: &str,
     (path, bytes): (&Path, &[u8]),
-    input: &elevib::analyse::Input,
+    input: &elevib::replay::Input,
     scenario: &ScenarioArgs,
     output: &OutputArgs,
 ) -> RecordOptions {

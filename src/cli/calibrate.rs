@@ -46,8 +46,8 @@ pub struct CalibrateArgs {
 pub fn run(args: CalibrateArgs) -> Result<()> {
     let name = args.input.display().to_string();
     let bytes = std::fs::read(&args.input).with_context(|| format!("cannot read {name}"))?;
-    let input = elevib::analyse::load(&bytes, &name, &args.rail_topic)?;
-    if let Some(w) = &input.warning {
+    let input = elevib::replay::load(&bytes, &name, &args.rail_topic)?;
+    if let Some(w) = &input.truncated {
         anyhow::bail!("{w}; calibrate needs an intact file");
     }
     let scenario = super::analyse::resolve(input.scenario.clone(), &args.scenario)?;

@@ -5,6 +5,7 @@
 use elevib::config::{MILLI_G, PceOrder, RideWeighting, value_name};
 use elevib::report::Report;
 use elevib::signal::Spread;
+use elevib::stochastic::expansion::TruncationEstimator;
 use elevib::stochastic::ride::{Exceedance, RideDistribution, RideQuality, RideSource};
 use elevib::text::{num, plural};
 use std::fmt::Write as _;
@@ -120,8 +121,8 @@ fn expansion(report: &Report, out: &mut String) {
         100.0 * e.truncation_estimate,
         e.truncation_estimate_t,
         match e.estimator {
-            "one_more_order" => "against one more order",
-            _ => "the highest-degree terms' share",
+            TruncationEstimator::OneMoreOrder => "against one more order",
+            TruncationEstimator::HighestDegreeShare => "the highest-degree terms' share",
         },
         if tried.len() > 1 {
             format!("; orders tried {}", tried.join(", "))
@@ -129,7 +130,10 @@ fn expansion(report: &Report, out: &mut String) {
             String::new()
         }
     );
-    for w in e.warning.iter().chain(&report.warnings) {
+    if let Some(w) = &e.warning {
+        let _ = writeln!(out, "warning: {w}");
+    }
+    for w in &report.warnings {
         let _ = writeln!(out, "warning: {w}");
     }
     if let Some(c) = report.noise_chaos_capture {

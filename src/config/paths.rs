@@ -4,7 +4,6 @@
 //! checks of validation. A test keeps it, the code's defaults and
 //! `schemas/scenario.schema.json` in step.
 
-use super::error::ConfigError;
 use super::parameter::Parameter;
 use super::scenario::Scenario;
 use crate::text::{clip, num};
@@ -85,7 +84,7 @@ impl Bound {
     }
 
     /// The requirement of a value outside the bound, or None inside it.
-    fn violated(self, v: f64) -> Option<String> {
+    pub(crate) fn violated(self, v: f64) -> Option<String> {
         let ok = match self {
             Bound::Finite => v.is_finite(),
             Bound::Positive => v.is_finite() && v > 0.0,
@@ -370,33 +369,6 @@ pub fn shown(v: &Value) -> String {
     match v {
         Value::String(s) => clip(s),
         other => clip(&other.to_string()),
-    }
-}
-
-impl Scenario {
-    /// The simple range checks of the table (the ones marked `Checked`
-    /// are done in code, with the paths they depend on).
-    pub(crate) fn check_table_ranges(&self) -> Result<(), ConfigError> {
-        let tree = serde_json::to_value(self).expect("a scenario always serializes");
-        for p in all() {
-            // a NaN or infinity serializes as null: a number kind must not be null
-            let v = match (value_at(&tree, p.path), p.kind) {
-                (Some(Value::Null), Kind::Number) => f64::NAN,
-                (Some(v), _) => match v.as_f64() {
-                    Some(v) => v,
-                    None => continue,
-                },
-                (None, _) => continue,
-            };
-            if let Some(requirement) = p.bound.violated(v) {
-                return Err(ConfigError::Range {
-                    path: p.path.into(),
-                    value: num(v),
-                    requirement,
-                });
-            }
-        }
-        Ok(())
     }
 }
 

@@ -466,7 +466,7 @@ impl fmt::Display for Scenario {
     }
 }
 
-/// A scenario that passed [`Scenario::validate`] (`src/validate.rs`): the
+/// A scenario that passed [`Scenario::validate`] (`src/validate/mod.rs`): the
 /// only kind `Model::build` takes, so nothing downstream re-checks inputs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Validated(Scenario);

@@ -82,8 +82,37 @@ pub struct Rating {
     pub window_rule: WindowRule,
     pub rate_hz: f64,
     pub axes: Vec<AxisRating>,
-    pub warnings: Vec<String>,
+    pub warnings: Vec<RatingWarning>,
 }
+
+/// What a rating warns of.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RatingWarning {
+    /// A window found (not given) holds too few half-cycles of one
+    /// signal; its figures are 0.
+    TooFewHalfCycles(RatingError),
+    /// The meter samples too slowly for Wd to be faithful to 100 Hz.
+    SlowMeter { rate_hz: f64 },
+}
+
+impl std::fmt::Display for RatingWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RatingWarning::TooFewHalfCycles(few) => write!(f, "{few} (its figures are 0)"),
+            RatingWarning::SlowMeter { rate_hz } => write!(
+                f,
+                "at {} samples/s, Wd's 100 Hz band limit lies above a third of the Nyquist \
+                 frequency ({} Hz): the weighting is distorted above about {} Hz; a meter at 300 \
+                 samples/s or more rates faithfully",
+                num(rate_hz.round()),
+                num((rate_hz / 2.0).round()),
+                num((rate_hz / 6.0).floor())
+            ),
+        }
+    }
+}
+
+crate::text::serialize_as_text!(RatingWarning);
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RatingError {
@@ -163,7 +192,7 @@ pub fn rate(
             Some(p) => Ok(p),
             None if strict => Err(few(signal)),
             None => {
-                warnings.push(format!("{} (its figures are 0)", few(signal)));
+                warnings.push(RatingWarning::TooFewHalfCycles(few(signal)));
                 Ok(PeakToPeak {
                     max: 0.0,
                     a95: 0.0,
@@ -192,14 +221,7 @@ pub fn rate(
     }
     let rate_hz = 1.0 / step;
     if rate_hz < WD_FAITHFUL_RATE_HZ && ride.axes.iter().any(|(a, _)| a.is_horizontal()) {
-        warnings.push(format!(
-            "at {} samples/s, Wd's 100 Hz band limit lies above a third of the Nyquist frequency \
-             ({} Hz): the weighting is distorted above about {} Hz; a meter at 300 samples/s or \
-             more rates faithfully",
-            num(rate_hz.round()),
-            num((rate_hz / 2.0).round()),
-            num((rate_hz / 6.0).floor())
-        ));
+        warnings.push(RatingWarning::SlowMeter { rate_hz });
     }
     Ok(Rating {
         window,

@@ -319,7 +319,7 @@ impl From<&crate::stochastic::expansion::ExpansionInfo> for ExpansionMsg {
             tolerance: e.tolerance,
             truncation_estimate: e.truncation_estimate,
             truncation_estimate_t: e.truncation_estimate_t,
-            estimator: e.estimator.to_string(),
+            estimator: e.estimator.name().to_string(),
             orders_tried: e
                 .orders_tried
                 .iter()
@@ -329,7 +329,11 @@ impl From<&crate::stochastic::expansion::ExpansionInfo> for ExpansionMsg {
                 })
                 .collect(),
             quadrature_points: e.quadrature_points,
-            warning: e.warning.clone().unwrap_or_default(),
+            warning: e
+                .warning
+                .as_ref()
+                .map(|w| w.to_string())
+                .unwrap_or_default(),
         }
     }
 }

@@ -6,9 +6,9 @@
 //! positive leading coefficients; Gauss rules come from the same Jacobi
 //! matrix (Golub–Welsch).
 
-pub use super::sizes::basis_size;
 use crate::config::{BasisKind, Distribution, Parameter, Scenario};
 use crate::quadrature::{Rule, golub_welsch};
+pub use crate::validate::sizes::basis_size;
 use rand::Rng;
 use rand_distr::{Distribution as _, Exp1, StandardNormal};
 

@@ -13,7 +13,6 @@ use super::basis::{Basis, RandomVariable};
 use super::galerkin::extended_system;
 use super::process::parameter_rule;
 use super::recorded::{CoefficientHistory, TermMasks, recorded_terms, sampled_terms};
-pub use super::sizes::{MAX_COLLOCATION_NODES, basis_size, collocation_nodes};
 use super::solve::{
     Assembly, BlockLoad, PceResponse, SolveError, SolverReport, solve_with_reporting,
 };
@@ -21,6 +20,7 @@ use crate::config::{Enters, MAX_BASIS_TERMS, MAX_ORDER, ParameterValues, PceMeth
 use crate::model::car::CarParameters;
 use crate::model::{GeneralizedLoad, Model, for_each_step};
 use crate::progress::{Progress, Stage};
+pub use crate::validate::sizes::{MAX_COLLOCATION_NODES, basis_size, collocation_nodes};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -47,14 +47,70 @@ pub struct ExpansionInfo {
     pub truncation_estimate: f64,
     /// Where the estimate peaks (s).
     pub truncation_estimate_t: f64,
-    /// `one_more_order` or `highest_degree_share`.
-    pub estimator: &'static str,
+    pub estimator: TruncationEstimator,
     pub orders_tried: Vec<OrderTried>,
     /// Gauss points that project the shoe-dependent load (Galerkin) or
     /// deterministic runs (collocation); 0 when not used.
     pub quadrature_points: usize,
-    pub warning: Option<String>,
+    pub warning: Option<TruncationWarning>,
 }
+
+/// How the truncation estimate was made (docs/model.md §9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TruncationEstimator {
+    /// The SD's change to the next order.
+    OneMoreOrder,
+    /// The share of the variance in the highest-degree terms (the next
+    /// order was too large to solve).
+    HighestDegreeShare,
+}
+
+impl TruncationEstimator {
+    /// The name the report and run files give it.
+    pub fn name(self) -> &'static str {
+        match self {
+            TruncationEstimator::OneMoreOrder => "one_more_order",
+            TruncationEstimator::HighestDegreeShare => "highest_degree_share",
+        }
+    }
+}
+
+/// The expansion's truncation estimate above `pce.tolerance`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TruncationWarning {
+    /// The estimate, a fraction of the peak SD, and where it peaks (s).
+    pub estimate: f64,
+    pub at: f64,
+    /// The order kept.
+    pub order: usize,
+    /// `pce.order = auto` stopped at `pce.max_order` (else a fixed order).
+    pub auto_stopped_at_max: Option<usize>,
+    pub tolerance: f64,
+}
+
+impl std::fmt::Display for TruncationWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the SD may be off by about {:.1} % after t = {:.2} s; ",
+            100.0 * self.estimate,
+            self.at
+        )?;
+        match self.auto_stopped_at_max {
+            Some(max_order) => write!(
+                f,
+                "pce.order = auto stopped at order {} (pce.max_order = {max_order}) without meeting \
+                 pce.tolerance = {}; raise pce.max_order or the tolerance",
+                self.order,
+                crate::text::num(self.tolerance)
+            ),
+            None => write!(f, "use pce.order ≥ {} or pce.order=auto", self.order + 1),
+        }
+    }
+}
+
+crate::text::serialize_as_text!(TruncationWarning);
 
 /// The expansion a run keeps.
 #[derive(Debug, Clone)]
@@ -69,7 +125,7 @@ fn method_ok(model: &Model, vars: &[RandomVariable], order: usize) -> bool {
     let terms = basis_size(vars.len(), order, s.pce.basis);
     order <= MAX_ORDER
         && terms <= MAX_BASIS_TERMS
-        && super::checks::definite_at(s, order).is_ok()
+        && crate::validate::expansion::definite_at(s, order).is_ok()
         && (s.pce.method == PceMethod::Galerkin
             || collocation_nodes(vars.len(), order) <= MAX_COLLOCATION_NODES)
 }
@@ -415,7 +471,7 @@ pub(crate) fn expand_reporting(
     let mut order = start;
     let (estimate, at, estimator) = loop {
         if vars.is_empty() {
-            break (0.0, 0.0, "one_more_order");
+            break (0.0, 0.0, TruncationEstimator::OneMoreOrder);
         }
         // auto solves the next order whenever it can (it may keep it);
         // a fixed order solves it only when that is cheap
@@ -426,33 +482,23 @@ pub(crate) fn expand_reporting(
         if !next_ok {
             let (e, t) = highest_degree_share(&response.accel, dt);
             tried.push(OrderTried { order, change: e });
-            break (e, t, "highest_degree_share");
+            break (e, t, TruncationEstimator::HighestDegreeShare);
         }
         let (b, r, pts) = solve_order_reporting(model, vars, load, order + 1, progress)?;
         let (e, t) = sd_change(&response.accel.sd, &r.accel.sd, dt);
         tried.push(OrderTried { order, change: e });
         if e <= tol || order >= last {
-            break (e, t, "one_more_order");
+            break (e, t, TruncationEstimator::OneMoreOrder);
         }
         (basis, response, points) = (b, r, pts);
         order += 1;
     };
-    let warning = (estimate > tol).then(|| {
-        let advice = if s.pce.order == PceOrder::Auto {
-            format!(
-                "pce.order = auto stopped at order {order} (pce.max_order = {}) without meeting \
-                 pce.tolerance = {}; raise pce.max_order or the tolerance",
-                s.pce.max_order,
-                crate::text::num(tol)
-            )
-        } else {
-            format!("use pce.order ≥ {} or pce.order=auto", order + 1)
-        };
-        format!(
-            "the SD may be off by about {:.1} % after t = {:.2} s; {advice}",
-            100.0 * estimate,
-            at
-        )
+    let warning = (estimate > tol).then(|| TruncationWarning {
+        estimate,
+        at,
+        order,
+        auto_stopped_at_max: (s.pce.order == PceOrder::Auto).then_some(s.pce.max_order),
+        tolerance: tol,
     });
     Ok(Expansion {
         basis,

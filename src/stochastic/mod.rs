@@ -4,7 +4,6 @@
 
 pub mod band;
 pub mod basis;
-pub mod checks;
 pub mod expansion;
 pub mod figure_sobol;
 pub mod galerkin;
@@ -17,8 +16,8 @@ pub mod recorded;
 pub mod ride;
 pub mod sampling;
 pub mod sensitivity;
-pub mod sizes;
 pub mod solve;
+pub mod surrogate;
 
 use crate::config::StatsMode;
 use crate::model::batch::LaneGroup;
@@ -72,7 +71,7 @@ pub struct StochasticResult {
 
 /// Run the stochastic analysis of a model, reporting the expansion's steps
 /// and the Monte Carlo samples to `progress`.
-pub fn analyse(model: &Model, progress: Progress) -> Result<StochasticResult, StochasticError> {
+pub fn response(model: &Model, progress: Progress) -> Result<StochasticResult, StochasticError> {
     let s = &model.scenario;
     let vars = random_variables(s);
     let (chaos, noise) = process_chaos(model);
@@ -285,7 +284,7 @@ pub fn sample_groups(
 fn surrogate_samples(
     s: &crate::config::Scenario,
     ctx: &ride::RideContext,
-    surrogate: &ride::Surrogate,
+    surrogate: &surrogate::Surrogate,
     progress: Progress,
 ) -> (
     Vec<Vec<f64>>,
@@ -410,7 +409,8 @@ pub fn judge(
     result: &StochasticResult,
     progress: Progress,
 ) -> Result<Verdict, StochasticError> {
-    use ride::{RideContext, RideQuality, RideSource, Surrogate};
+    use ride::{RideContext, RideQuality, RideSource};
+    use surrogate::Surrogate;
     let s = &model.scenario;
     let ctx = RideContext::of(s);
     let (at_mean_parameters, short_window) = ctx.at_mean(at_mean)?;
@@ -484,7 +484,7 @@ struct Distribution {
 fn realization_distribution(
     s: &crate::config::Scenario,
     ctx: &ride::RideContext,
-    surrogate: &ride::Surrogate,
+    surrogate: &surrogate::Surrogate,
     progress: Progress,
 ) -> Distribution {
     let (points, figures, sampling) = surrogate_samples(s, ctx, surrogate, progress);
@@ -511,7 +511,7 @@ fn process_distribution(
     model: &Model,
     result: &StochasticResult,
     ctx: &ride::RideContext,
-    surrogate: &ride::Surrogate,
+    surrogate: &surrogate::Surrogate,
     progress: Progress,
 ) -> Result<Distribution, StochasticError> {
     let (joint, sampling, p5, p95) = joint_samples(model, result, ctx, progress)?;
@@ -533,29 +533,20 @@ fn process_distribution(
 /// near Nyquist, a surrogate that samples too little of the variance.
 fn ride_warnings(
     s: &crate::config::Scenario,
-    short_window: Option<String>,
-    surrogate: &ride::Surrogate,
+    short_window: Option<ride::RideWarning>,
+    surrogate: &surrogate::Surrogate,
     basis_terms: usize,
-) -> Vec<String> {
-    let mut warnings: Vec<String> = short_window.into_iter().collect();
-    let nyquist = 0.5 / s.solver.dt;
-    if 100.0 > nyquist / 3.0 {
-        warnings.push(format!(
-            "Wd's 100 Hz band limit lies above a third of the Nyquist frequency ({} Hz at \
-             solver.dt = {} s): the weighting is distorted above about {} Hz; lower solver.dt",
-            crate::text::num(nyquist),
-            crate::text::num(s.solver.dt),
-            crate::text::num((nyquist / 3.0).floor())
-        ));
+) -> Vec<ride::RideWarning> {
+    let mut warnings: Vec<_> = short_window.into_iter().collect();
+    if 100.0 > 0.5 / s.solver.dt / 3.0 {
+        warnings.push(ride::RideWarning::WeightingNearNyquist { dt: s.solver.dt });
     }
     if surrogate.info.variance_share < recorded::SAMPLED_VARIANCE_SHARE {
-        warnings.push(format!(
-            "the surrogate samples {} of the expansion's {} terms, which hold {:.2} % of the \
-             variance in the window",
-            surrogate.info.terms,
+        warnings.push(ride::RideWarning::SurrogateShare {
+            terms: surrogate.info.terms,
             basis_terms,
-            100.0 * surrogate.info.variance_share
-        ));
+            share: surrogate.info.variance_share,
+        });
     }
     warnings
 }

@@ -3,7 +3,7 @@
 //! deterministic runs, the truth recovered in seeded synthetic rides of
 //! three families, and the warnings that must fire.
 
-use elevib::calibrate::{Outcome, calibrate};
+use elevib::calibrate::{CalibrationWarning, Outcome, calibrate};
 use elevib::config::Scenario;
 use elevib::measured::synthetic::{Meter, record};
 use elevib::measured::{MeasuredRide, MeterAxis};
@@ -38,7 +38,7 @@ fn ride_at(base: &[String], truth: &[String], lead: f64, seed: u64) -> MeasuredR
 
 fn run(base: &[String], ride: &MeasuredRide, lag: f64) -> Outcome {
     let m = model(base);
-    let result = elevib::stochastic::analyse(&m, &|_| {}).unwrap();
+    let result = elevib::stochastic::response(&m, &|_| {}).unwrap();
     calibrate(&m, None, &result, ride, lag, &|_| {}).unwrap()
 }
 
@@ -61,7 +61,7 @@ fn the_log_posterior_gradient_is_exact() {
     use elevib::calibrate::posterior::{Data, LogPosterior, TraceSurrogate};
     let b = base(&[("k", 0.1), ("c", 0.2), ("shoe_E", 0.1)], 1000);
     let m = model(&b);
-    let result = elevib::stochastic::analyse(&m, &|_| {}).unwrap();
+    let result = elevib::stochastic::response(&m, &|_| {}).unwrap();
     let surrogate = TraceSurrogate::of(&result, m.scenario.solver.dt);
     let ride = ride_at(&b, &strings(&["car.k=7900", "car.c=110"]), 0.5, 3);
     let (t, y): (Vec<f64>, Vec<f64>) = ride
@@ -315,10 +315,10 @@ fn the_diagnostics_warn_when_they_must() {
     let ride = ride_at(&b, &strings(&["car.k=8000", "car.c=110"]), 0.5, 21);
     let out = run(&b, &ride, 0.5);
     assert!(
-        out.calibration
-            .warnings
-            .iter()
-            .any(|w| w.contains("have not converged") && w.contains("R̂")),
+        out.calibration.warnings.iter().any(
+            |w| matches!(w, CalibrationWarning::NotConverged(poor) if !poor.is_empty())
+                && w.to_string().contains("R̂")
+        ),
         "{:?}",
         out.calibration.warnings
     );
@@ -328,8 +328,11 @@ fn the_diagnostics_warn_when_they_must() {
     let out = run(&b, &ride, 0.5);
     let w = &out.calibration.warnings;
     assert!(
-        w.iter()
-            .any(|w| w.contains("k's posterior mean lies") && w.contains("--write-scenario")),
+        w.iter().any(
+            |w| matches!(w, CalibrationWarning::Extrapolated { name, prior_sds }
+                if name == "k" && *prior_sds > 3.0)
+                && w.to_string().contains("--write-scenario")
+        ),
         "{w:?}"
     );
     // again, from the re-centred scenario
@@ -360,7 +363,7 @@ fn the_diagnostics_warn_when_they_must() {
             .calibration
             .warnings
             .iter()
-            .any(|w| w.contains("posterior mean lies")),
+            .any(|w| matches!(w, CalibrationWarning::Extrapolated { .. })),
         "{:?}",
         second.calibration.warnings
     );

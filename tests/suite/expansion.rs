@@ -8,7 +8,8 @@ use elevib::model::Model;
 use elevib::sparse::Structured;
 use elevib::stochastic::basis::{Basis, random_variables};
 use elevib::stochastic::expansion::{
-    collocate, collocation_rule, highest_degree_share, projection_weights, sd_change, solve_order,
+    TruncationEstimator, collocate, collocation_rule, highest_degree_share, projection_weights,
+    sd_change, solve_order,
 };
 use elevib::stochastic::galerkin::extended_system;
 use elevib::stochastic::solve::{Assembly, BlockLoad, solve_on, solve_with};
@@ -22,7 +23,7 @@ fn scenario(overrides: &[&str]) -> Scenario {
 
 fn run(overrides: &[&str]) -> StochasticResult {
     let model = Model::build(&scenario(overrides).validate().unwrap(), None).unwrap();
-    stochastic::analyse(&model, &|_| {}).unwrap()
+    stochastic::response(&model, &|_| {}).unwrap()
 }
 
 fn peak(v: &[f64]) -> f64 {
@@ -35,7 +36,10 @@ const MKC: [&str; 3] = ["random.m.cv=0.05", "random.k.cv=0.08", "random.c.cv=0.1
 fn the_default_estimate_is_small_and_random_stiffness_is_flagged() {
     let r = run(&[]);
     let e = &r.expansion;
-    assert_eq!((e.order, e.estimator), (3, "one_more_order"));
+    assert_eq!(
+        (e.order, e.estimator),
+        (3, TruncationEstimator::OneMoreOrder)
+    );
     // one more order on the default: 0.61 % of the peak SD (0.48 % true)
     assert!(
         e.truncation_estimate > 0.004 && e.truncation_estimate <= 0.01,
@@ -55,12 +59,14 @@ fn the_default_estimate_is_small_and_random_stiffness_is_flagged() {
     // highest-degree share (one more order would be 3 125 terms)
     let r = run(&MKC);
     let e = &r.expansion;
-    assert_eq!(e.estimator, "highest_degree_share");
+    assert_eq!(e.estimator, TruncationEstimator::HighestDegreeShare);
     assert!(e.truncation_estimate >= 0.01, "{e:?}");
-    let w = e.warning.as_deref().unwrap();
+    let w = e.warning.as_ref().unwrap();
+    assert_eq!((w.order, w.auto_stopped_at_max), (3, None));
+    let words = w.to_string();
     assert!(
-        w.contains("the SD may be off by about") && w.contains("pce.order ≥ 4"),
-        "{w}"
+        words.contains("the SD may be off by about") && words.contains("pce.order ≥ 4"),
+        "{words}"
     );
 }
 
@@ -124,8 +130,9 @@ fn auto_keeps_the_lowest_order_that_meets_the_tolerance() {
     // a tolerance it cannot meet by max_order: keeps max_order and says so
     let r = run(&["pce.order=auto", "pce.tolerance=1e-6", "pce.max_order=4"]);
     assert_eq!(r.expansion.order, 4);
-    let w = r.expansion.warning.as_deref().unwrap();
-    assert!(w.contains("stopped at order 4"), "{w}");
+    let w = r.expansion.warning.as_ref().unwrap();
+    assert_eq!((w.order, w.auto_stopped_at_max), (4, Some(4)));
+    assert!(w.to_string().contains("stopped at order 4"), "{w}");
 }
 
 /// The user's case: m, k, c random. Order 3 drifts late in the run; auto

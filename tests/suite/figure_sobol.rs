@@ -6,7 +6,7 @@
 use elevib::config::Scenario;
 use elevib::model::Model;
 use elevib::report::Report;
-use elevib::stochastic::{self, ride::RideContext, ride::Surrogate};
+use elevib::stochastic::{self, ride::RideContext, surrogate::Surrogate};
 
 /// Standard normal quantile: the library's (Acklam's approximation,
 /// relative error < 1.2e-9, far below what a 150-point grid resolves).
@@ -90,7 +90,7 @@ fn grid_indices(surrogate: &Surrogate, ctx: &RideContext, m: usize) -> ([f64; 2]
 fn ride_figure_indices_match_an_equal_probability_grid() {
     let s = Scenario::default();
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
-    let result = stochastic::analyse(&model, &|_| {}).unwrap();
+    let result = stochastic::response(&model, &|_| {}).unwrap();
     let ctx = RideContext::of(&s);
     let surrogate = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
     let (first, total) = grid_indices(&surrogate, &ctx, 150);

@@ -447,7 +447,7 @@ fn the_lag_is_found_to_one_step() {
 fn a_ride_at_the_mean_parameters_lies_inside_and_ranks_by_the_samples() {
     let model = model_at(&[]);
     let det = model.deterministic_response().unwrap();
-    let result = elevib::stochastic::analyse(&model, &|_| {}).unwrap();
+    let result = elevib::stochastic::response(&model, &|_| {}).unwrap();
     let verdict = elevib::stochastic::judge(&model, &det.accel, &result, &|_| {}).unwrap();
     for (settings, lead) in [(&[][..], 1.25), (&["car.k=8400", "car.c=96"][..], 0.5)] {
         let ride = ride_at(settings, lead, 0.0);

@@ -369,7 +369,7 @@ fn conformance_files_have_no_rail_profile() {
             if p.extension().is_none_or(|e| e != "mcap") {
                 continue;
             }
-            let e = elevib::analyse::load(&std::fs::read(&p).unwrap(), "f.mcap", "/rail/profile")
+            let e = elevib::replay::load(&std::fs::read(&p).unwrap(), "f.mcap", "/rail/profile")
                 .unwrap_err()
                 .to_string();
             assert!(

@@ -212,7 +212,7 @@ fn a_response_of_one_variable_has_indices_one() {
 fn window_averaged_indices_match_pick_freeze_on_the_model() {
     let s = Scenario::default();
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
-    let result = stochastic::analyse(&model, &|_| {}).unwrap();
+    let result = stochastic::response(&model, &|_| {}).unwrap();
     let vars = &result.variables;
     let r = vars.len();
     let rows = 4000;

@@ -5,14 +5,15 @@
 use elevib::config::{RIDE_BATCH, Scenario};
 use elevib::model::Model;
 use elevib::report::Report;
-use elevib::stochastic::ride::{RideContext, RideQuality, Surrogate};
+use elevib::stochastic::ride::{RideContext, RideQuality};
 use elevib::stochastic::sampling::Precision;
+use elevib::stochastic::surrogate::Surrogate;
 use elevib::stochastic::{self};
 
 fn run(overrides: &[&str]) -> (Scenario, Model, stochastic::StochasticResult, Report) {
     let s = Scenario::default().with_overrides(overrides).unwrap();
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
-    let result = stochastic::analyse(&model, &|_| {}).unwrap();
+    let result = stochastic::response(&model, &|_| {}).unwrap();
     let det = model.deterministic_response().unwrap();
     let verdict = stochastic::judge(&model, &det.accel, &result, &|_| {}).unwrap();
     let report = Report::new(&model, &det, &result, verdict);

@@ -12,7 +12,7 @@ fn run(overrides: &[&str]) -> StochasticResult {
     let s = Scenario::default().with_overrides(overrides).unwrap();
     s.validate().unwrap();
     let model = Model::build(&s.validate().unwrap(), None).unwrap();
-    stochastic::analyse(&model, &|_| {}).unwrap()
+    stochastic::response(&model, &|_| {}).unwrap()
 }
 
 /// ẋ = −k(ξ) x, x(0) = 1, k = k̄ + σξ normal: E[x(t)] = exp(−k̄t + (σt)²/2).

@@ -35,7 +35,7 @@ impl Footprint {
         );
         let rail_points = (reach.1 - reach.0) / s.rail.grid + 4.0;
         let steps = s.motion.duration / s.solver.dt;
-        let basis_terms = crate::stochastic::sizes::basis_size(
+        let basis_terms = super::sizes::basis_size(
             s.random_variable_count(),
             s.pce.order.at_most(s.pce.max_order),
             s.pce.basis,

@@ -9,7 +9,7 @@ use crate::record::{AccelerationMsg, RAIL_PROFILE, RUN_CONFIG, RailProfileMsg};
 use crate::report::Report;
 
 #[derive(Debug, thiserror::Error)]
-pub enum AnalyseError {
+pub enum ReplayError {
     #[error("{file}: {cause}")]
     NotMcap { file: String, cause: ReadError },
     #[error("{file} is damaged: {problem}")]
@@ -56,28 +56,47 @@ pub struct Input {
     pub scenario: Option<Scenario>,
     /// The recorded `/response/acceleration`, if any.
     pub recorded: Vec<AccelerationMsg>,
-    /// A warning for the user (e.g. truncation), if any.
-    pub warning: Option<String>,
+    /// Where the file breaks off, if it does (what precedes it is read).
+    pub truncated: Option<Truncated>,
+}
+
+/// A file read by linear scan up to a break.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Truncated {
+    pub file: String,
+    /// Where and why reading stopped.
+    pub why: String,
+    /// Messages read before the break.
+    pub messages: usize,
+}
+
+impl std::fmt::Display for Truncated {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}: {}; read by linear scan up to the break ({} messages)",
+            self.file, self.why, self.messages
+        )
+    }
 }
 
 /// Read an input file: a run or an imported survey.
-pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, AnalyseError> {
-    let recording = reader::read(bytes).map_err(|cause| AnalyseError::NotMcap {
+pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, ReplayError> {
+    let recording = reader::read(bytes).map_err(|cause| ReplayError::NotMcap {
         file: file.to_string(),
         cause,
     })?;
     if let Some(p) = recording.errors().next() {
         let at = p.offset.map(|o| format!(" (byte {o})")).unwrap_or_default();
-        return Err(AnalyseError::Damaged {
+        return Err(ReplayError::Damaged {
             file: file.to_string(),
             problem: format!("{}{at}", p.message),
         });
     }
-    let warning = recording.truncated.as_ref().map(|t| {
-        format!(
-            "{file}: {t}; read by linear scan up to the break ({} messages)",
-            recording.messages.len()
-        )
+    let truncated = recording.truncated.as_ref().map(|why| Truncated {
+        file: file.to_string(),
+        why: why.clone(),
+        messages: recording.messages.len(),
     });
     check_rail_channel(&recording, file, rail_topic)?;
     let (rail, rail_source) = rail_profile(&recording, file, rail_topic)?;
@@ -92,7 +111,7 @@ pub fn load(bytes: &[u8], file: &str, rail_topic: &str) -> Result<Input, Analyse
         rail,
         scenario,
         recorded,
-        warning,
+        truncated,
     })
 }
 
@@ -101,11 +120,11 @@ fn check_rail_channel(
     recording: &Recording,
     file: &str,
     rail_topic: &str,
-) -> Result<(), AnalyseError> {
+) -> Result<(), ReplayError> {
     let channel = recording.channels.values().find(|c| c.topic == rail_topic);
     let Some(channel) = channel else {
         let topics = recording.topics();
-        return Err(AnalyseError::NoRail {
+        return Err(ReplayError::NoRail {
             file: file.to_string(),
             topic: rail_topic.to_string(),
             topics: if topics.is_empty() {
@@ -120,7 +139,7 @@ fn check_rail_channel(
         .get(&channel.schema_id)
         .map_or("", |s| s.name.as_str());
     if schema != RAIL_PROFILE.schema_name {
-        return Err(AnalyseError::WrongSchema {
+        return Err(ReplayError::WrongSchema {
             file: file.to_string(),
             topic: rail_topic.to_string(),
             schema: schema.to_string(),
@@ -136,8 +155,8 @@ fn rail_profile(
     recording: &Recording,
     file: &str,
     rail_topic: &str,
-) -> Result<(RailProfile, crate::record::RailSource), AnalyseError> {
-    let bad = |index: usize, message: String| AnalyseError::BadRailMessage {
+) -> Result<(RailProfile, crate::record::RailSource), ReplayError> {
+    let bad = |index: usize, message: String| ReplayError::BadRailMessage {
         file: file.to_string(),
         topic: rail_topic.to_string(),
         index,
@@ -161,13 +180,13 @@ fn rail_profile(
 }
 
 /// The recorded run's scenario, if the file is a run.
-fn recorded_scenario(recording: &Recording, file: &str) -> Result<Option<Scenario>, AnalyseError> {
+fn recorded_scenario(recording: &Recording, file: &str) -> Result<Option<Scenario>, ReplayError> {
     Ok(match recording.topic_messages(RUN_CONFIG.topic).next() {
         None => None,
         Some(m) => {
             // Only the scenario text is needed: read it alone, so run files
             // whose /run/config has other fields (other versions) still replay.
-            let bad = |message: String| AnalyseError::BadConfig {
+            let bad = |message: String| ReplayError::BadConfig {
                 file: file.to_string(),
                 message,
             };

@@ -12,8 +12,8 @@
 //! l1 and l2 need no check: K(l1, l2) is semi-definite for any lever arms
 //! (det K = 4k²(l1 + l2)²).
 
-use super::basis::random_variables;
 use crate::config::{ConfigError, Scenario, value_name};
+use crate::stochastic::basis::random_variables;
 use crate::text::num;
 
 /// Error unless every random parameter stays admissible at the extreme

@@ -1,8 +1,15 @@
-//! The single validation pass over a scenario: every value against its
-//! physical and numerical range (the plain ones from the path table in
-//! `config::paths`, the rest here with the paths they depend on), the
-//! expansion's admissibility and size, and the run's memory footprint.
-//! Its result, [`Validated`], is the only scenario the model builds from.
+//! The single validation pass over a scenario, and everything it checks
+//! with: every value against its physical and numerical range (the plain
+//! ones from the path table of `config::paths`, applied in [`table`]; the
+//! rest here with the paths they depend on), the expansion's admissibility
+//! ([`expansion`]) and size ([`sizes`]), and the run's memory footprint
+//! ([`footprint`]). Its result, [`Validated`], is the only scenario the
+//! model builds from.
+
+pub(crate) mod expansion;
+pub mod footprint;
+pub(crate) mod sizes;
+mod table;
 
 use crate::config::{
     ConfigError, MAX_BASIS_TERMS, MAX_ORDER, MAX_RIDE_SAMPLES, MAX_STEPS, MIN_RIDE_SAMPLES,
@@ -17,7 +24,7 @@ impl Scenario {
     /// one reported.
     pub fn validate(&self) -> Result<Validated, ConfigError> {
         // every plain range of the path table; what depends on other paths follows
-        self.check_table_ranges()?;
+        table::check_ranges(self)?;
         self.validate_random()?;
         self.validate_rail()?;
         self.validate_motion()?;
@@ -27,7 +34,7 @@ impl Scenario {
         self.validate_sampling()?;
         self.validate_ride()?;
         self.validate_measured()?;
-        crate::footprint::check(self)?;
+        footprint::check(self)?;
         Ok(Validated::vouched(self.clone()))
     }
 
@@ -191,12 +198,8 @@ impl Scenario {
     /// A definite operator and a basis (or collocation grid) small enough to solve.
     fn validate_expansion_size(&self) -> Result<(), ConfigError> {
         let order = self.pce.first_order();
-        crate::stochastic::checks::definite_at(self, order)?;
-        let terms = crate::stochastic::sizes::basis_size(
-            self.random_variable_count(),
-            order,
-            self.pce.basis,
-        );
+        expansion::definite_at(self, order)?;
+        let terms = sizes::basis_size(self.random_variable_count(), order, self.pce.basis);
         if terms > MAX_BASIS_TERMS {
             return Err(range(
                 "pce.order",
@@ -214,9 +217,8 @@ impl Scenario {
             ));
         }
         if self.pce.method == PceMethod::Collocation {
-            let nodes =
-                crate::stochastic::sizes::collocation_nodes(self.random_variable_count(), order);
-            let limit = crate::stochastic::sizes::MAX_COLLOCATION_NODES;
+            let nodes = sizes::collocation_nodes(self.random_variable_count(), order);
+            let limit = sizes::MAX_COLLOCATION_NODES;
             if nodes > limit {
                 return Err(range(
                     "pce.order",
