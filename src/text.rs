@@ -73,27 +73,6 @@ pub fn plural(count: usize, singular: &str, plural: &str) -> String {
     }
 }
 
-/// A serde message in words: Rust type names replaced by what they mean
-/// to a person writing a scenario, and echoed input clipped.
-pub(crate) fn serde_message(message: &str) -> String {
-    let mut m = message.to_string();
-    for (rust, words) in [
-        ("expected f64", "expected a number"),
-        ("expected f32", "expected a number"),
-        ("expected usize", "expected a whole number ≥ 0"),
-        ("expected u64", "expected a whole number ≥ 0"),
-        ("expected u32", "expected a whole number ≥ 0"),
-        ("expected u8", "expected a whole number ≥ 0"),
-        ("expected i64", "expected a whole number"),
-        ("expected a boolean", "expected true or false"),
-        ("floating point `", "the number `"),
-        ("integer `", "the number `"),
-    ] {
-        m = m.replace(rust, words);
-    }
-    clip_quoted(&m)
-}
-
 /// Serialises a type as its `Display` text: the report and the run files
 /// hold warnings in words, while the code matches their variants.
 macro_rules! serialize_as_text {
@@ -107,22 +86,15 @@ macro_rules! serialize_as_text {
 }
 pub(crate) use serialize_as_text;
 
-/// An error and its causes on one line, each said once: a cause whose text
-/// the line already holds is left out, and one that repeats the whole line
-/// replaces it.
+/// An error and its causes on one line, joined by ": ". Every error type
+/// of elevib prints its cause or returns it as its source, never both, so
+/// each is said once.
 pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut line = String::new();
-    let mut cause = Some(e);
+    let mut line = e.to_string();
+    let mut cause = e.source();
     while let Some(c) = cause {
-        let text = c.to_string();
-        if !line.contains(&text) {
-            if text.contains(&line) {
-                line = text;
-            } else {
-                line.push_str(": ");
-                line.push_str(&text);
-            }
-        }
+        line.push_str(": ");
+        line.push_str(&c.to_string());
         cause = c.source();
     }
     line
@@ -156,11 +128,16 @@ mod tests {
     }
 
     #[test]
-    fn serde_words() {
-        assert_eq!(
-            serde_message("invalid type: string \"abc\", expected f64"),
-            "invalid type: string \"abc\", expected a number"
-        );
+    fn a_chain_says_each_cause_once_in_order() {
+        #[derive(Debug, thiserror::Error)]
+        #[error("cannot read run.mcap")]
+        struct Outer(#[source] std::io::Error);
+        let e = Outer(std::io::Error::other("disk on fire"));
+        assert_eq!(error_chain(&e), "cannot read run.mcap: disk on fire");
+    }
+
+    #[test]
+    fn plurals() {
         assert_eq!(plural(1, "run", "runs"), "1 run");
         assert_eq!(plural(8, "run", "runs"), "8 runs");
     }

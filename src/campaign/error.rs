@@ -53,12 +53,11 @@ pub enum CampaignError {
         runs: String,
         detail: String,
     },
-    #[error("cannot {action} {path}: {source}")]
+    #[error("cannot {action} {path}: {cause}")]
     Io {
         action: &'static str,
         path: String,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{file}: base scenario: {cause}")]
     Base {
@@ -69,17 +68,15 @@ pub enum CampaignError {
     Output(#[from] crate::output::OutputError),
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Recording {
         path: String,
-        #[source]
-        source: crate::record::reader::ReadError,
+        cause: crate::record::reader::ReadError,
     },
-    #[error("{path} is not a campaign manifest: {source}")]
+    #[error("{path} is not a campaign manifest: {cause}")]
     NotAManifest {
         path: String,
-        #[source]
-        source: serde_json::Error,
+        cause: serde_json::Error,
     },
     #[error(
         "{manifest}: run `{run}` names the file `{file}`, which is not a run file name elevib \
@@ -104,5 +101,13 @@ pub enum CampaignError {
     #[error("cannot start the worker threads: {0}")]
     Threads(String),
     #[error("cannot encode the manifest: {0}")]
-    Encode(#[from] serde_json::Error),
+    Encode(serde_json::Error),
+}
+
+// Every variant says its cause in its message; none also returns it as its
+// source (text::error_chain says each once).
+impl From<serde_json::Error> for CampaignError {
+    fn from(e: serde_json::Error) -> Self {
+        CampaignError::Encode(e)
+    }
 }

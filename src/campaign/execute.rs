@@ -70,10 +70,10 @@ fn load_base(file: &CampaignFile, campaign_path: &Path) -> Result<Scenario, Camp
         None => Scenario::default(),
         Some(serde_json::Value::String(rel)) => {
             let path = campaign_path.parent().unwrap_or(Path::new(".")).join(rel);
-            let text = std::fs::read_to_string(&path).map_err(|source| CampaignError::Io {
+            let text = std::fs::read_to_string(&path).map_err(|cause| CampaignError::Io {
                 action: "read the base scenario",
                 path: path.display().to_string(),
-                source,
+                cause,
             })?;
             Scenario::from_json(&text, &path.display().to_string()).map_err(base_err)?
         }
@@ -241,10 +241,10 @@ fn campaign_name(file: &CampaignFile, path: &Path) -> String {
 /// Lock the folder (a shard locks only its own part) and clear what killed
 /// runs left there.
 fn claim(dir: &Path, shard: Option<Shard>, notice: Notices) -> Result<FolderLock, CampaignError> {
-    std::fs::create_dir_all(dir).map_err(|source| CampaignError::Io {
+    std::fs::create_dir_all(dir).map_err(|cause| CampaignError::Io {
         action: "create",
         path: dir.display().to_string(),
-        source,
+        cause,
     })?;
     let lock = match shard {
         None => FolderLock::acquire(dir)?,
@@ -266,10 +266,10 @@ fn claim(dir: &Path, shard: Option<Shard>, notice: Notices) -> Result<FolderLock
 /// with the campaign's name.
 fn load_plan(path: &Path) -> Result<(CampaignFile, Vec<PlannedRun>, String), CampaignError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| CampaignError::Io {
+    let text = std::fs::read_to_string(path).map_err(|cause| CampaignError::Io {
         action: "read",
         path: name.clone(),
-        source,
+        cause,
     })?;
     let file = CampaignFile::parse(&text, &name)?;
     let runs = file.expand(&load_base(&file, path)?, &name)?;

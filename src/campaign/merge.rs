@@ -21,10 +21,10 @@ pub struct MergeOutcome {
 
 fn io(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> CampaignError {
     let path = path.display().to_string();
-    move |source| CampaignError::Io {
+    move |cause| CampaignError::Io {
         action,
         path,
-        source,
+        cause,
     }
 }
 
@@ -46,9 +46,9 @@ fn gather(dir: &Path, target: &Path, parts: &mut Vec<Manifest>) -> Result<(), Ca
         let shown = path.display().to_string();
         let bytes = std::fs::read(&path).map_err(io("read", &path))?;
         let m: Manifest =
-            serde_json::from_slice(&bytes).map_err(|source| CampaignError::NotAManifest {
+            serde_json::from_slice(&bytes).map_err(|cause| CampaignError::NotAManifest {
                 path: shown.clone(),
-                source,
+                cause,
             })?;
         for r in &m.runs {
             if !is_safe_run_file(&r.file) {

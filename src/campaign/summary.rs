@@ -440,14 +440,14 @@ fn plots_section(s: &mut String, m: &Manifest, plots: &[&str]) {
 }
 
 fn read_acceleration(path: &Path) -> Result<Vec<AccelerationMsg>, CampaignError> {
-    let bytes = std::fs::read(path).map_err(|source| CampaignError::Io {
+    let bytes = std::fs::read(path).map_err(|cause| CampaignError::Io {
         action: "read",
         path: path.display().to_string(),
-        source,
+        cause,
     })?;
-    let rec = reader::read(&bytes).map_err(|source| CampaignError::Recording {
+    let rec = reader::read(&bytes).map_err(|cause| CampaignError::Recording {
         path: path.display().to_string(),
-        source,
+        cause,
     })?;
     Ok(rec
         .topic_messages(RESPONSE_ACCELERATION.topic)

@@ -28,9 +28,23 @@ pub enum ConfigError {
         expects: String,
         got: String,
     },
-    /// An override names a key the scenario does not have.
-    #[error("unknown key `{path}`{hint}")]
-    UnknownKey { path: String, hint: String },
+    /// A file or an override names a key the scenario does not have.
+    #[error("{prefix}unknown key `{path}`{hint}")]
+    UnknownKey {
+        /// "FILE: " for a scenario file, "" for --set.
+        prefix: String,
+        path: String,
+        hint: String,
+    },
+    /// A section of the scenario given as something other than an object.
+    #[error("{prefix}{section} must be an object of {{{keys}}}, got '{got}'")]
+    NotASection {
+        prefix: String,
+        /// "the scenario" or "`car`".
+        section: String,
+        keys: String,
+        got: String,
+    },
     /// An override is not of the form `path=value`.
     #[error("override `{0}` is not of the form path=value (e.g. --set random.l1.cv=0.005)")]
     OverrideSyntax(String),

@@ -24,7 +24,7 @@ pub use ride::{
 };
 pub use scenario::*;
 
-use crate::text::{clip, serde_message};
+use crate::text::{clip, clip_quoted};
 use serde_json::Value;
 
 impl Scenario {
@@ -34,42 +34,40 @@ impl Scenario {
             source_name: source_name.to_string(),
             line: e.line(),
             column: e.column(),
-            message: serde_message(&strip_position(&e.to_string())),
+            message: clip_quoted(&strip_position(&e.to_string())),
         })?;
         Self::from_value(value, source_name)
     }
 
     /// Build a scenario from a JSON value, naming the path of any misfit:
-    /// a value of the wrong kind at a known path in that path's words
-    /// ("motion.speed expects a number in m/s (> 0), got 'abc'").
+    /// a key the scenario does not have or a section that is not an
+    /// object, against the scenario's own shape; a value of the wrong kind
+    /// in its path's words ("motion.speed expects a number in m/s (> 0),
+    /// got 'abc'"), at the nearest path of the table (an element of
+    /// `ride.window` in the words of `ride.window`).
     pub fn from_value(value: Value, source_name: &str) -> Result<Self, ConfigError> {
+        let prefix = if source_name == "--set" {
+            String::new()
+        } else {
+            format!("{source_name}: ")
+        };
+        let shape =
+            serde_json::to_value(Scenario::default()).expect("a scenario always serializes");
+        check_shape(&value, &shape, "", &prefix)?;
         let tree = value.clone();
         let scenario: Scenario = serde_path_to_error::deserialize(value).map_err(|e| {
             let path = e.path().to_string();
-            let message = e.into_inner().to_string();
-            let misfit = [
-                "invalid type",
-                "unknown variant",
-                "invalid value",
-                "expected",
-            ]
-            .iter()
-            .any(|m| message.contains(m));
-            match (paths::find(&path), paths::value_at(&tree, &path)) {
-                (Some(spec), Some(got)) if misfit => ConfigError::Type {
-                    prefix: if source_name == "--set" {
-                        String::new()
-                    } else {
-                        format!("{source_name}: ")
-                    },
-                    path,
+            match table_path_of(&path) {
+                Some((spec, at)) => ConfigError::Type {
+                    prefix: prefix.clone(),
+                    path: at.to_string(),
                     expects: spec.expects(),
-                    got: paths::shown(got),
+                    got: paths::value_at(&tree, at).map_or_else(String::new, paths::shown),
                 },
-                _ => ConfigError::Shape {
+                None => ConfigError::Shape {
                     source_name: source_name.to_string(),
                     path,
-                    message: serde_message(&message),
+                    message: clip_quoted(&e.into_inner().to_string()),
                 },
             }
         })?;
@@ -128,6 +126,67 @@ impl Scenario {
     }
 }
 
+/// The path of the table that holds `path` (itself, or the value an
+/// element `…[i]` is part of), with the table's entry.
+fn table_path_of(path: &str) -> Option<(paths::PathSpec, &str)> {
+    let at = path.split('[').next().unwrap_or(path);
+    paths::find(at).map(|spec| (spec, at))
+}
+
+/// Every key of `given` one its `shape` has, and every section of the
+/// shape an object in `given` (leaves are serde's to judge).
+fn check_shape(
+    given: &Value,
+    shape: &Value,
+    walked: &str,
+    prefix: &str,
+) -> Result<(), ConfigError> {
+    let Value::Object(keys) = shape else {
+        return Ok(());
+    };
+    let known = || {
+        keys.keys()
+            .map(String::as_str)
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let Value::Object(map) = given else {
+        return Err(ConfigError::NotASection {
+            prefix: prefix.to_string(),
+            section: if walked.is_empty() {
+                "the scenario".into()
+            } else {
+                format!("`{walked}`")
+            },
+            keys: known(),
+            got: paths::shown(given),
+        });
+    };
+    for (key, value) in map {
+        let path = if walked.is_empty() {
+            key.clone()
+        } else {
+            format!("{walked}.{key}")
+        };
+        match keys.get(key) {
+            Some(inner) => check_shape(value, inner, &path, prefix)?,
+            None => {
+                let here = if walked.is_empty() {
+                    String::new()
+                } else {
+                    format!("{walked}.")
+                };
+                return Err(ConfigError::UnknownKey {
+                    prefix: prefix.to_string(),
+                    path: clip(&path),
+                    hint: format!("; known keys here: {here}{{{}}}", known()),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 fn strip_position(message: &str) -> String {
     match message.rfind(" at line ") {
         Some(i) => message[..i].to_string(),
@@ -141,6 +200,7 @@ fn lookup_mut<'a>(tree: &'a mut Value, path: &str) -> Result<&'a mut Value, Conf
     for key in path.split('.') {
         let Value::Object(map) = node else {
             return Err(ConfigError::UnknownKey {
+                prefix: String::new(),
                 path: clip(path),
                 hint: format!(" (`{walked}` is a value, not a section)"),
             });
@@ -153,6 +213,7 @@ fn lookup_mut<'a>(tree: &'a mut Value, path: &str) -> Result<&'a mut Value, Conf
                 format!("{walked}.")
             };
             return Err(ConfigError::UnknownKey {
+                prefix: String::new(),
                 path: clip(path),
                 hint: format!("; known keys here: {prefix}{{{}}}", keys.join(", ")),
             });
@@ -165,6 +226,7 @@ fn lookup_mut<'a>(tree: &'a mut Value, path: &str) -> Result<&'a mut Value, Conf
     }
     if node.is_object() {
         return Err(ConfigError::UnknownKey {
+            prefix: String::new(),
             path: clip(path),
             hint: " is a section; set one of its fields".to_string(),
         });
@@ -316,7 +378,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("`random.q`") && e.contains("expected one of `m`"),
+            e.contains("unknown key `random.q`") && e.contains("random.{m, J, k"),
             "{e}"
         );
     }

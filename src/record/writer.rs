@@ -21,8 +21,9 @@ use std::sync::Arc;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
+    /// Says its cause, so does not also return it as its source.
     #[error("MCAP write failed: {0}")]
-    Mcap(#[from] mcap::McapError),
+    Mcap(mcap::McapError),
     #[error(
         "{topic} at t = {t} s: `{field}` is not a finite number (NaN or infinity); nothing was recorded"
     )]
@@ -36,6 +37,12 @@ pub enum RecordError {
         topic: &'static str,
         message: String,
     },
+}
+
+impl From<mcap::McapError> for RecordError {
+    fn from(e: mcap::McapError) -> Self {
+        RecordError::Mcap(e)
+    }
 }
 
 /// What a run file records besides the results.

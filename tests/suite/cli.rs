@@ -48,7 +48,15 @@ fn bad_configuration_is_reported_and_nothing_is_written() {
         "{\n  \"car\": {\"m\": 1000,}\n}",
     )
     .unwrap();
-    let cases: [(&[&str], &[&str]); 8] = [
+    let shapes = [
+        ("section.json", r#"{"car": 5}"#),
+        ("key.json", r#"{"car": {"mass": 1}}"#),
+        ("element.json", r#"{"ride": {"window": ["a", 2]}}"#),
+    ];
+    for (name, text) in shapes {
+        std::fs::write(dir.path().join(name), text).unwrap();
+    }
+    let cases: [(&[&str], &[&str]); 11] = [
         (&["--set", "car.m=-1"], &["car.m", "> 0"]),
         (&["--set", "car.mass=1"], &["unknown key `car.mass`"]),
         (&["--config", "bad.json"], &["bad.json", "line 2", "column"]),
@@ -63,7 +71,25 @@ fn bad_configuration_is_reported_and_nothing_is_written() {
         ),
         (&["--set", "pce.order=11"], &["pce.order", "at most 10"]),
         (&["--config", "missing.json"], &["missing.json"]),
+        // the scenario's shape and the path table's words, not serde's
+        (
+            &["--config", "section.json"],
+            &[
+                "section.json: `car` must be an object of {m, J, k, c, l1, l2, observation_height}, got '5'",
+            ],
+        ),
+        (
+            &["--config", "key.json"],
+            &["key.json: unknown key `car.mass`; known keys here: car.{m, J"],
+        ),
+        (
+            &["--config", "element.json"],
+            &["element.json: ride.window expects cruise or [t0, t1] in s"],
+        ),
     ];
+    let mut inputs = vec!["bad.json"];
+    inputs.extend(shapes.map(|(name, _)| name));
+    inputs.sort();
     for (args, needles) in cases {
         let mut all = vec!["simulate", "--report", "r.json"];
         all.extend_from_slice(args);
@@ -74,7 +100,46 @@ fn bad_configuration_is_reported_and_nothing_is_written() {
             assert!(err.contains(n), "{args:?}: `{n}` not in {err}");
         }
         assert!(!err.contains("panicked"), "{err}");
-        assert_eq!(files_in(dir.path()), ["bad.json"], "{args:?} left a file");
+        assert!(
+            !err.contains("expected struct"),
+            "{args:?}: Rust's words in {err}"
+        );
+        said_once(&err);
+        assert_eq!(files_in(dir.path()), inputs, "{args:?} left a file");
+    }
+}
+
+/// No part of an error line repeats: every error prints its cause or
+/// returns it as its source, not both.
+fn said_once(err: &str) {
+    for line in err.lines().filter(|l| l.starts_with("Error: ")) {
+        let parts: Vec<&str> = line.split(": ").map(str::trim).collect();
+        for (i, a) in parts.iter().enumerate() {
+            let again = parts[i + 1..].iter().any(|b| b == a);
+            assert!(a.len() < 8 || !again, "`{a}` twice in {line}");
+        }
+    }
+}
+
+/// A cause under a context is said once: a missing campaign file, a
+/// missing scenario file, a damaged run file.
+#[test]
+fn every_cause_is_said_once() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("cut.mcap"), b"\x89MCAP0\r\n\x01\x00").unwrap();
+    for args in [
+        &["campaign", "missing.json", "-o", "out"][..],
+        &["simulate", "--config", "missing.json"],
+        &["inspect", "cut.mcap"],
+        &["analyse", "cut.mcap", "-o", "x.mcap"],
+        &["analyse", "missing.mcap", "-o", "x.mcap"],
+    ] {
+        let o = elevib(args, dir.path());
+        let (_, err) = text(&o);
+        assert_ne!(o.status.code(), Some(0), "{args:?}");
+        said_once(&err);
+        let os = "No such file or directory";
+        assert!(err.matches(os).count() <= 1, "{args:?}: {err}");
     }
 }
 
