@@ -15,17 +15,33 @@
 //! - [`calibrate`]: the random parameters updated by a measured ride;
 //! - [`replay`]: a recorded file's rail and scenario for a re-run, and the comparison;
 //! - [`record`]: the MCAP run files, their writer and reader;
-//! - [`report`]: the run summary and the machine-readable report;
+//! - [`report`]: a whole run (`report::run`) and its machine-readable report;
 //! - [`output`]: atomic writes, stale temporaries, folder locks;
-//! - [`text`]: numbers and echoed input in messages.
+//! - [`text`]: numbers, echoed input, warnings in words and error chains.
+//!
+//! A run from a library: scenario → validation → model → run (expansion,
+//! ride verdict) → report → run file, read back.
 //!
 //! ```
-//! use elevib::{config::Scenario, model::Model, stochastic};
-//! let scenario = Scenario::default().with_overrides(&["motion.duration=1.0"]).unwrap();
+//! use elevib::{config::Scenario, model::Model, record, report};
+//! let scenario = Scenario::default()
+//!     .with_overrides(&["motion.duration=2.0", "montecarlo.samples=0"])
+//!     .unwrap();
 //! let model = Model::build(&scenario.validate().unwrap(), None).unwrap();
-//! let result = stochastic::response(&model, &|_| {}).unwrap();
-//! assert_eq!(result.mean.len(), 1001);
+//! let (result, report) = report::run(&model, &|_| {}).unwrap();
+//! assert_eq!(result.mean.len(), 2001);
 //! assert!(result.sd.iter().all(|s| *s >= 0.0));
+//! // the ride figures' distribution and P(exceed) of the limit
+//! let ride = &report.ride;
+//! assert!(ride.distribution.max_pkpk.p5 <= ride.distribution.max_pkpk.p95);
+//! assert!((0.0..=1.0).contains(&ride.exceedance.probability));
+//! // a run file in memory, and what a reader finds in it
+//! let options = record::writer::RecordOptions { record_every: 1, ..Default::default() };
+//! let file = std::io::Cursor::new(Vec::new());
+//! let file = record::writer::write_run(file, &model, &result, &report, &options).unwrap();
+//! let recording = record::reader::read(file.get_ref()).unwrap();
+//! let steps = recording.topic_messages(record::RESPONSE_ACCELERATION.topic).count();
+//! assert_eq!(steps, 2001);
 //! ```
 
 pub mod calibrate;

@@ -63,7 +63,7 @@ fn two_figures_down(x: f64) -> String {
 /// What a run's inputs warn of.
 #[derive(Debug, Clone, PartialEq)]
 pub enum InputWarning {
-    /// `solver.dt` takes fewer than [`MIN_STEPS_PER_PERIOD`] steps per
+    /// `solver.dt` takes fewer than 20 steps (`MIN_STEPS_PER_PERIOD`) per
     /// period of the car's fastest mode.
     CoarseStep { dt: f64, fastest_hz: f64 },
 }

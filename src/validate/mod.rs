@@ -1,8 +1,8 @@
 //! The single validation pass over a scenario, and everything it checks
 //! with: every value against its physical and numerical range (the plain
-//! ones from the path table of `config::paths`, applied in [`table`]; the
+//! ones from the path table of `config::paths`, applied in `table`; the
 //! rest here with the paths they depend on), the expansion's admissibility
-//! ([`expansion`]) and size ([`sizes`]), and the run's memory footprint
+//! (`expansion`) and size (`sizes`), and the run's memory footprint
 //! ([`footprint`]). Its result, [`Validated`], is the only scenario the
 //! model builds from.
 
