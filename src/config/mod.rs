@@ -133,6 +133,27 @@ fn table_path_of(path: &str) -> Option<(paths::PathSpec, &str)> {
     paths::find(at).map(|spec| (spec, at))
 }
 
+/// `path` is not a key of the section `walked`, whose keys are `keys`:
+/// the same words for a file and for `--set` (`prefix` "FILE: " or "").
+fn unknown_key(
+    prefix: &str,
+    path: &str,
+    walked: &str,
+    keys: &serde_json::Map<String, Value>,
+) -> ConfigError {
+    let here = if walked.is_empty() {
+        String::new()
+    } else {
+        format!("{walked}.")
+    };
+    let known: Vec<&str> = keys.keys().map(String::as_str).collect();
+    ConfigError::UnknownKey {
+        prefix: prefix.to_string(),
+        path: clip(path),
+        hint: format!("; known keys here: {here}{{{}}}", known.join(", ")),
+    }
+}
+
 /// Every key of `given` one its `shape` has, and every section of the
 /// shape an object in `given` (leaves are serde's to judge).
 fn check_shape(
@@ -144,12 +165,6 @@ fn check_shape(
     let Value::Object(keys) = shape else {
         return Ok(());
     };
-    let known = || {
-        keys.keys()
-            .map(String::as_str)
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
     let Value::Object(map) = given else {
         return Err(ConfigError::NotASection {
             prefix: prefix.to_string(),
@@ -158,7 +173,11 @@ fn check_shape(
             } else {
                 format!("`{walked}`")
             },
-            keys: known(),
+            keys: keys
+                .keys()
+                .map(String::as_str)
+                .collect::<Vec<_>>()
+                .join(", "),
             got: paths::shown(given),
         });
     };
@@ -170,18 +189,7 @@ fn check_shape(
         };
         match keys.get(key) {
             Some(inner) => check_shape(value, inner, &path, prefix)?,
-            None => {
-                let here = if walked.is_empty() {
-                    String::new()
-                } else {
-                    format!("{walked}.")
-                };
-                return Err(ConfigError::UnknownKey {
-                    prefix: prefix.to_string(),
-                    path: clip(&path),
-                    hint: format!("; known keys here: {here}{{{}}}", known()),
-                });
-            }
+            None => return Err(unknown_key(prefix, &path, walked, keys)),
         }
     }
     Ok(())
@@ -206,17 +214,7 @@ fn lookup_mut<'a>(tree: &'a mut Value, path: &str) -> Result<&'a mut Value, Conf
             });
         };
         if !map.contains_key(key) {
-            let keys: Vec<&str> = map.keys().map(String::as_str).collect();
-            let prefix = if walked.is_empty() {
-                String::new()
-            } else {
-                format!("{walked}.")
-            };
-            return Err(ConfigError::UnknownKey {
-                prefix: String::new(),
-                path: clip(path),
-                hint: format!("; known keys here: {prefix}{{{}}}", keys.join(", ")),
-            });
+            return Err(unknown_key("", path, &walked, map));
         }
         if !walked.is_empty() {
             walked.push('.');

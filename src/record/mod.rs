@@ -319,7 +319,7 @@ impl From<&crate::stochastic::expansion::ExpansionInfo> for ExpansionMsg {
             tolerance: e.tolerance,
             truncation_estimate: e.truncation_estimate,
             truncation_estimate_t: e.truncation_estimate_t,
-            estimator: e.estimator.name().to_string(),
+            estimator: crate::config::value_name(&e.estimator),
             orders_tried: e
                 .orders_tried
                 .iter()

@@ -66,16 +66,6 @@ pub enum TruncationEstimator {
     HighestDegreeShare,
 }
 
-impl TruncationEstimator {
-    /// The name the report and run files give it.
-    pub fn name(self) -> &'static str {
-        match self {
-            TruncationEstimator::OneMoreOrder => "one_more_order",
-            TruncationEstimator::HighestDegreeShare => "highest_degree_share",
-        }
-    }
-}
-
 /// The expansion's truncation estimate above `pce.tolerance`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TruncationWarning {
