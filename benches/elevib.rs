@@ -533,66 +533,109 @@ fn ride() {
     }
 }
 
-/// Fused multiply-adds on one core: twelve independent chains of eight
-/// lanes, enough to cover an FMA's latency at its issue rate, so the loop
-/// runs at the core's peak (the ceiling the products of the ride verdict
-/// are measured against).
-#[multiversion::multiversion(targets = "simd")]
-/// `calibrate` on the sample ride (samples/ride.csv on samples/survey.csv):
-/// two variables (k, c) and six (m, J, k, c, shoe_E, shoe_k), whole
-/// calibration after the prior run, wall time.
+/// `calibrate`, whole calibration after the prior run, wall time: two
+/// variables (k, c) on the sample ride (samples/ride.csv on
+/// samples/survey.csv), and six (m, k, c, l1, shoe_E, shoe_k) on a ride
+/// made by a deterministic run at m = 1 020 kg, k = 8 000 N/m,
+/// c = 110 N·s/m, l1 = 1.61 m, shoe_E = 24 MPa with 4 mm/s² of meter noise
+/// on the generated rail.
 fn calibration() {
-    println!("\n## Calibration on the sample ride (3 149 samples fitted)\n");
-    println!("| case | min (ms) | median (ms) |\n|---|---|---|");
+    println!("\n## Calibration (3 149 samples fitted)\n");
+    println!("| case | min (ms) | median (ms) | passes | last pass's likelihood spread (nats) |");
+    println!("|---|---|---|---|---|");
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples");
     let survey = std::fs::read_to_string(root.join("survey.csv")).unwrap();
     let rail = elevib::survey::parse(&survey, "survey.csv", &Default::default()).unwrap();
     let text = std::fs::read_to_string(root.join("ride.csv")).unwrap();
-    let ride = elevib::measured::import::parse(&text, "ride.csv", &Default::default())
+    let sample_ride = elevib::measured::import::parse(&text, "ride.csv", &Default::default())
         .unwrap()
         .ride;
-    let cases: [(&str, Vec<String>); 2] = [
+    let strings = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let two = strings(&[
+        "random.l1.cv=0",
+        "random.l2.cv=0",
+        "random.k.cv=0.1",
+        "random.c.cv=0.2",
+    ]);
+    let six = strings(&[
+        "random.J.cv=0",
+        "random.l2.cv=0",
+        "random.m.cv=0.05",
+        "random.k.cv=0.1",
+        "random.c.cv=0.2",
+        "random.l1.cv=0.02",
+        "random.shoe_E.cv=0.1",
+        "random.shoe_k.cv=0.1",
+        "pce.order=2",
+        "calibration.draws=10000",
+    ]);
+    let truth = strings(&[
+        "car.m=1020",
+        "car.k=8000",
+        "car.c=110",
+        "car.l1=1.61",
+        "shoe.E=24e6",
+    ]);
+    let made = Model::build(
+        &scenario(&[six.clone(), truth].concat()).validate().unwrap(),
+        None,
+    )
+    .unwrap();
+    let meter = elevib::measured::synthetic::Meter {
+        rate_hz: 512.0,
+        lead_s: 0.6,
+        tail_s: 0.5,
+        noise: 4e-3,
+        seed: 7,
+    };
+    let accel = made.deterministic_response().unwrap().accel;
+    let six_ride = elevib::measured::synthetic::record(
+        &made.excitation.t,
+        &accel,
+        elevib::measured::MeterAxis::Y,
+        false,
+        &meter,
+    );
+    let cases = [
         (
-            "two variables (k, c)",
-            [
-                "random.l1.cv=0",
-                "random.l2.cv=0",
-                "random.k.cv=0.1",
-                "random.c.cv=0.2",
-            ]
-            .map(String::from)
-            .to_vec(),
+            "two variables (k, c), sample ride",
+            two,
+            Some(&rail),
+            &sample_ride,
+            3.0,
         ),
         (
-            "six variables (m, J, k, c, shoe_E, shoe_k)",
-            [
-                "random.l1.cv=0",
-                "random.l2.cv=0",
-                "random.m.cv=0.05",
-                "random.J.cv=0.05",
-                "random.k.cv=0.1",
-                "random.c.cv=0.2",
-                "random.shoe_E.cv=0.1",
-                "random.shoe_k.cv=0.1",
-                "pce.order=2",
-            ]
-            .map(String::from)
-            .to_vec(),
+            "six variables (m, k, c, l1, shoe_E, shoe_k)",
+            six,
+            None,
+            &six_ride,
+            0.6,
         ),
     ];
-    for (name, overrides) in cases {
+    for (name, overrides, rail, ride, lag) in cases {
         let s = scenario(&overrides);
-        let model = Model::build(&s.validate().unwrap(), Some(&rail)).unwrap();
+        let model = Model::build(&s.validate().unwrap(), rail).unwrap();
         let result = stochastic::response(&model, &|_| {}).unwrap();
-        let (a, b) = time(3, || {
-            elevib::calibrate::calibrate(&model, Some(&rail), &result, &ride, 3.0, &|_| {}).unwrap()
-        });
-        println!("| {name} | {} | {} |", ms(a), ms(b));
+        let run = || elevib::calibrate::calibrate(&model, rail, &result, ride, lag, &|_| {});
+        let (a, b) = time(3, || run().unwrap());
+        let out = run().unwrap();
+        let passes = &out.calibration.passes;
+        println!(
+            "| {name} | {} | {} | {} | {:.3} |",
+            ms(a),
+            ms(b),
+            passes.len(),
+            passes.last().map_or(f64::NAN, |p| p.log_weight_spread)
+        );
     }
 }
 
-/// Compiled per SIMD level like the library's kernels: on the baseline
-/// target `mul_add` is a call to a software routine, not an instruction.
+/// Fused multiply-adds on one core: twelve independent chains of eight
+/// lanes, enough to cover an FMA's latency at its issue rate, so the loop
+/// runs at the core's peak (the ceiling the products of the ride verdict
+/// are measured against). Compiled per SIMD level like the library's
+/// kernels: on the baseline target `mul_add` is a call to a software
+/// routine, not an instruction.
 #[multiversion::multiversion(targets = "simd")]
 fn fma_chains(rounds: usize, x: f64) -> f64 {
     let mut acc = [[0.0f64; 8]; 12];

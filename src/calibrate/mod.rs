@@ -10,7 +10,9 @@
 
 mod chains;
 pub mod diagnostics;
+mod error;
 mod kernels;
+mod pass_expansion;
 pub mod posterior;
 mod result;
 use result::LIKELIHOOD_CHECKS;
@@ -22,13 +24,15 @@ pub use result::{
 };
 
 use chains::{Moments, sample_pass, sampler_covariance};
+pub use error::CalibrationError;
+use pass_expansion::{PassExpansion, exact_trace};
 
 use crate::config::{Parameter, Scenario};
 use crate::measured::{MeasuredRide, MeterAxis};
 use crate::model::Model;
 use crate::model::rail::RailProfile;
+use crate::stochastic::StochasticResult;
 use crate::stochastic::basis::RandomVariable;
-use crate::stochastic::{StochasticError, StochasticResult};
 use posterior::{Data, LogPosterior, TraceSurrogate};
 
 /// Half-width of the lag's flat prior around the alignment (s): wide
@@ -52,30 +56,6 @@ pub(crate) const SURROGATE_TOLERANCE: f64 = 0.2;
 /// over at most this many nats across the posterior (a constant offset
 /// leaves the posterior as it is).
 pub const LIKELIHOOD_TOLERANCE: f64 = 1.0;
-
-#[derive(Debug, thiserror::Error)]
-pub enum CalibrationError {
-    #[error(
-        "the scenario has no random parameter to calibrate: give one or more a spread, e.g. \
-         --set random.k.cv=0.1"
-    )]
-    NothingRandom,
-    #[error(
-        "the measured ride has no {0} axis (measured.axis): set measured.axis to the meter's \
-         lateral axis"
-    )]
-    NoAxis(&'static str),
-    #[error(
-        "the ride window holds {0} measured samples after the lag's margin and \
-         calibration.stride; a calibration needs 20 or more: lower calibration.stride or widen \
-         ride.window"
-    )]
-    TooFewSamples(usize),
-    #[error(transparent)]
-    Stochastic(#[from] StochasticError),
-    #[error("the re-centred scenario is refused: {0}")]
-    Recentred(String),
-}
 
 /// How the sampler runs (from the scenario's `calibration.*`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -137,50 +117,6 @@ pub fn recentred(s: &Scenario, parameters: &[Parameter], mean: &[f64], sd: &[f64
         r.cv = (d / m.abs().max(f64::MIN_POSITIVE)).max(1e-9);
     }
     out
-}
-
-/// The scenario at fixed parameter values (no random parameter left).
-fn at_values(s: &Scenario, parameters: &[Parameter], values: &[f64]) -> Scenario {
-    let mut out = s.clone();
-    for (&p, &v) in parameters.iter().zip(values) {
-        out.set_mean(p, v);
-    }
-    out
-}
-
-/// The expansion of a scenario on the run's rail.
-fn expansion(
-    s: &Scenario,
-    rail: Option<&RailProfile>,
-    progress: crate::progress::Progress,
-) -> Result<(Model, StochasticResult), CalibrationError> {
-    let validated = s
-        .validate()
-        .map_err(|e| CalibrationError::Recentred(e.to_string()))?;
-    let model =
-        Model::build(&validated, rail).map_err(|e| CalibrationError::Recentred(e.to_string()))?;
-    let result = crate::stochastic::response(&model, progress)?;
-    Ok((model, result))
-}
-
-/// The car-floor acceleration of a deterministic run at `values`, every
-/// step.
-fn exact_trace(
-    model: &Model,
-    rail: Option<&RailProfile>,
-    parameters: &[Parameter],
-    values: &[f64],
-) -> Result<Vec<f64>, CalibrationError> {
-    let s = at_values(&model.scenario, parameters, values);
-    let validated = s
-        .validate()
-        .map_err(|e| CalibrationError::Recentred(e.to_string()))?;
-    let exact_model =
-        Model::build(&validated, rail).map_err(|e| CalibrationError::Recentred(e.to_string()))?;
-    Ok(exact_model
-        .deterministic_response()
-        .map_err(|e| CalibrationError::Stochastic(e.into()))?
-        .accel)
 }
 
 /// Draws the surrogate's likelihood is held to deterministic runs at:
@@ -295,6 +231,7 @@ fn pass_of(
         pass,
         expansion_mean: surrogate.variables.iter().map(|v| v.mean).collect(),
         expansion_sd: surrogate.variables.iter().map(|v| v.sd).collect(),
+        expansion_runs: 0,
         posterior_mean: mean.to_vec(),
         posterior_sd: sd.to_vec(),
         surrogate_rms_mg: error / crate::config::MILLI_G,
@@ -463,10 +400,12 @@ pub fn calibrate(
         return Err(CalibrationError::NothingRandom);
     }
     let settings = Settings::of(&model.scenario);
+    // the re-centred expansions' order: the run's (the one `auto` kept)
+    let order = result.expansion.order;
     let data = data_of(model, ride, lag, settings.stride)?;
     let parameters: Vec<Parameter> = priors.iter().map(|v| v.parameter).collect();
     let lag_range = [lag - LAG_HALF_WIDTH, lag + LAG_HALF_WIDTH];
-    let mut current: (Model, StochasticResult) = (model.clone(), result.clone());
+    let mut current = PassExpansion::of_run(model, result);
     // the prior's means and SDs, the lag to a step
     let (mut start, mut scale) = starting_point(&priors, lag, model.scenario.solver.dt);
     let mut passes: Vec<Pass> = Vec::new();
@@ -476,7 +415,7 @@ pub fn calibrate(
     let mut covariance: Option<nalgebra::DMatrix<f64>> = None;
     let mut widening = WIDENING;
     loop {
-        let surrogate = TraceSurrogate::of(&current.1, current.0.scenario.solver.dt);
+        let surrogate = current.surrogate();
         let lp = LogPosterior::new(&surrogate, &priors, &data, settings.noise, lag_range);
         let last = passes.len() + 1 >= MAX_PASSES || previous.is_some();
         let proposal = (&start[..], &scale[..], covariance.as_ref());
@@ -484,12 +423,13 @@ pub fn calibrate(
         let moments = Moments::of(&chains);
         let (mean, sd) = (&moments.mean, &moments.sd);
         let values = &mean[..parameters.len()];
-        let pass = assess(&current.0, rail, &lp, &parameters, (&chains, &moments))?;
+        let pass = assess(&current.model, rail, &lp, &parameters, (&chains, &moments))?;
         let good = pass.surrogate_rms_mg <= SURROGATE_TOLERANCE * pass.noise_mg
             && pass.log_weight_spread <= LIKELIHOOD_TOLERANCE;
         let spread = pass.log_weight_spread;
         passes.push(Pass {
             pass: passes.len() + 1,
+            expansion_runs: current.runs,
             ..pass
         });
         // the posterior of a re-centred expansion must confirm the last one's
@@ -514,13 +454,9 @@ pub fn calibrate(
         }
         let centre = extrapolated_centre(values, &history);
         let widened = recentred_sds(sd, &priors, (values, &centre), &surrogate, widening);
-        let mut next = recentred(&model.scenario, &parameters, &centre, &widened);
+        let next = recentred(&model.scenario, &parameters, &centre, &widened);
         history.push(values.to_vec());
-        // over a few posterior SDs the response is close to linear in the
-        // parameters: the tensor basis's cross terms would cost without
-        // adding accuracy (the surrogate check decides either way)
-        next.pce.basis = crate::config::BasisKind::Total;
-        current = expansion(&next, rail, progress)?;
+        current = PassExpansion::projected(&next, rail, &parameters, order, progress)?;
         covariance = Some(sampler_covariance(&chains, parameters.len()));
         start = mean.clone();
         scale = sd.iter().map(|s| s * 3.0).collect();

@@ -7,6 +7,7 @@
 
 use crate::stochastic::StochasticResult;
 use crate::stochastic::basis::{Basis, Family, RandomVariable};
+use crate::stochastic::solve::PceResponse;
 
 /// The expansion of the acceleration as a function of the physical
 /// parameters: every sampled term's coefficient trace.
@@ -25,8 +26,13 @@ pub struct TraceSurrogate {
 
 impl TraceSurrogate {
     pub fn of(result: &StochasticResult, dt: f64) -> Self {
-        let (kept, traces) = result.pce.sampled();
-        let (terms, steps) = (kept.len(), result.pce.steps());
+        Self::new(&result.basis, &result.variables, &result.pce, dt)
+    }
+
+    /// The surrogate of an expansion `pce` in `basis` over `variables`.
+    pub fn new(basis: &Basis, variables: &[RandomVariable], pce: &PceResponse, dt: f64) -> Self {
+        let (kept, traces) = pce.sampled();
+        let (terms, steps) = (kept.len(), pce.steps());
         // the expansion holds them step by step (row-major)
         let mut coefficients = vec![0.0; terms * steps];
         for (n, row) in traces.chunks_exact(terms.max(1)).enumerate() {
@@ -35,13 +41,41 @@ impl TraceSurrogate {
             }
         }
         Self {
-            basis: result.basis.clone(),
-            variables: result.variables.clone(),
+            basis: basis.clone(),
+            variables: variables.to_vec(),
             kept: kept.to_vec(),
             coefficients,
             steps,
             dt,
         }
+    }
+
+    /// The surrogate of its terms of total degree ≤ `order` only (the
+    /// orthonormal expansion's projection onto them).
+    pub fn within_total_degree(mut self, order: usize) -> Self {
+        let keep: Vec<bool> = self
+            .kept
+            .iter()
+            .map(|&a| self.basis.indices[a].iter().sum::<usize>() <= order)
+            .collect();
+        let steps = self.steps;
+        let mut k = 0;
+        self.coefficients = std::mem::take(&mut self.coefficients)
+            .chunks_exact(steps.max(1))
+            .zip(&keep)
+            .filter(|(_, kept)| **kept)
+            .flat_map(|(column, _)| column.to_vec())
+            .collect();
+        self.kept.retain(|_| {
+            k += 1;
+            keep[k - 1]
+        });
+        self
+    }
+
+    /// Terms it sums.
+    pub fn terms(&self) -> usize {
+        self.kept.len()
     }
 
     pub fn steps(&self) -> usize {

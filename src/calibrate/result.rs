@@ -5,12 +5,12 @@
 //! every pass of the refinement.
 
 use super::diagnostics;
+use super::pass_expansion::PassExpansion;
 use super::posterior::{LogPosterior, TraceSurrogate};
 use super::sampler::Chains;
 use crate::config::{MILLI_G, Parameter};
 use crate::model::Model;
 use crate::model::rail::RailProfile;
-use crate::stochastic::StochasticResult;
 use crate::stochastic::basis::RandomVariable;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -71,6 +71,9 @@ pub struct Pass {
     /// The expansion's centre and SD of each parameter.
     pub expansion_mean: Vec<f64>,
     pub expansion_sd: Vec<f64>,
+    /// Deterministic runs the expansion was projected from (0: the run's
+    /// own Galerkin expansion).
+    pub expansion_runs: usize,
     /// Posterior mean and SD of each parameter and (last) the lag.
     pub posterior_mean: Vec<f64>,
     pub posterior_sd: Vec<f64>,
@@ -182,7 +185,7 @@ pub(super) struct Finish<'a> {
     pub rail: Option<&'a RailProfile>,
     pub priors: &'a [RandomVariable],
     pub parameters: &'a [Parameter],
-    pub expansion: &'a (Model, StochasticResult),
+    pub expansion: &'a PassExpansion,
     pub posterior: &'a LogPosterior<'a>,
     pub chains: &'a Chains,
     pub passes: Vec<Pass>,
@@ -233,7 +236,7 @@ pub(super) fn finish(f: Finish) -> Outcome {
     let (mean, _) = moments(f.chains);
     let residuals = f.posterior.residuals(&mean);
     let lag1 = lag1_autocorrelation(&residuals);
-    let surrogate = TraceSurrogate::of(&f.expansion.1, f.expansion.0.scenario.solver.dt);
+    let surrogate = f.expansion.surrogate();
     let last = f.passes.last().expect("one pass at least");
     let check = SurrogateCheck {
         relative_rms: last.surrogate_relative_rms,
@@ -305,16 +308,15 @@ pub fn lag1_autocorrelation(r: &[f64]) -> f64 {
 /// The rated max pk-pk and P(exceed) with the parameters drawn from the
 /// posterior, through the last expansion.
 fn predictive(
-    expansion: &(Model, StochasticResult),
+    expansion: &PassExpansion,
     surrogate: &TraceSurrogate,
     draws: &[Vec<f64>],
     d: usize,
 ) -> Predictive {
     use crate::stochastic::ride::{RideContext, RideQuality, RideSource};
     use crate::stochastic::surrogate::Surrogate;
-    let (model, result) = expansion;
-    let ctx = RideContext::of(&model.scenario);
-    let sampler = Surrogate::new(&ctx, &result.basis, &result.variables, &result.pce);
+    let ctx = RideContext::of(&expansion.model.scenario);
+    let sampler = Surrogate::new(&ctx, &expansion.basis, &expansion.variables, &expansion.pce);
     let points: Vec<Vec<f64>> = draws.iter().map(|x| surrogate.xi(&x[..d])).collect();
     let figures = sampler.figures(&points);
     let summary = ctx.summarise(RideSource::Surrogate, &figures);

@@ -316,34 +316,68 @@ pub(crate) fn collocate_reporting(
 ) -> Result<(PceResponse, usize), SolveError> {
     let s = &model.scenario;
     let rule = collocation_rule(vars, basis);
-    let steps = load.steps();
-    let terms = basis.len();
     let h = model.observation_height();
+    let run = |xi: &[f64]| -> Result<Vec<NodeState>, SolveError> {
+        let p = parameters_at(model, vars, xi);
+        let car = CarParameters::from_values(&p);
+        let own;
+        let node_load = if s.random.shoe_is_random() {
+            own = model.load_at(&p);
+            &own
+        } else {
+            load
+        };
+        Ok(run_states(&car, node_load, (model.scheme, s.solver.dt), h)?)
+    };
+    let out = project_runs(basis, &rule, load.steps(), &run, runs_done)?;
+    out.check_finite(s.solver.dt)?;
+    Ok((out, rule.len()))
+}
+
+/// What a deterministic run gives a projection at each step: the
+/// observation acceleration, x, θ, ẍ and θ̈.
+pub(crate) type NodeState = [f64; 5];
+
+/// A node's deterministic run: its [`NodeState`] every step, from ξ.
+pub(crate) type NodeRun<'a, E> = dyn Fn(&[f64]) -> Result<Vec<NodeState>, E> + Sync + 'a;
+
+/// Every step's [`NodeState`] of one car under `load`.
+pub(crate) fn run_states(
+    car: &CarParameters,
+    load: &GeneralizedLoad,
+    (scheme, dt): (crate::integrate::Scheme, f64),
+    h: f64,
+) -> Result<Vec<NodeState>, crate::model::ModelError> {
+    let mut out = Vec::with_capacity(load.steps());
+    for_each_step(car, load, scheme, dt, |st| {
+        out.push([st.a[0] - h * st.a[1], st.u[0], st.u[1], st.a[0], st.a[1]])
+    })?;
+    Ok(out)
+}
+
+/// Pseudo-spectral projection of deterministic runs: `run(ξ_q)` at every
+/// node of `rule` (`steps` states each), coefficients
+/// `a_α(t) = Σ_q w_q a(t, ξ_q) ψ_α(ξ_q)`, accumulated in node order (so
+/// the result does not depend on the threads), reporting `(runs done,
+/// runs)` after each batch.
+pub(crate) fn project_runs<E: Send>(
+    basis: &Basis,
+    rule: &[(Vec<f64>, f64)],
+    steps: usize,
+    run: &NodeRun<E>,
+    runs_done: &(dyn Fn((usize, usize)) + Sync),
+) -> Result<PceResponse, E> {
+    let terms = basis.len();
     // coefficient arrays [quantity][step * terms + α]: accel, x, θ, ẍ, θ̈
     let mut coeff = vec![vec![0.0; steps * terms]; 5];
     for (b, batch) in rule.chunks(NODES_IN_FLIGHT).enumerate() {
-        let runs: Vec<Vec<[f64; 5]>> = batch
+        let runs: Vec<Vec<NodeState>> = batch
             .par_iter()
-            .map(|(xi, _)| {
-                let p = parameters_at(model, vars, xi);
-                let car = CarParameters::from_values(&p);
-                let own;
-                let node_load = if s.random.shoe_is_random() {
-                    own = model.load_at(&p);
-                    &own
-                } else {
-                    load
-                };
-                let mut out = Vec::with_capacity(steps);
-                for_each_step(&car, node_load, model.scheme, s.solver.dt, |st| {
-                    out.push([st.a[0] - h * st.a[1], st.u[0], st.u[1], st.a[0], st.a[1]])
-                })?;
-                Ok(out)
-            })
-            .collect::<Result<_, crate::model::ModelError>>()?;
+            .map(|(xi, _)| run(xi))
+            .collect::<Result<_, E>>()?;
         for (node, run) in batch.iter().zip(&runs) {
             let weights = projection_weights(basis, node);
-            for (n, values) in run.iter().enumerate() {
+            for (n, values) in run.iter().enumerate().take(steps) {
                 for (q, &y) in values.iter().enumerate() {
                     let row = &mut coeff[q][n * terms..(n + 1) * terms];
                     for (c, &wp) in row.iter_mut().zip(&weights) {
@@ -359,7 +393,7 @@ pub(crate) fn collocate_reporting(
     let masks = TermMasks::new(basis, &recorded);
     let [accel, x, theta] = coefficient_histories(&coeff, steps, &masks, &recorded);
     let accel_sampled = sampled_history(&coeff[0], terms, &sampled, &recorded);
-    let out = PceResponse {
+    Ok(PceResponse {
         terms,
         accel,
         x,
@@ -378,9 +412,7 @@ pub(crate) fn collocate_reporting(
             preconditioner: crate::integrate::Preconditioning::None,
             fallbacks: 0,
         }),
-    };
-    out.check_finite(s.solver.dt)?;
-    Ok((out, rule.len()))
+    })
 }
 
 /// The acceleration coefficients `[step][k]` of the `sampled` terms from

@@ -306,6 +306,59 @@ fn truth_is_recovered_for_the_guide_distances() {
     );
 }
 
+/// Six variables at once — m, k, c, l1, shoe_E and shoe_k (J fixed: with
+/// it, scaling every mass, stiffness and damping together would leave the
+/// ride unchanged) — on a ride made at chosen values: every check passes
+/// (chains, the surrogate at the posterior mean under a fifth of the noise,
+/// its likelihood within a nat of the model's across the posterior, no
+/// warning), every 90 % interval holds its value, and the parameters the
+/// ride informs are pinned far inside their priors. l1 moves the upper
+/// shoes' station, which only the re-centred projections of deterministic
+/// runs follow (the run's own expansion reads the rail at l̄1).
+#[test]
+fn six_variables_pass_every_check() {
+    // base's l1 spread of 0 is overridden by the later one
+    let random = [
+        ("m", 0.05),
+        ("k", 0.1),
+        ("c", 0.2),
+        ("l1", 0.02),
+        ("shoe_E", 0.1),
+        ("shoe_k", 0.1),
+    ];
+    let mut b = base(&random, 10_000);
+    b.extend(strings(&["random.J.cv=0", "pce.order=2"]));
+    let truth = [
+        ("m", "car.m", 1020.0),
+        ("k", "car.k", 8000.0),
+        ("c", "car.c", 110.0),
+        ("l1", "car.l1", 1.61),
+        ("shoe_E", "shoe.E", 24e6),
+        ("shoe_k", "shoe.k", 1.2e6),
+    ];
+    let set: Vec<String> = truth.iter().map(|(_, p, v)| format!("{p}={v}")).collect();
+    let ride = ride_at(&b, &set, 0.6, 7);
+    let out = run(&b, &ride, 0.6);
+    let c = &out.calibration;
+    assert!(c.warnings.is_empty(), "{:?}", c.warnings);
+    let last = c.passes.last().unwrap();
+    assert!(last.expansion_runs > 0, "{last:?}");
+    assert!(last.surrogate_rms_mg <= 0.2 * last.noise_mg, "{last:?}");
+    assert!(last.log_weight_spread <= 1.0, "{last:?}");
+    for (p, (name, _, value)) in c.parameters.iter().zip(truth) {
+        assert_eq!(p.name, name);
+        let q = &p.posterior;
+        assert!(
+            q.q05 <= value && value <= q.q95,
+            "{name}: {value} outside {q:?}"
+        );
+        // the shoe's spring is the one a 3 s ride hardly informs
+        if name != "shoe_k" {
+            assert!(q.sd <= p.prior.sd / 3.0, "{name}: {q:?}");
+        }
+    }
+}
+
 /// A chain too short to converge says so; a ride 5 prior SDs away warns of
 /// extrapolation, and calibrating again on the re-centred scenario lands on
 /// it without the warning.
