@@ -21,8 +21,6 @@
 //! This module holds the format's parts and the encoder; [`decode`] the
 //! decoder.
 
-use std::collections::HashMap;
-
 /// The channel message encoding of packed blocks.
 pub const PACKED_ENCODING: &str = "elevib-packed";
 /// At most this many messages go into one block (bounds the writer's and
@@ -348,27 +346,126 @@ fn text_pieces<'a>(text: &'a [u8], spans: &[(usize, usize)]) -> Vec<&'a [u8]> {
 /// work, and the same choice on smooth and noisy columns alike).
 const COST_STRIDE: usize = 4;
 
-/// Bytes needed by the residuals of a prediction (the planes' nonzero
-/// bytes) on every `COST_STRIDE`-th row: the measure the predictor is
-/// chosen by.
-fn residual_cost(words: &[u64], predict: impl Fn(usize) -> u64) -> u64 {
-    (0..words.len())
-        .step_by(COST_STRIDE)
-        .map(|i| {
-            let z = zigzag(words[i].wrapping_sub(predict(i)));
-            (64 - z.leading_zeros() as u64).div_ceil(8)
-        })
-        .sum()
+/// Bytes the planes need for a residual word.
+fn residual_bytes(word: u64, prediction: u64) -> u64 {
+    let z = zigzag(word.wrapping_sub(prediction));
+    (64 - z.leading_zeros() as u64).div_ceil(8)
 }
 
-/// The best predictor of column `c`: an exact copy, sum or difference of
-/// earlier float columns if there is one, else the cheapest polynomial.
-fn choose(cols: &Columns, c: usize, same: &HashMap<&[u64], usize>) -> Predictor {
+/// The column's words as the f64 values they key.
+fn float_values(words: &[u64]) -> Vec<f64> {
+    words
+        .iter()
+        .map(|&w| f64::from_bits(float_key(w)))
+        .collect()
+}
+
+/// [`poly_predict`] of a float column from its values: the same products
+/// and sums in the same order, without decoding each earlier word again.
+fn float_predict(values: &[f64], i: usize, k: u8) -> u64 {
+    let m = (k as usize).min(i);
+    let mut p = 0.0f64;
+    let w = &FLOAT_WEIGHTS[m];
+    for j in 1..=m {
+        p += w[j - 1] * values[i - j];
+    }
+    float_key(if p.is_finite() { p } else { 0.0 }.to_bits())
+}
+
+/// The zigzagged residuals of a float column under `Poly(k)`: the rows
+/// past the first `k` from a window of the last `k` values (no bounds
+/// checks in the sum), the sums in [`float_predict`]'s order.
+fn float_residuals(words: &[u64], k: u8, residuals: &mut [u64]) {
+    let values = float_values(words);
+    let k = k as usize;
+    let head = k.min(words.len());
+    for (i, r) in residuals[..head].iter_mut().enumerate() {
+        *r = zigzag(words[i].wrapping_sub(float_predict(&values, i, k as u8)));
+    }
+    if head == words.len() {
+        return;
+    }
+    let w = &FLOAT_WEIGHTS[k][..k];
+    // row i's window is values[i − k..i]: the k-th window from row k on
+    let windows = values.windows(k.max(1)).map(|x| &x[..k]);
+    for ((window, &word), r) in windows.zip(&words[k..]).zip(&mut residuals[k..]) {
+        let p = w
+            .iter()
+            .zip(window.iter().rev())
+            .fold(0.0f64, |p, (a, x)| p + a * x);
+        let prediction = float_key(if p.is_finite() { p } else { 0.0 }.to_bits());
+        *r = zigzag(word.wrapping_sub(prediction));
+    }
+}
+
+/// [`WEIGHTS`] as the f64 the float predictions multiply by (exact: they
+/// are small integers).
+const FLOAT_WEIGHTS: [[f64; MAX_ORDER as usize]; MAX_ORDER as usize + 1] = {
+    let mut t = [[0.0f64; MAX_ORDER as usize]; MAX_ORDER as usize + 1];
+    let mut m = 0;
+    while m <= MAX_ORDER as usize {
+        let mut j = 0;
+        while j < MAX_ORDER as usize {
+            t[m][j] = WEIGHTS[m][j] as f64;
+            j += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// Bytes needed by the residuals of each polynomial order 0..=`top` (the
+/// planes' nonzero bytes) on every `COST_STRIDE`-th row: the measure the
+/// predictor is chosen by.
+fn poly_costs(kind: Kind, words: &[u64], top: u8) -> Vec<u64> {
+    let mut cost = vec![0u64; top as usize + 1];
+    if kind == Kind::Float && top == MAX_ORDER {
+        return float_costs(words).to_vec();
+    }
+    for i in (0..words.len()).step_by(COST_STRIDE) {
+        for (k, total) in cost.iter_mut().enumerate() {
+            *total += residual_bytes(words[i], poly_predict(kind, words, i, k as u8));
+        }
+    }
+    cost
+}
+
+/// [`poly_costs`] of a float column at every order: each row's last
+/// [`MAX_ORDER`] values read once for all nine predictions, the sums in
+/// [`float_predict`]'s order (so the same bits).
+fn float_costs(words: &[u64]) -> [u64; MAX_ORDER as usize + 1] {
+    const ORDERS: usize = MAX_ORDER as usize + 1;
+    let values = float_values(words);
+    let mut cost = [0u64; ORDERS];
+    for i in (0..words.len()).step_by(COST_STRIDE) {
+        if i < MAX_ORDER as usize {
+            for (k, total) in cost.iter_mut().enumerate() {
+                *total += residual_bytes(words[i], float_predict(&values, i, k as u8));
+            }
+            continue;
+        }
+        let last: [f64; MAX_ORDER as usize] = std::array::from_fn(|j| values[i - 1 - j]);
+        for (k, total) in cost.iter_mut().enumerate() {
+            let w = &FLOAT_WEIGHTS[k];
+            let mut p = 0.0f64;
+            for j in 0..k {
+                p += w[j] * last[j];
+            }
+            let prediction = float_key(if p.is_finite() { p } else { 0.0 }.to_bits());
+            *total += residual_bytes(words[i], prediction);
+        }
+    }
+    cost
+}
+
+/// The best predictor of column `c`: an exact copy (the first earlier float
+/// column with the same words), sum or difference of earlier float columns
+/// if there is one, else the cheapest polynomial.
+fn choose(cols: &Columns, c: usize) -> Predictor {
     let words = &cols.words[c];
     let kind = cols.kinds[c];
     if kind == Kind::Float {
-        // `same` holds only the columns before this one
-        if let Some(&a) = same.get(words.as_slice()) {
+        if let Some(a) = (3..c).find(|&a| cols.kinds[a] == Kind::Float && cols.words[a] == *words) {
             return Predictor::Same(a);
         }
         if cols.words.len() <= 3 + PAIR_SEARCH_LIMIT
@@ -379,10 +476,9 @@ fn choose(cols: &Columns, c: usize, same: &HashMap<&[u64], usize>) -> Predictor 
     }
     let top = if kind == Kind::Float { MAX_ORDER } else { 2 };
     let mut best = (u64::MAX, Predictor::Poly(0));
-    for k in 0..=top {
-        let cost = residual_cost(words, |i| poly_predict(kind, words, i, k));
+    for (k, cost) in poly_costs(kind, words, top).into_iter().enumerate() {
         if cost < best.0 {
-            best = (cost, Predictor::Poly(k));
+            best = (cost, Predictor::Poly(k as u8));
         }
     }
     best.1
@@ -431,7 +527,6 @@ pub fn pack(messages: &[Message]) -> Option<Vec<u8>> {
 /// A block of the given columns (header fields first).
 fn encode(cols: &Columns) -> Vec<u8> {
     let rows = cols.words[0].len();
-    let mut same: HashMap<&[u64], usize> = HashMap::new();
     let mut out = Vec::with_capacity(cols.words.len() * 8 * rows + 1024);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&(rows as u32).to_le_bytes());
@@ -444,10 +539,7 @@ fn encode(cols: &Columns) -> Vec<u8> {
     }
     let mut predictors = Vec::with_capacity(cols.words.len());
     for c in 0..cols.words.len() {
-        let p = choose(cols, c, &same);
-        if cols.kinds[c] == Kind::Float {
-            same.entry(cols.words[c].as_slice()).or_insert(c);
-        }
+        let p = choose(cols, c);
         let (code, a, b) = p.code();
         out.push(cols.kinds[c] as u8);
         out.push(code);
@@ -461,12 +553,21 @@ fn encode(cols: &Columns) -> Vec<u8> {
     let start = out.len();
     out.resize(start + 8 * columns * rows, 0);
     let planes = &mut out[start..];
+    let mut residuals = vec![0u64; rows];
     for (c, &p) in predictors.iter().enumerate() {
         let (earlier, own) = (&cols.words[..c], &cols.words[c]);
-        for i in 0..rows {
-            let z = zigzag(own[i].wrapping_sub(predicted(earlier, own, cols.kinds[c], i, p)));
-            for (b, byte) in z.to_le_bytes().into_iter().enumerate() {
-                planes[(b * columns + c) * rows + i] = byte;
+        match (cols.kinds[c], p) {
+            (Kind::Float, Predictor::Poly(k)) => float_residuals(own, k, &mut residuals),
+            (kind, _) => {
+                for (i, r) in residuals.iter_mut().enumerate() {
+                    *r = zigzag(own[i].wrapping_sub(predicted(earlier, own, kind, i, p)));
+                }
+            }
+        }
+        for b in 0..8 {
+            let plane = &mut planes[(b * columns + c) * rows..][..rows];
+            for (byte, r) in plane.iter_mut().zip(&residuals) {
+                *byte = (r >> (8 * b)) as u8;
             }
         }
     }

@@ -80,14 +80,10 @@ fn smooth_histories_pack_to_a_fraction_of_their_doubles() {
     // bytes, and the sum, difference and copy cost nothing
     assert!(compressed * 3 < raw, "{compressed} of {raw} bytes");
     let cols = columns(&block(&texts)).unwrap();
-    let same = HashMap::new();
-    assert!(matches!(choose(&cols, 3 + 3, &same), Predictor::Sum(4, 5)));
-    assert!(matches!(
-        choose(&cols, 3 + 4, &same),
-        Predictor::Difference(5, 4)
-    ));
+    assert!(matches!(choose(&cols, 3 + 3), Predictor::Sum(4, 5)));
+    assert!(matches!(choose(&cols, 3 + 4), Predictor::Difference(5, 4)));
     assert!(
-        matches!(choose(&cols, 3, &same), Predictor::Poly(1..)),
+        matches!(choose(&cols, 3), Predictor::Poly(1..)),
         "t steps evenly"
     );
 }
@@ -156,4 +152,37 @@ fn damaged_blocks_are_errors() {
     let mut rows = packed.clone();
     rows[4] = 0xFF; // 255 messages: the planes no longer match
     assert!(unpack(&rows).is_err());
+}
+
+/// The window-at-a-time residuals and costs are the row-by-row
+/// prediction's, bit for bit, at every order and for columns shorter than
+/// the order.
+#[test]
+fn fast_float_predictions_are_the_decoders() {
+    let mut x = 0.3f64;
+    let words: Vec<u64> = (0..40)
+        .map(|i| {
+            x = (x * 3.7 + i as f64 * 1e-3).sin() * 1e3;
+            float_key(x.to_bits())
+        })
+        .collect();
+    for len in [0, 1, 5, 8, 9, 40] {
+        let w = &words[..len];
+        for k in 0..=MAX_ORDER {
+            let mut fast = vec![0; len];
+            float_residuals(w, k, &mut fast);
+            let slow: Vec<u64> = (0..len)
+                .map(|i| zigzag(w[i].wrapping_sub(poly_predict(Kind::Float, w, i, k))))
+                .collect();
+            assert_eq!(fast, slow, "length {len}, order {k}");
+        }
+        let costs = float_costs(w);
+        for k in 0..=MAX_ORDER {
+            let slow: u64 = (0..len)
+                .step_by(COST_STRIDE)
+                .map(|i| residual_bytes(w[i], poly_predict(Kind::Float, w, i, k)))
+                .sum();
+            assert_eq!(costs[k as usize], slow, "length {len}, order {k}");
+        }
+    }
 }
