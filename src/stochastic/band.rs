@@ -38,7 +38,8 @@ fn value(key: i64) -> f64 {
 }
 
 /// One rank's bracket: the keys of `centre ± width` (both ends included)
-/// and, after a pass, the count below it and the keys inside.
+/// and, after a pass, the count below it and the keys inside (the first
+/// `filled` of `inside`, a buffer as long as the step).
 #[derive(Default)]
 struct Bracket {
     centre: f64,
@@ -47,6 +48,7 @@ struct Bracket {
     high: i64,
     below: usize,
     inside: Vec<i64>,
+    filled: usize,
 }
 
 impl Bracket {
@@ -60,27 +62,48 @@ impl Bracket {
     /// up to `high`; records the first and empties the last step's keys.
     fn holds(&mut self, rank: usize, below: usize, up_to: usize) -> bool {
         self.below = below;
-        self.inside.clear();
+        self.filled = 0;
         below <= rank && rank < up_to
-    }
-
-    fn collect(&mut self, k: i64) {
-        if k >= self.low && k <= self.high {
-            self.inside.push(k);
-        }
     }
 
     /// The key of `rank` among the collected keys; the width then moves
     /// toward holding `AIM` values.
     fn take(&mut self, rank: usize) -> i64 {
-        let answer = *self.inside.select_nth_unstable(rank - self.below).1;
-        if self.inside.len() > *AIM.end() {
+        let inside = &mut self.inside[..self.filled];
+        let answer = *inside.select_nth_unstable(rank - self.below).1;
+        if self.filled > *AIM.end() {
             self.width *= 0.5;
-        } else if self.inside.len() < *AIM.start() {
+        } else if self.filled < *AIM.start() {
             self.width *= 1.5;
         }
         answer
     }
+}
+
+/// The keys of `values` inside each bracket, in their order: every key is
+/// stored at the bracket's next slot and the slot moves on only when the
+/// key is inside, so the pass does not branch on the data (a tenth of the
+/// keys fall inside, too many for the branch predictor).
+fn collect_inside(values: &[f64], a: &mut Bracket, b: &mut Bracket) {
+    let n = values.len();
+    for bracket in [&mut *a, &mut *b] {
+        if bracket.inside.len() < n {
+            bracket.inside.resize(n, 0);
+        }
+    }
+    let ((al, ah), (bl, bh)) = ((a.low, a.high), (b.low, b.high));
+    let (mut i, mut j) = (0, 0);
+    let (into_a, into_b) = (&mut a.inside[..n], &mut b.inside[..n]);
+    for &x in values {
+        let k = key(x);
+        // i and j are at most the keys already seen, below n
+        into_a[i] = k;
+        i += usize::from(k >= al && k <= ah);
+        into_b[j] = k;
+        j += usize::from(k >= bl && k <= bh);
+    }
+    a.filled = i;
+    b.filled = j;
 }
 
 /// How many keys of `values` lie below `bounds[0]`, up to `bounds[1]`,
@@ -129,11 +152,7 @@ impl StepRanks {
         let [p5, p95] = match held {
             [true, true] => {
                 let (a, b) = (&mut self.p5, &mut self.p95);
-                for &x in values {
-                    let k = key(x);
-                    a.collect(k);
-                    b.collect(k);
-                }
+                collect_inside(values, a, b);
                 self.bracketed += 1;
                 [value(a.take(lo)), value(b.take(hi))]
             }
@@ -293,7 +312,14 @@ mod tests {
                     let held = b.holds(rank, c[0], c[1]);
                     assert_eq!(held, (low..=high).contains(&element), "{low} {high} {rank}");
                     if held {
-                        values.iter().for_each(|&x| b.collect(key(x)));
+                        let mut everything = Bracket {
+                            low: i64::MIN,
+                            high: i64::MAX,
+                            ..Bracket::default()
+                        };
+                        collect_inside(&values, &mut b, &mut everything);
+                        assert_eq!(everything.filled, values.len());
+                        assert_eq!(b.filled, c[1] - c[0]);
                         assert_eq!(b.take(rank), element);
                     }
                 }
