@@ -189,7 +189,37 @@ pub(crate) fn conditional_variance(
     let l0m: [[f64; 2]; 6] = std::array::from_fn(|i| [l0[(i, 0)], l0[(i, 1)]]);
     let l1m: [[f64; 2]; 6] = std::array::from_fn(|i| [l1[(i, 0)], l1[(i, 1)]]);
     let c = [0.0, 0.0, 0.0, 0.0, 1.0, -h_obs];
-    let dot = |z: &[f64; 6]| c.iter().zip(z).map(|(a, b)| a * b).sum::<f64>();
+    let map = ColumnMap::of(&tm, &l0m, &l1m);
+    Ok(track_features(&map, &c, loads, [car.m, car.j]))
+}
+
+/// [`conditional_variance`]'s feature tracking under the step map
+/// `(T, L0, L1)` and the output row `c`, compiled per SIMD level (the
+/// features' updates are most of process mode's time; the same operations
+/// in the same order at every level, so the same bits).
+#[multiversion::multiversion(targets = "simd")]
+fn track_features(
+    columns: &ColumnMap,
+    c: &[f64; 6],
+    loads: &ChaosLoads,
+    [mass, inertia]: [f64; 2],
+) -> Vec<f64> {
+    // plain loops, not iterator sums: at a SIMD level the adapters are not
+    // inlined and each sum became a call (a sum starts at −0.0, as `Sum`)
+    let dot = |z: &[f64; 6]| {
+        let mut s = -0.0;
+        for k in 0..6 {
+            s += c[k] * z[k];
+        }
+        s
+    };
+    let live_sum = |live: &[(usize, [f64; 6])]| {
+        let mut s = -0.0;
+        for (_, z) in live {
+            s += dot(z).powi(2);
+        }
+        s
+    };
     let features = loads.last.len();
     let mut load_now = vec![[0.0; 2]; features];
     let mut load_next = vec![[0.0; 2]; features];
@@ -202,9 +232,9 @@ pub(crate) fn conditional_variance(
     for &(f, q) in &loads.steps[0] {
         load_now[f] = q;
         slot[f] = live.len();
-        live.push((f, [0.0, 0.0, 0.0, 0.0, q[0] / car.m, q[1] / car.j]));
+        live.push((f, [0.0, 0.0, 0.0, 0.0, q[0] / mass, q[1] / inertia]));
     }
-    var.push(live.iter().map(|(_, z)| dot(z).powi(2)).sum());
+    var.push(live_sum(&live));
     for n in 0..steps - 1 {
         for &(f, q) in &loads.steps[n + 1] {
             load_next[f] = q;
@@ -214,9 +244,9 @@ pub(crate) fn conditional_variance(
             }
         }
         for (f, z) in live.iter_mut() {
-            *z = step_state(&tm, &l0m, &l1m, z, load_now[*f], load_next[*f]);
+            *z = columns.step(z, load_now[*f], load_next[*f]);
         }
-        p = congruence(&tm, &p);
+        p = congruence(&columns.rows, &p);
         for &(f, _) in &loads.steps[n] {
             load_now[f] = [0.0; 2];
         }
@@ -224,46 +254,76 @@ pub(crate) fn conditional_variance(
         // Retire features with no load to come: their last load (at step
         // `last`) still enters the step last → last + 1 through L0.
         retire(&mut live, &mut slot, &mut p, |f| loads.last[f] <= n);
-        let retired: f64 = (0..6)
-            .map(|i| (0..6).map(|j| c[i] * p[i][j] * c[j]).sum::<f64>())
-            .sum();
-        var.push(retired + live.iter().map(|(_, z)| dot(z).powi(2)).sum::<f64>());
+        let mut retired = -0.0;
+        for i in 0..6 {
+            let mut row = -0.0;
+            for j in 0..6 {
+                row += c[i] * p[i][j] * c[j];
+            }
+            retired += row;
+        }
+        var.push(retired + live_sum(&live));
     }
-    Ok(var)
+    var
 }
 
-/// One step of a feature's state: z ← T z + L0 q_n + L1 q_{n+1}.
-fn step_state(
-    tm: &[[f64; 6]; 6],
-    l0m: &[[f64; 2]; 6],
-    l1m: &[[f64; 2]; 6],
-    z: &[f64; 6],
-    qa: [f64; 2],
-    qb: [f64; 2],
-) -> [f64; 6] {
-    let mut next = [0.0; 6];
-    for i in 0..6 {
-        let mut s = l0m[i][0] * qa[0] + l0m[i][1] * qa[1] + l1m[i][0] * qb[0] + l1m[i][1] * qb[1];
-        for k in 0..6 {
-            s += tm[i][k] * z[k];
+/// The step map by columns: `Tᵀ`, `L0ᵀ`, `L1ᵀ`, so a state's six rows are
+/// updated side by side in vector lanes (and T by rows, for P's congruence).
+struct ColumnMap {
+    rows: [[f64; 6]; 6],
+    t: [[f64; 6]; 6],
+    l0: [[f64; 6]; 2],
+    l1: [[f64; 6]; 2],
+}
+
+impl ColumnMap {
+    fn of(tm: &[[f64; 6]; 6], l0m: &[[f64; 2]; 6], l1m: &[[f64; 2]; 6]) -> Self {
+        Self {
+            rows: *tm,
+            t: std::array::from_fn(|k| std::array::from_fn(|i| tm[i][k])),
+            l0: std::array::from_fn(|k| std::array::from_fn(|i| l0m[i][k])),
+            l1: std::array::from_fn(|k| std::array::from_fn(|i| l1m[i][k])),
         }
-        next[i] = s;
     }
-    next
+
+    /// One step of a feature's state: z ← T z + L0 q_n + L1 q_{n+1}, each
+    /// row's sum in the order L0, L1, then T's columns one by one.
+    #[inline(always)]
+    fn step(&self, z: &[f64; 6], qa: [f64; 2], qb: [f64; 2]) -> [f64; 6] {
+        let mut next = [0.0; 6];
+        for (i, s) in next.iter_mut().enumerate() {
+            *s = self.l0[0][i] * qa[0]
+                + self.l0[1][i] * qa[1]
+                + self.l1[0][i] * qb[0]
+                + self.l1[1][i] * qb[1];
+        }
+        for (column, &zk) in self.t.iter().zip(z) {
+            for (s, &t) in next.iter_mut().zip(column) {
+                *s += t * zk;
+            }
+        }
+        next
+    }
 }
 
 /// T P Tᵀ.
+#[inline(always)]
 fn congruence(tm: &[[f64; 6]; 6], p: &[[f64; 6]; 6]) -> [[f64; 6]; 6] {
-    let mut tp = [[0.0; 6]; 6];
+    // each sum from −0.0, as `Sum` starts
+    let mut tp = [[-0.0; 6]; 6];
     for i in 0..6 {
         for j in 0..6 {
-            tp[i][j] = (0..6).map(|k| tm[i][k] * p[k][j]).sum();
+            for k in 0..6 {
+                tp[i][j] += tm[i][k] * p[k][j];
+            }
         }
     }
-    let mut out = [[0.0; 6]; 6];
+    let mut out = [[-0.0; 6]; 6];
     for i in 0..6 {
         for j in 0..6 {
-            out[i][j] = (0..6).map(|k| tp[i][k] * tm[j][k]).sum();
+            for k in 0..6 {
+                out[i][j] += tp[i][k] * tm[j][k];
+            }
         }
     }
     out
