@@ -12,6 +12,29 @@ const BLUE_BARS: RGBColor = RGBColor(70, 110, 200);
 const PRIOR: RGBColor = RGBColor(230, 120, 20);
 const INTERVAL: RGBColor = RGBColor(20, 20, 20);
 
+/// The unit a parameter is plotted in and its factor from the physical
+/// one: moduli in MPa, spring rates of 10⁵ N/m and more in kN/m (tick
+/// labels of seven digits crowd the axis titles).
+fn display_unit(unit: &str, typical: f64) -> (f64, String) {
+    match unit {
+        "Pa" => (1e-6, "MPa".into()),
+        "N/m" if typical.abs() >= 1e5 => (1e-3, "kN/m".into()),
+        _ => (1.0, unit.into()),
+    }
+}
+
+/// Tick labels with as many decimals as the axis's range needs (about
+/// five ticks), so small densities do not all print as 0.0.
+fn ticks(lo: f64, hi: f64) -> impl Fn(&f64) -> String {
+    let step = ((hi - lo) / 5.0).abs();
+    let decimals = if step > 0.0 && step.is_finite() {
+        (-step.log10().floor()).clamp(0.0, 12.0) as usize
+    } else {
+        1
+    };
+    move |v| format!("{v:.decimals$}")
+}
+
 fn histogram(values: &[f64], lo: f64, hi: f64, bins: usize) -> Vec<(f64, f64, f64)> {
     let width = (hi - lo) / bins as f64;
     let mut counts = vec![0usize; bins];
@@ -52,13 +75,15 @@ fn marginal(
 ) -> Result<(), PlotError> {
     let what = "the posterior marginals";
     let p = &outcome.calibration.parameters[j];
-    let values: Vec<f64> = outcome.draws.iter().map(|x| x[j]).collect();
+    let (factor, unit) = display_unit(&p.unit, p.prior.mean);
+    let values: Vec<f64> = outcome.draws.iter().map(|x| x[j] * factor).collect();
     let q = &p.posterior;
     let (lo, hi) = range(values.iter().copied());
     let bars = histogram(&values, lo, hi, 40);
-    let top = bars.iter().map(|b| b.2).fold(0.0, f64::max) * 1.3;
+    // headroom above the bars for the legend's three lines
+    let top = bars.iter().map(|b| b.2).fold(0.0, f64::max) * 1.7;
     let prior = &outcome.priors[j];
-    let g = |v: f64| crate::text::significant(v, 5);
+    let g = |v: f64| crate::text::significant(v * factor, 5);
     let title = format!(
         "{}: prior {} ± {} {u} → posterior {} [{}, {}] {u} (90 %)",
         p.name,
@@ -67,7 +92,7 @@ fn marginal(
         g(q.mean),
         g(q.q05),
         g(q.q95),
-        u = p.unit
+        u = unit
     );
     let mut ch = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 17))
@@ -77,8 +102,10 @@ fn marginal(
         .build_cartesian_2d(lo..hi, 0.0..top)
         .map_err(err(what))?;
     ch.configure_mesh()
-        .x_desc(format!("{} ({})", p.name, p.unit))
-        .y_desc(format!("density (1/{})", p.unit))
+        .x_desc(format!("{} ({unit})", p.name))
+        .y_desc(format!("density (1/{unit})"))
+        .x_label_formatter(&ticks(lo, hi))
+        .y_label_formatter(&ticks(0.0, top))
         .draw()
         .map_err(err(what))?;
     ch.draw_series(
@@ -90,13 +117,13 @@ fn marginal(
     .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], BLUE_BARS.mix(0.5).filled()));
     let curve: Vec<(f64, f64)> = (0..=200)
         .map(|k| lo + (hi - lo) * k as f64 / 200.0)
-        .map(|x| (x, prior_density(prior, x)))
+        .map(|x| (x, prior_density(prior, x / factor) / factor))
         .collect();
     ch.draw_series(LineSeries::new(curve, PRIOR.stroke_width(3)))
         .map_err(err(what))?
         .label("prior density (flat at this scale when the ride pins the parameter)")
         .legend(line_key(PRIOR.to_rgba()));
-    for (k, x) in [q.q05, q.q95].into_iter().enumerate() {
+    for (k, x) in [q.q05 * factor, q.q95 * factor].into_iter().enumerate() {
         let s = ch
             .draw_series(DashedLineSeries::new(
                 [(x, 0.0), (x, top)],
@@ -154,8 +181,10 @@ pub fn pairs(outcome: &Outcome) -> Result<String, PlotError> {
         root.fill(&WHITE).map_err(err(what))?;
         for (area, &(a, b)) in root.split_evenly((rows, cols)).iter().zip(&pairs) {
             let (pa, pb) = (&c.parameters[a], &c.parameters[b]);
-            let xs = range(outcome.draws.iter().map(|x| x[a]));
-            let ys = range(outcome.draws.iter().map(|x| x[b]));
+            let (fa, ua) = display_unit(&pa.unit, pa.prior.mean);
+            let (fb, ub) = display_unit(&pb.unit, pb.prior.mean);
+            let xs = range(outcome.draws.iter().map(|x| x[a] * fa));
+            let ys = range(outcome.draws.iter().map(|x| x[b] * fb));
             let mut ch = ChartBuilder::on(area)
                 .caption(
                     format!("{} against {}", pb.name, pa.name),
@@ -167,16 +196,18 @@ pub fn pairs(outcome: &Outcome) -> Result<String, PlotError> {
                 .build_cartesian_2d(xs.0..xs.1, ys.0..ys.1)
                 .map_err(err(what))?;
             ch.configure_mesh()
-                .x_desc(format!("{} ({})", pa.name, pa.unit))
-                .y_desc(format!("{} ({})", pb.name, pb.unit))
+                .x_desc(format!("{} ({ua})", pa.name))
+                .y_desc(format!("{} ({ub})", pb.name))
                 .x_labels(4)
+                .x_label_formatter(&ticks(xs.0, xs.1))
+                .y_label_formatter(&ticks(ys.0, ys.1))
                 .draw()
                 .map_err(err(what))?;
             ch.draw_series(
                 outcome
                     .draws
                     .iter()
-                    .map(|x| Circle::new((x[a], x[b]), 2, BLUE_BARS.mix(0.4).filled())),
+                    .map(|x| Circle::new((x[a] * fa, x[b] * fb), 2, BLUE_BARS.mix(0.4).filled())),
             )
             .map_err(err(what))?;
         }
@@ -250,4 +281,23 @@ pub fn all(_report: &Report, outcome: &Outcome) -> Result<Vec<(&'static str, Str
         out.push(("calibration-pairs.svg", pairs(outcome)?));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A modulus plots in MPa and a shoe's spring in kN/m, a car's
+    /// stiffness in its own N/m; ticks keep the digits their axis needs.
+    #[test]
+    fn parameters_plot_in_readable_units_and_ticks() {
+        assert_eq!(display_unit("Pa", 25e6), (1e-6, "MPa".to_string()));
+        assert_eq!(display_unit("N/m", 1.2e6), (1e-3, "kN/m".to_string()));
+        assert_eq!(display_unit("N/m", 7500.0), (1.0, "N/m".to_string()));
+        assert_eq!(display_unit("kg", 1000.0), (1.0, "kg".to_string()));
+        // a density axis up to 0.02: steps of 0.004 need three decimals
+        assert_eq!(ticks(0.0, 0.02)(&0.004), "0.004");
+        assert_eq!(ticks(1018.0, 1023.0)(&1020.0), "1020");
+        assert_eq!(ticks(1.6082, 1.6118)(&1.6095), "1.6095");
+    }
 }
