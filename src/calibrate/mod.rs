@@ -2,10 +2,11 @@
 //! scenario's random parameters updated by the aligned measured lateral
 //! acceleration, on the expansion's surrogate ([`posterior`]), sampled by
 //! adaptive Metropolis ([`sampler`]) with the lag a parameter too, and the
-//! surrogate re-centred on the posterior and solved again until it is
-//! right where the posterior is: its error at the posterior mean (one
-//! deterministic run) at most a fifth of the noise, the posterior no longer
-//! moving. Then the diagnostics ([`diagnostics`]), the posterior predictive
+//! surrogate re-centred on the posterior and projected again from
+//! deterministic runs (`pass_expansion`) until it is right where the
+//! posterior is: its error at the posterior mean (one deterministic run) at
+//! most a fifth of the noise, its likelihood within a nat of the model's
+//! across the posterior, the posterior no longer moving. Then the diagnostics ([`diagnostics`]), the posterior predictive
 //! ride figures and every warning in words.
 
 mod chains;

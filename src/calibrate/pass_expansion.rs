@@ -112,6 +112,8 @@ impl PassExpansion {
         };
         let steps = model.excitation.load.steps();
         let pce = project_runs(&basis, &rule, steps, &run, &report)?;
+        pce.check_finite(model.scenario.solver.dt)
+            .map_err(|e| CalibrationError::Stochastic(e.into()))?;
         Ok(Self {
             model,
             basis,
