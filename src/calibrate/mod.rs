@@ -6,8 +6,9 @@
 //! deterministic runs (`pass_expansion`) until it is right where the
 //! posterior is: its error at the posterior mean (one deterministic run) at
 //! most a fifth of the noise, its likelihood within a nat of the model's
-//! across the posterior, the posterior no longer moving. Then the diagnostics ([`diagnostics`]), the posterior predictive
-//! ride figures and every warning in words.
+//! across the posterior, the posterior no longer moving. Then the
+//! diagnostics ([`diagnostics`]), the posterior predictive ride figures
+//! and every warning in words.
 
 mod chains;
 pub mod diagnostics;

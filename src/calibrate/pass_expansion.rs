@@ -14,7 +14,9 @@ use crate::model::Model;
 use crate::model::rail::RailProfile;
 use crate::stochastic::StochasticResult;
 use crate::stochastic::basis::{Basis, RandomVariable, random_variables};
-use crate::stochastic::expansion::{NodeState, collocation_rule, project_runs, run_states};
+use crate::stochastic::expansion::{
+    NodeState, collocation_nodes, collocation_rule, project_runs, run_states,
+};
 use crate::stochastic::solve::PceResponse;
 
 /// Most deterministic runs a re-centred projection takes: above it the
@@ -84,8 +86,7 @@ impl PassExpansion {
                 .eq(parameters.iter().copied())
         );
         let mut order = order.max(1);
-        while order > 1 && (order + 1).saturating_pow(variables.len() as u32) > MAX_PROJECTION_RUNS
-        {
+        while order > 1 && collocation_nodes(variables.len(), order) > MAX_PROJECTION_RUNS {
             order -= 1;
         }
         let families = variables.iter().map(|v| v.family).collect();

@@ -58,18 +58,20 @@ impl TraceSurrogate {
             .iter()
             .map(|&a| self.basis.indices[a].iter().sum::<usize>() <= order)
             .collect();
-        let steps = self.steps;
-        let mut k = 0;
+        let steps = self.steps.max(1);
         self.coefficients = std::mem::take(&mut self.coefficients)
-            .chunks_exact(steps.max(1))
+            .chunks_exact(steps)
             .zip(&keep)
             .filter(|(_, kept)| **kept)
             .flat_map(|(column, _)| column.to_vec())
             .collect();
-        self.kept.retain(|_| {
-            k += 1;
-            keep[k - 1]
-        });
+        self.kept = self
+            .kept
+            .iter()
+            .zip(&keep)
+            .filter(|(_, kept)| **kept)
+            .map(|(&a, _)| a)
+            .collect();
         self
     }
 

@@ -236,15 +236,15 @@ pub(super) fn finish(f: Finish) -> Outcome {
     let (mean, _) = moments(f.chains);
     let residuals = f.posterior.residuals(&mean);
     let lag1 = lag1_autocorrelation(&residuals);
-    let surrogate = f.expansion.surrogate();
+    let surrogate = f.posterior.surrogate;
     let last = f.passes.last().expect("one pass at least");
     let check = SurrogateCheck {
         relative_rms: last.surrogate_relative_rms,
         rms_mg: last.surrogate_rms_mg,
     };
-    let predictive = predictive(f.expansion, &surrogate, &draws, d);
+    let predictive = predictive(f.expansion, surrogate, &draws, d);
     let warnings = warnings(&f, &parameters, &rhat, &ess, &check, lag1);
-    let band = band(f.model, &surrogate, &draws, d);
+    let band = band(f.model, surrogate, &draws, d);
     let measured = Vec::new();
     let _ = f.rail;
     Outcome {

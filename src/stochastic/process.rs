@@ -185,11 +185,13 @@ pub(crate) fn conditional_variance(
     let h_obs = model.observation_height();
     let mut it = car.integrator(model.scenario.solver.dt, model.scheme)?;
     let (t, l0, l1) = it.transition();
-    let tm: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)]));
-    let l0m: [[f64; 2]; 6] = std::array::from_fn(|i| [l0[(i, 0)], l0[(i, 1)]]);
-    let l1m: [[f64; 2]; 6] = std::array::from_fn(|i| [l1[(i, 0)], l1[(i, 1)]]);
+    let map = ColumnMap {
+        rows: std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)])),
+        t: std::array::from_fn(|k| std::array::from_fn(|i| t[(i, k)])),
+        l0: std::array::from_fn(|k| std::array::from_fn(|i| l0[(i, k)])),
+        l1: std::array::from_fn(|k| std::array::from_fn(|i| l1[(i, k)])),
+    };
     let c = [0.0, 0.0, 0.0, 0.0, 1.0, -h_obs];
-    let map = ColumnMap::of(&tm, &l0m, &l1m);
     Ok(track_features(&map, &c, loads, [car.m, car.j]))
 }
 
@@ -277,15 +279,6 @@ struct ColumnMap {
 }
 
 impl ColumnMap {
-    fn of(tm: &[[f64; 6]; 6], l0m: &[[f64; 2]; 6], l1m: &[[f64; 2]; 6]) -> Self {
-        Self {
-            rows: *tm,
-            t: std::array::from_fn(|k| std::array::from_fn(|i| tm[i][k])),
-            l0: std::array::from_fn(|k| std::array::from_fn(|i| l0m[i][k])),
-            l1: std::array::from_fn(|k| std::array::from_fn(|i| l1m[i][k])),
-        }
-    }
-
     /// One step of a feature's state: z ← T z + L0 q_n + L1 q_{n+1}, each
     /// row's sum in the order L0, L1, then T's columns one by one.
     #[inline(always)]

@@ -141,6 +141,11 @@ fn float_key(bits: u64) -> u64 {
     bits ^ ((((bits as i64) >> 63) as u64) >> 1)
 }
 
+/// A prediction's key; a non-finite prediction is 0.
+fn finite_key(p: f64) -> u64 {
+    float_key(if p.is_finite() { p } else { 0.0 }.to_bits())
+}
+
 fn zigzag(r: u64) -> u64 {
     (r << 1) ^ (((r as i64) >> 63) as u64)
 }
@@ -184,7 +189,7 @@ fn poly_predict(kind: Kind, words: &[u64], i: usize, k: u8) -> u64 {
         for j in 1..=m {
             p += w[j - 1] as f64 * f64::from_bits(float_key(words[i - j]));
         }
-        float_key(if p.is_finite() { p } else { 0.0 }.to_bits())
+        finite_key(p)
     } else {
         (1..=m).fold(0u64, |p, j| {
             p.wrapping_add((w[j - 1] as u64).wrapping_mul(words[i - j]))
@@ -195,7 +200,7 @@ fn poly_predict(kind: Kind, words: &[u64], i: usize, k: u8) -> u64 {
 fn pair_predict(op: u8, a: u64, b: u64) -> u64 {
     let (x, y) = (f64::from_bits(float_key(a)), f64::from_bits(float_key(b)));
     let p = if op == SUM { x + y } else { x - y };
-    float_key(if p.is_finite() { p } else { 0.0 }.to_bits())
+    finite_key(p)
 }
 
 /// Byte ranges of the numbers in compact JSON text (outside strings).
@@ -369,7 +374,7 @@ fn float_predict(values: &[f64], i: usize, k: u8) -> u64 {
     for j in 1..=m {
         p += w[j - 1] * values[i - j];
     }
-    float_key(if p.is_finite() { p } else { 0.0 }.to_bits())
+    finite_key(p)
 }
 
 /// The zigzagged residuals of a float column under `Poly(k)`: the rows
@@ -393,7 +398,7 @@ fn float_residuals(words: &[u64], k: u8, residuals: &mut [u64]) {
             .iter()
             .zip(window.iter().rev())
             .fold(0.0f64, |p, (a, x)| p + a * x);
-        let prediction = float_key(if p.is_finite() { p } else { 0.0 }.to_bits());
+        let prediction = finite_key(p);
         *r = zigzag(word.wrapping_sub(prediction));
     }
 }
@@ -418,10 +423,10 @@ const FLOAT_WEIGHTS: [[f64; MAX_ORDER as usize]; MAX_ORDER as usize + 1] = {
 /// planes' nonzero bytes) on every `COST_STRIDE`-th row: the measure the
 /// predictor is chosen by.
 fn poly_costs(kind: Kind, words: &[u64], top: u8) -> Vec<u64> {
-    let mut cost = vec![0u64; top as usize + 1];
     if kind == Kind::Float && top == MAX_ORDER {
         return float_costs(words).to_vec();
     }
+    let mut cost = vec![0u64; top as usize + 1];
     for i in (0..words.len()).step_by(COST_STRIDE) {
         for (k, total) in cost.iter_mut().enumerate() {
             *total += residual_bytes(words[i], poly_predict(kind, words, i, k as u8));
@@ -451,7 +456,7 @@ fn float_costs(words: &[u64]) -> [u64; MAX_ORDER as usize + 1] {
             for j in 0..k {
                 p += w[j] * last[j];
             }
-            let prediction = float_key(if p.is_finite() { p } else { 0.0 }.to_bits());
+            let prediction = finite_key(p);
             *total += residual_bytes(words[i], prediction);
         }
     }
