@@ -38,8 +38,8 @@ fn value(key: i64) -> f64 {
 }
 
 /// One rank's bracket: the keys of `centre ± width` (both ends included)
-/// and, after a pass, the count below it and the keys inside (the first
-/// `filled` of `inside`, a buffer as long as the step).
+/// and, after a pass, the count below it, a bit for each value inside
+/// (`mask`, 64 values a word) and, when the rank is held, the keys inside.
 #[derive(Default)]
 struct Bracket {
     centre: f64,
@@ -47,8 +47,8 @@ struct Bracket {
     low: i64,
     high: i64,
     below: usize,
+    mask: Vec<u64>,
     inside: Vec<i64>,
-    filled: usize,
 }
 
 impl Bracket {
@@ -59,67 +59,67 @@ impl Bracket {
     }
 
     /// Whether `rank` is inside, given this step's counts below `low` and
-    /// up to `high`; records the first and empties the last step's keys.
-    fn holds(&mut self, rank: usize, below: usize, up_to: usize) -> bool {
+    /// inside; records the first.
+    fn holds(&mut self, rank: usize, below: usize, inside: usize) -> bool {
         self.below = below;
-        self.filled = 0;
-        below <= rank && rank < up_to
+        below <= rank && rank < below + inside
     }
 
-    /// The key of `rank` among the collected keys; the width then moves
+    /// The keys of `values` the mask marks, in their order.
+    fn gather(&mut self, values: &[f64]) {
+        self.inside.clear();
+        for (word, chunk) in self.mask.iter().zip(values.chunks(64)) {
+            let mut bits = *word;
+            while bits != 0 {
+                self.inside.push(key(chunk[bits.trailing_zeros() as usize]));
+                bits &= bits - 1;
+            }
+        }
+    }
+
+    /// The key of `rank` among the gathered keys; the width then moves
     /// toward holding `AIM` values.
     fn take(&mut self, rank: usize) -> i64 {
-        let inside = &mut self.inside[..self.filled];
-        let answer = *inside.select_nth_unstable(rank - self.below).1;
-        if self.filled > *AIM.end() {
+        let filled = self.inside.len();
+        let answer = *self.inside.select_nth_unstable(rank - self.below).1;
+        if filled > *AIM.end() {
             self.width *= 0.5;
-        } else if self.filled < *AIM.start() {
+        } else if filled < *AIM.start() {
             self.width *= 1.5;
         }
         answer
     }
 }
 
-/// The keys of `values` inside each bracket, in their order: every key is
-/// stored at the bracket's next slot and the slot moves on only when the
-/// key is inside, so the pass does not branch on the data (a tenth of the
-/// keys fall inside, too many for the branch predictor).
-fn collect_inside(values: &[f64], a: &mut Bracket, b: &mut Bracket) {
-    let n = values.len();
-    for bracket in [&mut *a, &mut *b] {
-        if bracket.inside.len() < n {
-            bracket.inside.resize(n, 0);
-        }
-    }
-    let ((al, ah), (bl, bh)) = ((a.low, a.high), (b.low, b.high));
-    let (mut i, mut j) = (0, 0);
-    let (into_a, into_b) = (&mut a.inside[..n], &mut b.inside[..n]);
-    for &x in values {
-        let k = key(x);
-        // i and j are at most the keys already seen, below n
-        into_a[i] = k;
-        i += usize::from(k >= al && k <= ah);
-        into_b[j] = k;
-        j += usize::from(k >= bl && k <= bh);
-    }
-    a.filled = i;
-    b.filled = j;
-}
-
-/// How many keys of `values` lie below `bounds[0]`, up to `bounds[1]`,
-/// below `bounds[2]` and up to `bounds[3]`: four passes over values in L1,
-/// each a compare and a subtract in vector lanes (one pass with four
-/// counts kept them in memory and took four times longer).
+/// One pass over a step's values for both brackets: the count of keys
+/// below each bracket and inside it, and each bracket's mask of the values
+/// inside. The bits of 64 values are gathered into a word without
+/// branching (a tenth of the keys fall inside, too many for the branch
+/// predictor), so the values inside are then found from the words' set
+/// bits alone: a third of the time of counting in four passes and storing
+/// every key at the next slot of each bracket.
 #[multiversion::multiversion(targets = "simd")]
-fn count_keys(values: &[f64], bounds: [i64; 4]) -> [usize; 4] {
-    let [b0, b1, b2, b3] = bounds;
-    let keys = || values.iter().map(|&x| key(x));
-    [
-        keys().map(|k| u64::from(k < b0)).sum::<u64>() as usize,
-        keys().map(|k| u64::from(k <= b1)).sum::<u64>() as usize,
-        keys().map(|k| u64::from(k < b2)).sum::<u64>() as usize,
-        keys().map(|k| u64::from(k <= b3)).sum::<u64>() as usize,
-    ]
+fn sieve(values: &[f64], a: &mut Bracket, b: &mut Bracket) -> [usize; 4] {
+    let ((al, ah), (bl, bh)) = ((a.low, a.high), (b.low, b.high));
+    a.mask.clear();
+    b.mask.clear();
+    let mut counts = [0u32; 4];
+    for chunk in values.chunks(64) {
+        let (mut below_a, mut in_a, mut below_b, mut in_b) = (0u64, 0u64, 0u64, 0u64);
+        for (i, &x) in chunk.iter().enumerate() {
+            let k = key(x);
+            below_a |= u64::from(k < al) << i;
+            in_a |= u64::from(k >= al && k <= ah) << i;
+            below_b |= u64::from(k < bl) << i;
+            in_b |= u64::from(k >= bl && k <= bh) << i;
+        }
+        for (count, word) in counts.iter_mut().zip([below_a, in_a, below_b, in_b]) {
+            *count += word.count_ones();
+        }
+        a.mask.push(in_a);
+        b.mask.push(in_b);
+    }
+    counts.map(|c| c as usize)
 }
 
 /// Nearest-rank P5 and P95 of a sequence of steps' values.
@@ -146,13 +146,14 @@ impl StepRanks {
         let mut held = [false; 2];
         if self.len == Some(n) {
             let (a, b) = (&mut self.p5, &mut self.p95);
-            let c = count_keys(values, [a.low, a.high, b.low, b.high]);
+            let c = sieve(values, a, b);
             held = [a.holds(lo, c[0], c[1]), b.holds(hi, c[2], c[3])];
         }
         let [p5, p95] = match held {
             [true, true] => {
                 let (a, b) = (&mut self.p5, &mut self.p95);
-                collect_inside(values, a, b);
+                a.gather(values);
+                b.gather(values);
                 self.bracketed += 1;
                 [value(a.take(lo)), value(b.take(hi))]
             }
@@ -288,39 +289,53 @@ mod tests {
         assert!(ranks.bracketed > 250, "{}", ranks.bracketed);
     }
 
-    /// Brackets whose ends are values of the step (ties included): the
-    /// rank is held exactly when its element lies between the ends, and
-    /// then it is that element.
+    /// Brackets whose ends are values of the step (ties included), over
+    /// 150 values (two full mask words and a part): the rank is held
+    /// exactly when its element lies between the ends, the mask marks
+    /// exactly the values inside, and the rank's key is that element.
     #[test]
     fn a_bracket_holds_a_rank_exactly_when_its_element_is_inside() {
-        let values: Vec<f64> = [3, 1, 4, 1, 5, 9, 2, 6, 5, 3, 5, 8, 9, 7, 9, 3, 2, 3]
-            .iter()
-            .map(|&v| f64::from(v) * 0.5 - 2.0)
+        let values: Vec<f64> = (0..150)
+            .map(|i| f64::from((i * 37) % 23) * 0.5 - 2.0)
             .collect();
         let mut sorted: Vec<i64> = values.iter().map(|&x| key(x)).collect();
         sorted.sort_unstable();
-        let ends: Vec<i64> = (-10..=12).map(|v| key(f64::from(v) * 0.5 - 2.0)).collect();
+        let ends: Vec<i64> = (-6..=26).map(|v| key(f64::from(v) * 0.5 - 2.0)).collect();
         for &low in &ends {
             for &high in ends.iter().filter(|&&h| h >= low) {
-                let c = count_keys(&values, [low, high, low, high]);
+                let mut b = Bracket {
+                    low,
+                    high,
+                    ..Bracket::default()
+                };
+                let mut everything = Bracket {
+                    low: i64::MIN,
+                    high: i64::MAX,
+                    ..Bracket::default()
+                };
+                let c = sieve(&values, &mut b, &mut everything);
+                let inside: Vec<i64> = values
+                    .iter()
+                    .map(|&x| key(x))
+                    .filter(|k| (low..=high).contains(k))
+                    .collect();
+                assert_eq!(c[0], values.iter().filter(|&&x| key(x) < low).count());
+                assert_eq!(c[1], inside.len());
+                assert_eq!(c[2..], [0, values.len()]);
+                b.gather(&values);
+                assert_eq!(b.inside, inside, "{low} {high}");
+                everything.gather(&values);
+                assert_eq!(everything.inside.len(), values.len());
                 for (rank, &element) in sorted.iter().enumerate() {
-                    let mut b = Bracket {
-                        low,
-                        high,
-                        ..Bracket::default()
-                    };
                     let held = b.holds(rank, c[0], c[1]);
                     assert_eq!(held, (low..=high).contains(&element), "{low} {high} {rank}");
                     if held {
-                        let mut everything = Bracket {
-                            low: i64::MIN,
-                            high: i64::MAX,
+                        let mut taken = Bracket {
+                            inside: b.inside.clone(),
+                            below: b.below,
                             ..Bracket::default()
                         };
-                        collect_inside(&values, &mut b, &mut everything);
-                        assert_eq!(everything.filled, values.len());
-                        assert_eq!(b.filled, c[1] - c[0]);
-                        assert_eq!(b.take(rank), element);
+                        assert_eq!(taken.take(rank), element);
                     }
                 }
             }
