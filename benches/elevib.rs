@@ -19,6 +19,11 @@ use elevib::stochastic::{self, process};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
+/// The allocator the `elevib` binary runs with, so in-process figures are
+/// the command's.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Min and median wall time of `reps` runs (after one warm-up when reps > 1).
 fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> (Duration, Duration) {
     if reps > 1 {

@@ -8,6 +8,12 @@ mod cli;
 use clap::Parser;
 use std::process::ExitCode;
 
+/// mimalloc keeps the pages a run frees for its next allocations, where
+/// glibc's malloc returned each large buffer to the kernel and faulted it
+/// in again zeroed: a seventh of the default run's CPU went to page faults.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     // Rust ignores SIGPIPE, so `elevib … | head -1` would fail with a
     // "Broken pipe" panic in println!; the default disposition ends the
