@@ -20,6 +20,11 @@ use crate::signal::{nearest_rank, percentiles_5_95};
 /// enough that a step's drift rarely leaves the rank outside.
 const AIM: std::ops::RangeInclusive<usize> = 32..=128;
 
+/// Sieves after a rank's first miss, each over a bracket extended on its
+/// side, before the step is selected afresh: a sieve costs a tenth of a
+/// selection among 1 000 values, and a tenth of the band's steps missed.
+const RETRIES: usize = 2;
+
 /// Steps a parallel task takes in order (each task starts afresh).
 const STEPS_PER_TASK: usize = 256;
 
@@ -63,6 +68,23 @@ impl Bracket {
     fn holds(&mut self, rank: usize, below: usize, inside: usize) -> bool {
         self.below = below;
         below <= rank && rank < below + inside
+    }
+
+    /// Extends the bracket on the side of `rank` (outside it after the
+    /// last pass) by twice its width, and widens it for the steps after;
+    /// false for a bracket of no width, which only a fresh selection aims.
+    fn extend(&mut self, rank: usize) -> bool {
+        let step = 3.0 * self.width;
+        if !(step > 0.0 && step.is_finite()) {
+            return false;
+        }
+        if rank < self.below {
+            self.low = key(self.centre - step);
+        } else {
+            self.high = key(self.centre + step);
+        }
+        self.width *= 1.5;
+        true
     }
 
     /// The keys of `values` the mask marks, in their order.
@@ -146,8 +168,19 @@ impl StepRanks {
         let mut held = [false; 2];
         if self.len == Some(n) {
             let (a, b) = (&mut self.p5, &mut self.p95);
-            let c = sieve(values, a, b);
-            held = [a.holds(lo, c[0], c[1]), b.holds(hi, c[2], c[3])];
+            for retry in 0..=RETRIES {
+                let c = sieve(values, a, b);
+                held = [a.holds(lo, c[0], c[1]), b.holds(hi, c[2], c[3])];
+                // a rank that drifted out of its bracket: extend the
+                // bracket on the rank's side and sieve again
+                let missed = [(&mut *a, held[0], lo), (&mut *b, held[1], hi)];
+                if held == [true, true]
+                    || retry == RETRIES
+                    || !missed.into_iter().all(|(br, h, rank)| h || br.extend(rank))
+                {
+                    break;
+                }
+            }
         }
         let [p5, p95] = match held {
             [true, true] => {

@@ -75,7 +75,8 @@ fn auto_stops_at_the_first_batch_the_rule_allows() {
 }
 
 /// A fixed count draws exactly that many, in one batch, whatever it
-/// meets; and auto gives the same figures at one and at two threads.
+/// meets; and auto gives the same figures and band at one and at two
+/// threads.
 #[test]
 fn a_fixed_count_is_drawn_as_given_and_auto_is_thread_independent() {
     let (_, _, _, fixed) = run(&["ride.samples=1234"]);
@@ -98,6 +99,8 @@ fn a_fixed_count_is_drawn_as_given_and_auto_is_thread_independent() {
         serde_json::to_string(&a.ride).unwrap(),
         serde_json::to_string(&b.ride).unwrap()
     );
+    assert_eq!(a.response.p5, b.response.p5);
+    assert_eq!(a.response.p95, b.response.p95);
 }
 
 /// Process mode draws its joint samples by the same rule.
