@@ -154,6 +154,8 @@ pub(crate) struct StepRanks {
     scratch: Vec<f64>,
     /// Steps answered from the brackets (the rest were selected afresh).
     bracketed: usize,
+    /// Of those, steps answered after extending a bracket.
+    extended: usize,
 }
 
 impl StepRanks {
@@ -174,8 +176,11 @@ impl StepRanks {
                 // a rank that drifted out of its bracket: extend the
                 // bracket on the rank's side and sieve again
                 let missed = [(&mut *a, held[0], lo), (&mut *b, held[1], hi)];
-                if held == [true, true]
-                    || retry == RETRIES
+                if held == [true, true] {
+                    self.extended += usize::from(retry > 0);
+                    break;
+                }
+                if retry == RETRIES
                     || !missed.into_iter().all(|(br, h, rank)| h || br.extend(rank))
                 {
                     break;
@@ -291,6 +296,7 @@ mod tests {
                         .iter_mut()
                         .for_each(|v| *v = (*v * 4.0).round() / 4.0),
                     20 => values.iter_mut().for_each(|v| *v *= -1e-310),
+                    25 => values.iter_mut().for_each(|v| *v += 0.03),
                     30 => values.iter_mut().step_by(2).for_each(|v| *v = -0.0),
                     40 => values.iter_mut().for_each(|v| *v += 3.0),
                     _ => {}
@@ -299,8 +305,10 @@ mod tests {
                 assert!(same_bits(got, reference(&values)), "n {n} step {step}");
             }
             if n >= 100 {
-                // the jumps and the steps after them are selected afresh
+                // the jumps and the steps after them are selected afresh,
+                // the small shifts answered from extended brackets
                 assert!(ranks.bracketed > 300, "n {n}: {}", ranks.bracketed);
+                assert!(ranks.extended > 0, "n {n}: {}", ranks.extended);
             }
         }
     }
