@@ -19,11 +19,6 @@ use elevib::stochastic::{self, process};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-/// The allocator the `elevib` binary runs with, so in-process figures are
-/// the command's.
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 /// Min and median wall time of `reps` runs (after one warm-up when reps > 1).
 fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> (Duration, Duration) {
     if reps > 1 {
@@ -672,6 +667,8 @@ fn machine() {
 }
 
 fn main() {
+    // the command's allocator settings, so in-process figures are its own
+    elevib::memory::keep_freed_memory();
     let filters: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| !a.starts_with("--"))

@@ -52,6 +52,7 @@ pub mod export;
 pub mod integrate;
 pub(crate) mod kinematics;
 pub mod measured;
+pub mod memory;
 pub mod model;
 pub mod output;
 pub mod plot;

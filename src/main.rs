@@ -8,12 +8,6 @@ mod cli;
 use clap::Parser;
 use std::process::ExitCode;
 
-/// mimalloc keeps the pages a run frees for its next allocations, where
-/// glibc's malloc returned each large buffer to the kernel and faulted it
-/// in again zeroed: a seventh of the default run's CPU went to page faults.
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 fn main() -> ExitCode {
     // Rust ignores SIGPIPE, so `elevib … | head -1` would fail with a
     // "Broken pipe" panic in println!; the default disposition ends the
@@ -29,6 +23,7 @@ fn main() -> ExitCode {
         elevib::output::remove_own_files();
         std::process::exit(130);
     });
+    elevib::memory::keep_freed_memory();
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(()) => ExitCode::SUCCESS,
