@@ -180,8 +180,7 @@ impl StepRanks {
                     self.extended += usize::from(retry > 0);
                     break;
                 }
-                if retry == RETRIES
-                    || !missed.into_iter().all(|(br, h, rank)| h || br.extend(rank))
+                if retry == RETRIES || !missed.into_iter().all(|(br, h, rank)| h || br.extend(rank))
                 {
                     break;
                 }
