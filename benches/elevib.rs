@@ -1,7 +1,8 @@
 //! elevib's benchmarks: `cargo bench` (everything) or `cargo bench -- NAME…`
 //! to run the groups whose names contain NAME: `pce`, `montecarlo`,
 //! `expansion`, `process`, `simulate`, `scaling`, `steps`, `ride`,
-//! `machine`. Prints a Markdown table per
+//! `machine`, `calibration`, and the whole command's `whole` (single runs)
+//! and `sweep` (benches/elevib/whole.rs). Prints a Markdown table per
 //! group; docs/performance.md records the figures.
 //!
 //! A plain timing harness (min and median of repeated runs) rather than a
@@ -17,6 +18,9 @@ use elevib::stochastic::galerkin::extended_system;
 use elevib::stochastic::solve::solve;
 use elevib::stochastic::{self, process};
 use std::hint::black_box;
+
+#[path = "elevib/whole.rs"]
+mod whole;
 use std::time::{Duration, Instant};
 
 /// Min and median wall time of `reps` runs (after one warm-up when reps > 1).
@@ -673,7 +677,7 @@ fn main() {
         .skip(1)
         .filter(|a| !a.starts_with("--"))
         .collect();
-    let groups: [(&str, fn()); 10] = [
+    let groups: [(&str, fn()); 12] = [
         ("machine", machine),
         ("ride", ride),
         ("pce", pce),
@@ -684,6 +688,8 @@ fn main() {
         ("steps", steps),
         ("scaling", scaling),
         ("calibration", calibration),
+        ("whole", whole::single_runs),
+        ("sweep", whole::sweep),
     ];
     println!(
         "# elevib benchmarks ({} threads available)",
