@@ -173,15 +173,14 @@ impl StepRanks {
             for retry in 0..=RETRIES {
                 let c = sieve(values, a, b);
                 held = [a.holds(lo, c[0], c[1]), b.holds(hi, c[2], c[3])];
-                // a rank that drifted out of its bracket: extend the
-                // bracket on the rank's side and sieve again
-                let missed = [(&mut *a, held[0], lo), (&mut *b, held[1], hi)];
                 if held == [true, true] {
                     self.extended += usize::from(retry > 0);
                     break;
                 }
-                if retry == RETRIES || !missed.into_iter().all(|(br, h, rank)| h || br.extend(rank))
-                {
+                // a rank that drifted out of its bracket: extend the
+                // bracket on the rank's side and sieve again
+                let mut missed = [(&mut *a, held[0], lo), (&mut *b, held[1], hi)].into_iter();
+                if retry == RETRIES || !missed.all(|(br, h, rank)| h || br.extend(rank)) {
                     break;
                 }
             }
