@@ -18,10 +18,10 @@ use elevib::stochastic::galerkin::extended_system;
 use elevib::stochastic::solve::solve;
 use elevib::stochastic::{self, process};
 use std::hint::black_box;
+use std::time::{Duration, Instant};
 
 #[path = "elevib/whole.rs"]
 mod whole;
-use std::time::{Duration, Instant};
 
 /// Min and median wall time of `reps` runs (after one warm-up when reps > 1).
 fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> (Duration, Duration) {

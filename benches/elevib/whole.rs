@@ -73,27 +73,26 @@ const SWEEP: [Case; 1] = [Case {
     ],
 }];
 
-/// CPU (user + system) of the waited-for children so far.
-fn children_cpu() -> Duration {
+/// The resource usage of the waited-for children so far.
+fn children_usage() -> libc::rusage {
     // SAFETY: getrusage fills the struct it is given.
-    let usage = unsafe {
+    unsafe {
         let mut u: libc::rusage = std::mem::zeroed();
         libc::getrusage(libc::RUSAGE_CHILDREN, &mut u);
         u
-    };
+    }
+}
+
+/// CPU (user + system) of the waited-for children so far.
+fn children_cpu() -> Duration {
+    let usage = children_usage();
     let tv = |t: libc::timeval| Duration::new(t.tv_sec as u64, t.tv_usec as u32 * 1000);
     tv(usage.ru_utime) + tv(usage.ru_stime)
 }
 
 /// Largest resident set of any waited-for child so far (bytes).
 fn children_peak_rss() -> u64 {
-    // SAFETY: as above.
-    let usage = unsafe {
-        let mut u: libc::rusage = std::mem::zeroed();
-        libc::getrusage(libc::RUSAGE_CHILDREN, &mut u);
-        u
-    };
-    usage.ru_maxrss as u64 * 1024
+    children_usage().ru_maxrss as u64 * 1024
 }
 
 /// Bytes of the files under `dir`.
@@ -110,9 +109,11 @@ fn size_of(dir: &Path) -> u64 {
     })
 }
 
-/// One run of a case by the command at `binary`: (CPU, wall).
+/// One run of a case by the command at `binary` into an emptied `out`
+/// (a campaign resumes in a folder it finds): (CPU, wall).
 fn run_once(binary: &Path, case: &Case, out: &Path) -> (Duration, Duration) {
-    let _ = std::fs::remove_dir_all(out.join("sweep"));
+    let _ = std::fs::remove_dir_all(out);
+    std::fs::create_dir_all(out).expect("case folder");
     let args: Vec<String> = case
         .args
         .iter()
@@ -160,11 +161,7 @@ fn table(title: &str, cases: &[Case], rounds: usize) {
     // one folder and one list of times per case and build
     let runs: Vec<(usize, usize, PathBuf)> = (0..cases.len())
         .flat_map(|c| (0..builds.len()).map(move |b| (c, b)))
-        .map(|(c, b)| {
-            let d = scratch.path().join(format!("{c}-{b}"));
-            std::fs::create_dir_all(&d).expect("case folder");
-            (c, b, d)
-        })
+        .map(|(c, b)| (c, b, scratch.path().join(format!("{c}-{b}"))))
         .collect();
     let mut times: Vec<Vec<(Duration, Duration)>> = vec![Vec::new(); runs.len()];
     for _ in 0..rounds {
